@@ -1,0 +1,1 @@
+//! Pure UAV-ISAC world model.

@@ -1,0 +1,1 @@
+//! Helpers for the integration tests live here (paths to built binaries, watchdogs).
