@@ -1,0 +1,401 @@
+//! The messages server and onboard exchange: plain data, serde + postcard.
+//!
+//! Every type here is part of the wire contract pinned by the golden-bytes tests in
+//! [`crate::wire`]: adding, removing or reordering a field (or an enum variant) changes
+//! the bytes, so it must come with a bump of [`crate::SCHEMA_VERSION`].
+//!
+//! These types mirror the world model of `shared` (spec `model.md`) without depending on
+//! it; the conversions live in `server` and `onboard`.
+
+use serde::{Deserialize, Serialize};
+
+pub use crate::weights::{Activation, ActorArch, ActorWeights, HeadKind, WeightsError};
+
+/// Observation length (spec §3.10).
+pub const OBS_DIM: usize = 22;
+/// Action length, after tanh (spec §3).
+pub const ACT_DIM: usize = 7;
+/// Number of nodes: 3 communication users then 3 sensing targets (spec §2).
+pub const NODES: usize = 6;
+
+/// Episode outcome (spec §3.9); `Running` on every step that does not end the episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+pub enum Outcome {
+    /// The episode goes on.
+    #[default]
+    Running,
+    /// Every node served.
+    Success,
+    /// x or y left `[0, D]`.
+    OutOfArea,
+    /// Energy budget exceeded (only when enforced).
+    Energy,
+    /// Step cap `N_max` reached.
+    Timeout,
+}
+
+impl Outcome {
+    /// True for every outcome that ends the episode.
+    pub fn is_terminal(self) -> bool {
+        !matches!(self, Outcome::Running)
+    }
+}
+
+/// Named set of constants of the world model (spec §1).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+pub enum Preset {
+    /// The `paper` preset of spec §1.
+    #[default]
+    Paper,
+}
+
+/// Reward ablation (spec §3.8): one term set to zero.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+pub enum Ablation {
+    /// Full reward.
+    #[default]
+    None,
+    /// `λ_nav = 0`.
+    NoNav,
+    /// Rate penalty off.
+    NoRate,
+    /// Sensing penalty off.
+    NoSens,
+    /// `λ_EE = 0`.
+    NoEe,
+}
+
+/// SINR formula (spec §3.5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+pub enum Interference {
+    /// The paper's formula as printed (default).
+    #[default]
+    Paper,
+    /// `g_m Σ_{j≠m} p_j` in the denominator.
+    Broadcast,
+}
+
+/// How the onboard actor turns its network output into an action.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum ExplorationMode {
+    /// Sample the squashed Gaussian (SAC, PPO); the transition carries its log-probability.
+    Stochastic,
+    /// Deterministic output plus Gaussian noise of this standard deviation, then clipped to
+    /// [−1, 1] (TD3, DDPG).
+    MeanPlusNoise {
+        /// Noise standard deviation in action units.
+        sigma: f32,
+    },
+    /// The mean action, no noise (evaluation, spec §4).
+    Mean,
+}
+
+impl Default for ExplorationMode {
+    fn default() -> Self {
+        ExplorationMode::Stochastic
+    }
+}
+
+/// Curriculum values of one episode (spec §1, "Curriculum").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Curriculum {
+    /// Rate requirement `R_min` in bit/s.
+    pub r_min_bps: f64,
+    /// Sensing requirement `Γ` (dimensionless error bound).
+    pub gamma_sens: f64,
+    /// Service distance `d_th` in m.
+    pub d_th_m: f64,
+    /// Penalty weight `w_pen`.
+    pub w_pen: f64,
+}
+
+impl Curriculum {
+    /// Final values (c = 1): 25 Mbps, 1e10, 60 m, 5.0.
+    pub const FINAL: Curriculum =
+        Curriculum { r_min_bps: 25.0e6, gamma_sens: 1.0e10, d_th_m: 60.0, w_pen: 5.0 };
+}
+
+/// Reward parts of one step (spec §3.8), each before weighting, plus the weighted total.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct RewardParts {
+    /// Navigation progress.
+    pub nav: f32,
+    /// Visit bonus of nodes newly served.
+    pub visit: f32,
+    /// Normalised energy efficiency.
+    pub ee: f32,
+    /// Economic-speed shaping.
+    pub spd: f32,
+    /// Rate penalty.
+    pub pen_rate: f32,
+    /// Sensing penalty.
+    pub pen_sens: f32,
+    /// Terminal term (0 on non-final steps).
+    pub term: f32,
+    /// Weighted sum `r`.
+    pub total: f32,
+}
+
+/// One environment step as the learner needs it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    /// UAV (actor) that produced it.
+    pub actor_id: u32,
+    /// Episode id (unique per actor).
+    pub episode_id: u64,
+    /// Step index `t` of the observation (0 at reset).
+    pub step: u32,
+    /// Version of the [`ActorWeights`] that chose the action.
+    pub policy_version: u64,
+    /// Observation `s_t`.
+    pub obs: [f32; OBS_DIM],
+    /// Action `a_t` in [−1, 1]^7 (after tanh).
+    pub action: [f32; ACT_DIM],
+    /// Log-probability of `action` under the behaviour policy (stochastic mode only).
+    pub log_prob: Option<f32>,
+    /// Reward parts and total.
+    pub reward: RewardParts,
+    /// Observation `s_{t+1}`.
+    pub next_obs: [f32; OBS_DIM],
+    /// The MDP ended here (every outcome other than `Running`, spec §3.9): do not bootstrap.
+    pub terminated: bool,
+    /// The episode was cut for a reason outside the MDP (stop command): bootstrap.
+    pub truncated: bool,
+    /// Outcome after this step.
+    pub outcome: Outcome,
+}
+
+/// A run of transitions from one actor, as one wire frame.
+///
+/// `first_index` counts transitions of the sending link (stream) from 0, so the receiver can
+/// tell exactly how many transitions a gap lost and acknowledge what it consumed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransitionBatch {
+    /// Stream index of `items[0]`.
+    pub first_index: u64,
+    /// The transitions, in step order.
+    pub items: Vec<Transition>,
+}
+
+/// Borrowed form of [`TransitionBatch`] (same bytes), so sending needs no copy.
+#[derive(Debug, Serialize)]
+pub(crate) struct TransitionBatchRef<'a> {
+    pub first_index: u64,
+    pub items: &'a [Transition],
+}
+
+/// What the onboard world needs for its next episode(s). The latest one wins.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskConfig {
+    /// Increases with every new task the server publishes.
+    pub task_id: u64,
+    /// Actor it is meant for; `None` for every actor of the fleet.
+    pub actor: Option<u32>,
+    /// Curriculum episode index `e` the values were computed for.
+    pub curriculum_episode: u64,
+    /// Curriculum values.
+    pub curriculum: Curriculum,
+    /// End the episode when the energy exceeds `e_max_j`.
+    pub enforce_energy: bool,
+    /// Energy budget `E_max` in J.
+    pub e_max_j: f64,
+    /// Sensing-channel scale `s_sens`.
+    pub sensing_scale: f64,
+    /// Constant set.
+    pub preset: Preset,
+    /// Reward ablation.
+    pub ablation: Ablation,
+    /// SINR formula.
+    pub interference: Interference,
+    /// Seed of the next episode's scenario; further episodes on the same task derive their
+    /// seeds from it and the episode id (onboard's rule).
+    pub scenario_seed: u64,
+    /// How actions are chosen.
+    pub exploration: ExplorationMode,
+}
+
+/// One arrival record (spec §3.7).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Arrival {
+    /// Node index: CUs 0..2, targets 3..5.
+    pub node: u8,
+    /// `R_m` in bit/s for a CU, `ε` for a target; `None` where ε is infinite.
+    pub value: Option<f64>,
+    /// Whether the requirement held at the arrival.
+    pub met: bool,
+    /// Step index of the arrival (the `t + 1` of the step).
+    pub step: u32,
+}
+
+/// Policy versions that acted during an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct PolicyVersions {
+    /// Version at the first step.
+    pub first: u64,
+    /// Version at the last step.
+    pub last: u64,
+}
+
+/// Metrics of one finished episode (spec §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    /// Episode id.
+    pub episode_id: u64,
+    /// Actor that flew it.
+    pub actor_id: u32,
+    /// Task the episode ran under.
+    pub task_id: u64,
+    /// Policy versions used.
+    pub policy_versions: PolicyVersions,
+    /// Final outcome.
+    pub outcome: Outcome,
+    /// Steps taken.
+    pub steps: u32,
+    /// Number of nodes served.
+    pub served: u8,
+    /// Served flags in node order.
+    pub served_mask: [bool; NODES],
+    /// Σ_t Σ_m R_m·δt in bit.
+    pub bits: f64,
+    /// Σ_t P_total·δt in J.
+    pub energy_j: f64,
+    /// bits / energy in Mbit/J.
+    pub ee_mbit_per_j: f64,
+    /// Mean horizontal speed in m/s.
+    pub mean_speed_mps: f64,
+    /// Undiscounted return Σ_t r_t.
+    pub episode_return: f64,
+    /// Horizontal speed of every step in m/s.
+    pub speeds_mps: Vec<f32>,
+    /// Arrival records.
+    pub arrivals: Vec<Arrival>,
+    /// Curriculum values the episode ran with.
+    pub curriculum: Curriculum,
+}
+
+/// Latency percentiles in microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct LatencyUs {
+    /// Median.
+    pub p50: f32,
+    /// 99th percentile.
+    pub p99: f32,
+    /// 99.9th percentile.
+    pub p999: f32,
+    /// Maximum.
+    pub max: f32,
+}
+
+/// Counters of one side of the link (see [`crate::link`] for their exact meaning).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct LinkCounters {
+    /// Transitions handed to the link.
+    pub transitions_sent: u64,
+    /// Transitions not delivered (no server connected, or its buffer stayed full past the
+    /// send timeout); every one is counted here.
+    pub transitions_dropped: u64,
+    /// Transitions delivered to a server that then died before acknowledging them.
+    pub transitions_unacked_at_peer_loss: u64,
+    /// Frames (messages of any topic) sent.
+    pub frames_sent: u64,
+    /// Frames of any reliable topic not delivered (transitions, summaries, commands).
+    pub frames_dropped: u64,
+    /// Frames received and decoded.
+    pub frames_received: u64,
+    /// Frames received but rejected (bad header, schema, checksum, decode).
+    pub frames_rejected: u64,
+    /// Frames the receiver never saw inside a sender's stream (sequence gaps).
+    pub frames_lost: u64,
+    /// Times the peer was declared dead.
+    pub peer_losses: u64,
+}
+
+/// Periodic health report of an onboard actor.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Telemetry {
+    /// Actor id.
+    pub actor_id: u32,
+    /// Time since the onboard started, in ms.
+    pub uptime_ms: u64,
+    /// Weights version flying now.
+    pub weights_version: u64,
+    /// Actor inference latency.
+    pub inference_us: LatencyUs,
+    /// Control steps that missed their deadline.
+    pub deadline_misses: u64,
+    /// Weight swaps done.
+    pub weight_swaps: u64,
+    /// Duration of the last swap (decode, verify, install) in µs.
+    pub last_swap_us: f32,
+    /// Weight updates rejected (checksum, shape, non-finite, older version).
+    pub weights_rejected: u64,
+    /// Link counters of the onboard side.
+    pub link: LinkCounters,
+}
+
+/// Which side of the link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Role {
+    /// Edge server (learner).
+    Server,
+    /// Onboard daemon (actor).
+    Onboard,
+}
+
+/// Acknowledgement of a transition stream, carried in the server's heartbeats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StreamAck {
+    /// Stream (onboard link incarnation) acknowledged.
+    pub stream_id: u64,
+    /// Every transition below this index was consumed or counted lost by the server.
+    pub next_index: u64,
+}
+
+/// Liveness beacon, sent both ways every heartbeat period.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Heartbeat {
+    /// Sender's role.
+    pub role: Role,
+    /// Sender's actor id (onboard only).
+    pub actor_id: Option<u32>,
+    /// Random id of the sending process's link; a new value means the peer restarted.
+    pub incarnation: u64,
+    /// Milliseconds since that link opened.
+    pub uptime_ms: u64,
+    /// Transition streams acknowledged (server only).
+    pub acks: Vec<StreamAck>,
+}
+
+/// Commands and liveness.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Control {
+    /// Liveness beacon.
+    Heartbeat(Heartbeat),
+    /// Start (or resume) flying episodes; `actor: None` addresses every actor.
+    Start {
+        /// Addressee.
+        actor: Option<u32>,
+    },
+    /// Stop after the current step; the episode is cut (`truncated`).
+    Stop {
+        /// Addressee.
+        actor: Option<u32>,
+    },
+    /// Stop and exit the process.
+    Shutdown {
+        /// Addressee.
+        actor: Option<u32>,
+    },
+}
+
+impl Control {
+    /// Whether a command addressed like this concerns `actor_id`.
+    pub fn is_for(&self, actor_id: u32) -> bool {
+        match self {
+            Control::Heartbeat(_) => true,
+            Control::Start { actor } | Control::Stop { actor } | Control::Shutdown { actor } => {
+                actor.is_none_or(|a| a == actor_id)
+            }
+        }
+    }
+}
