@@ -1,0 +1,55 @@
+//! Env steps per second on one core, paper preset, with a fixed action stream
+//! (resets included when an episode ends). Goal: ≥ 5 M steps/s.
+//!
+//! `cargo bench -p shared --bench env_step`
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use shared::scenario::SplitMix64;
+use shared::{Ablation, Action, ScenarioSet, UavIsacEnv, WorldConfig};
+use std::hint::black_box;
+
+const STREAM: usize = 4096;
+const STEPS_PER_ITER: u64 = 10_000;
+
+fn action_stream() -> Vec<Action> {
+    let mut rng = SplitMix64::new(42);
+    (0..STREAM)
+        .map(|_| {
+            let mut a = [0.0; 7];
+            for x in &mut a {
+                *x = rng.uniform(-1.0, 1.0);
+            }
+            // a gentle drift so episodes last (mostly timeouts and some out-of-area)
+            a[0] *= 0.3;
+            a[1] *= 0.3;
+            a
+        })
+        .collect()
+}
+
+fn bench_step(c: &mut Criterion) {
+    let actions = action_stream();
+    let mut env = UavIsacEnv::new(WorldConfig::default(), Ablation::None).unwrap();
+    let mut episode = 0u64;
+    env.reset(ScenarioSet::Train.seed(episode));
+    let mut i = 0usize;
+    let mut group = c.benchmark_group("env");
+    group.throughput(Throughput::Elements(STEPS_PER_ITER));
+    group.bench_function("step_paper_preset", |b| {
+        b.iter(|| {
+            for _ in 0..STEPS_PER_ITER {
+                let s = env.step(&actions[i % STREAM]).unwrap();
+                i += 1;
+                black_box(&s.obs);
+                if s.terminated {
+                    episode += 1;
+                    env.reset(ScenarioSet::Train.seed(episode));
+                }
+            }
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_step);
+criterion_main!(benches);

@@ -1,0 +1,709 @@
+//! World-model configuration (spec §1). One struct per concern; the defaults are the
+//! `paper` preset. Every **[choice]** of the spec is a field here.
+//!
+//! Config files are TOML with `deny_unknown_fields`, so a misspelt key is an error that
+//! names the key instead of a silently ignored setting.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Number of communication users (CUs), M. Fixed: the observation layout (22 values)
+/// depends on it.
+pub const NUM_CUS: usize = 3;
+/// Number of sensing targets, K. Fixed for the same reason as [`NUM_CUS`].
+pub const NUM_TARGETS: usize = 3;
+/// All nodes, in node order: CU 1..M, then target 1..K.
+pub const NUM_NODES: usize = NUM_CUS + NUM_TARGETS;
+/// Observation size (spec §3.10).
+pub const OBS_DIM: usize = 22;
+/// Action size (spec §3.1).
+pub const ACT_DIM: usize = 7;
+
+/// A configuration value that cannot describe a physical world.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ConfigError {
+    #[error("config field `{field}` is invalid: {reason}")]
+    Invalid { field: &'static str, reason: String },
+    #[error("config is not valid TOML for the world model: {0}")]
+    Toml(String),
+    #[error("unknown preset `{0}` (known: paper)")]
+    UnknownPreset(String),
+    #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
+    UnknownAblation(String),
+    #[error("unknown interference model `{0}` (known: paper, broadcast)")]
+    UnknownInterference(String),
+}
+
+fn invalid(field: &'static str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid {
+        field,
+        reason: reason.into(),
+    }
+}
+
+fn positive(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("must be a finite number > 0, got {v}"),
+        ))
+    }
+}
+
+fn non_negative(field: &'static str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(
+            field,
+            format!("must be a finite number >= 0, got {v}"),
+        ))
+    }
+}
+
+/// Named parameter sets. `paper` is spec §1 exactly.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    #[default]
+    Paper,
+}
+
+impl Preset {
+    pub fn parse(name: &str) -> Result<Self, ConfigError> {
+        match name {
+            "paper" => Ok(Preset::Paper),
+            other => Err(ConfigError::UnknownPreset(other.to_string())),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Preset::Paper => "paper",
+        }
+    }
+
+    pub fn world(self) -> WorldConfig {
+        match self {
+            Preset::Paper => WorldConfig::default(),
+        }
+    }
+}
+
+/// Reward ablations of the paper's Table (spec §3.8): each sets one weight to zero.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ablation {
+    #[default]
+    None,
+    /// λ_nav = 0.
+    NoNav,
+    /// Rate penalty removed.
+    NoRate,
+    /// Sensing penalty removed.
+    NoSens,
+    /// λ_EE = 0.
+    NoEe,
+}
+
+impl Ablation {
+    pub const ALL: [Ablation; 5] = [
+        Ablation::None,
+        Ablation::NoNav,
+        Ablation::NoRate,
+        Ablation::NoSens,
+        Ablation::NoEe,
+    ];
+
+    pub fn parse(name: &str) -> Result<Self, ConfigError> {
+        match name {
+            "none" | "full" => Ok(Ablation::None),
+            "no_nav" => Ok(Ablation::NoNav),
+            "no_rate" => Ok(Ablation::NoRate),
+            "no_sens" => Ok(Ablation::NoSens),
+            "no_ee" => Ok(Ablation::NoEe),
+            other => Err(ConfigError::UnknownAblation(other.to_string())),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Ablation::None => "none",
+            Ablation::NoNav => "no_nav",
+            Ablation::NoRate => "no_rate",
+            Ablation::NoSens => "no_sens",
+            Ablation::NoEe => "no_ee",
+        }
+    }
+}
+
+/// How co-channel interference enters the SINR (spec §3.5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Interference {
+    /// SINR_m = p_m g_m / (Σ_{j≠m} p_j g_j + σ²), the paper's formula as printed.
+    #[default]
+    Paper,
+    /// SINR_m = p_m g_m / (g_m Σ_{j≠m} p_j + σ²): all streams reach user m over its own channel.
+    Broadcast,
+}
+
+impl Interference {
+    pub fn parse(name: &str) -> Result<Self, ConfigError> {
+        match name {
+            "paper" => Ok(Interference::Paper),
+            "broadcast" => Ok(Interference::Broadcast),
+            other => Err(ConfigError::UnknownInterference(other.to_string())),
+        }
+    }
+}
+
+/// Mission area and start (spec §1, §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AreaConfig {
+    /// Side D of the square area; x, y in [0, D].
+    pub side_m: f64,
+    /// H_min.
+    pub altitude_min_m: f64,
+    /// H_max.
+    pub altitude_max_m: f64,
+    /// UAV start position (velocity starts at 0).
+    pub start_m: [f64; 3],
+}
+
+impl Default for AreaConfig {
+    fn default() -> Self {
+        Self {
+            side_m: 1000.0,
+            altitude_min_m: 50.0,
+            altitude_max_m: 150.0,
+            start_m: [500.0, 500.0, 100.0],
+        }
+    }
+}
+
+/// Kinematics and time (spec §1, §3.1–3.3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct KinematicsConfig {
+    /// V_max, max horizontal speed.
+    pub v_max_mps: f64,
+    /// V_zmax, max vertical speed.
+    pub v_z_max_mps: f64,
+    /// a_max **[choice]**: norm of the 3-D velocity change per second.
+    pub a_max_mps2: f64,
+    /// δt, slot length.
+    pub dt_s: f64,
+    /// N_max, step cap per episode.
+    pub n_max: u32,
+}
+
+impl Default for KinematicsConfig {
+    fn default() -> Self {
+        Self {
+            v_max_mps: 40.0,
+            v_z_max_mps: 20.0,
+            a_max_mps2: 5.0,
+            dt_s: 1.0,
+            n_max: 800,
+        }
+    }
+}
+
+/// Propulsion and power budget (spec §1, §3.4; paper eq. (pfly), (ptotal)).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PowerConfig {
+    /// P_hover.
+    pub p_hover_w: f64,
+    /// P_full, propulsion power at V_max (calibrates κ).
+    pub p_full_w: f64,
+    /// κ_z, climb power per m/s of climb.
+    pub kappa_z_w_per_mps: f64,
+    /// P_max, RF budget (always counted in full in P_total).
+    pub p_max_w: f64,
+    /// P_elec, circuit power.
+    pub p_elec_w: f64,
+    /// κ_β **[choice]**: softmax sharpness of the per-user power allocation.
+    pub beta_softmax_sharpness: f64,
+}
+
+impl Default for PowerConfig {
+    fn default() -> Self {
+        Self {
+            p_hover_w: 80.0,
+            p_full_w: 250.0,
+            kappa_z_w_per_mps: 12.0,
+            p_max_w: 5.0,
+            p_elec_w: 10.0,
+            beta_softmax_sharpness: 3.0,
+        }
+    }
+}
+
+/// Air-to-ground channel (spec §1, §3.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ChannelConfig {
+    /// B.
+    pub bandwidth_hz: f64,
+    /// σ², receiver noise of a CU.
+    pub noise_w: f64,
+    /// f_c **[choice]**.
+    pub carrier_hz: f64,
+    /// c.
+    pub speed_of_light_mps: f64,
+    /// α_L **[choice]** (sigmoid LoS, angle in degrees).
+    pub los_alpha: f64,
+    /// β_L **[choice]**.
+    pub los_beta: f64,
+    /// η_LoS **[choice]**, excess loss over free space.
+    pub eta_los_db: f64,
+    /// η_NLoS **[choice]**.
+    pub eta_nlos_db: f64,
+    /// Interference model of the SINR.
+    pub interference: Interference,
+}
+
+impl Default for ChannelConfig {
+    fn default() -> Self {
+        Self {
+            bandwidth_hz: 10e6,
+            noise_w: 1e-11,
+            carrier_hz: 2e9,
+            speed_of_light_mps: 3e8,
+            los_alpha: 9.61,
+            los_beta: 0.16,
+            eta_los_db: 1.0,
+            eta_nlos_db: 20.0,
+            interference: Interference::Paper,
+        }
+    }
+}
+
+/// Radar sensing (spec §1, §3.6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SensingConfig {
+    /// G_t **[choice]**.
+    pub gain_tx: f64,
+    /// G_r **[choice]**.
+    pub gain_rx: f64,
+    /// σ_k **[choice]**, radar cross section of a trapped target.
+    pub rcs_m2: f64,
+    /// σ_n² **[choice]**, radar receiver noise.
+    pub radar_noise_w: f64,
+    /// ξ_k **[choice]**, sensing-error scale.
+    pub error_scale: f64,
+}
+
+impl Default for SensingConfig {
+    fn default() -> Self {
+        Self {
+            gain_tx: 1.0,
+            gain_rx: 1.0,
+            rcs_m2: 0.1,
+            radar_noise_w: 1e-11,
+            error_scale: 1e8,
+        }
+    }
+}
+
+/// Reward weights (paper Table "Weights of the composite reward components"; spec §3.8–3.9).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    pub lambda_nav: f64,
+    pub lambda_visit: f64,
+    pub lambda_ee: f64,
+    pub lambda_spd: f64,
+    /// r_done, mission-completion bonus.
+    pub r_done: f64,
+    /// λ_term, terminal EE bonus weight.
+    pub lambda_term: f64,
+    /// ζ_bnd, out-of-area penalty.
+    pub zeta_bnd: f64,
+    /// ζ_unv, penalty per unserved node at a failed end.
+    pub zeta_unv: f64,
+    /// L_sens, decades that saturate the sensing penalty.
+    pub l_sens: f64,
+    /// η_ref, EE normaliser in bit/J (the paper prints "2.0 bits/J"; its figures are Mbit/J).
+    pub eta_ref_bit_per_j: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            lambda_nav: 2.0,
+            lambda_visit: 150.0,
+            lambda_ee: 20.0,
+            lambda_spd: 50.0,
+            r_done: 500.0,
+            lambda_term: 300.0,
+            zeta_bnd: 300.0,
+            zeta_unv: 80.0,
+            l_sens: 2.0,
+            eta_ref_bit_per_j: 2.0e6,
+        }
+    }
+}
+
+/// Scenario generation (spec §2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScenarioConfig {
+    /// Nodes are drawn in [margin, D − margin]².
+    pub node_margin_m: f64,
+    /// **[choice]** every pair of nodes at least this far apart horizontally.
+    pub min_node_separation_m: f64,
+    /// **[choice]** every node at least this far from the start's horizontal position.
+    pub min_start_distance_m: f64,
+}
+
+impl Default for ScenarioConfig {
+    fn default() -> Self {
+        Self {
+            node_margin_m: 50.0,
+            min_node_separation_m: 100.0,
+            min_start_distance_m: 100.0,
+        }
+    }
+}
+
+/// Task-level settings that are not curriculum values (spec §2: "E_max enforcement on/off
+/// and s_sens").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TaskDefaults {
+    /// E_max, energy budget (265 W × 800 s).
+    pub e_max_j: f64,
+    /// End the episode with `energy` once E_max is exceeded. The paper enforces it only in
+    /// its energy-budget sweep; the spec's trace example has it off.
+    pub enforce_energy: bool,
+    /// s_sens: multiplies the echo SNR (the paper's ζ_sens sweep).
+    pub sensing_scale: f64,
+}
+
+impl Default for TaskDefaults {
+    fn default() -> Self {
+        Self {
+            e_max_j: 212_000.0,
+            enforce_energy: false,
+            sensing_scale: 1.0,
+        }
+    }
+}
+
+/// The whole world model's constants. `WorldConfig::default()` is the `paper` preset.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WorldConfig {
+    pub area: AreaConfig,
+    pub kinematics: KinematicsConfig,
+    pub power: PowerConfig,
+    pub channel: ChannelConfig,
+    pub sensing: SensingConfig,
+    pub reward: RewardConfig,
+    pub scenario: ScenarioConfig,
+    pub task: TaskDefaults,
+}
+
+impl WorldConfig {
+    /// Parse a TOML document (missing keys take the paper's values) and validate it.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let cfg: WorldConfig =
+            toml::from_str(text).map_err(|e| ConfigError::Toml(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string_pretty(self).expect("world config always serialises")
+    }
+
+    /// κ = (P_full − P_hover) / V_max³ (paper, below eq. (pfly)).
+    pub fn kappa(&self) -> f64 {
+        (self.power.p_full_w - self.power.p_hover_w) / self.kinematics.v_max_mps.powi(3)
+    }
+
+    /// V_eco = (P_hover / (2κ))^(1/3) (paper eq. (veco)).
+    pub fn v_eco_mps(&self) -> f64 {
+        (self.power.p_hover_w / (2.0 * self.kappa())).cbrt()
+    }
+
+    /// λ = c / f_c.
+    pub fn wavelength_m(&self) -> f64 {
+        self.channel.speed_of_light_mps / self.channel.carrier_hz
+    }
+
+    /// P_total at V_max in level flight (paper: "≈ 265 W").
+    pub fn p_total_at_v_max_w(&self) -> f64 {
+        self.power.p_full_w + self.power.p_max_w + self.power.p_elec_w
+    }
+
+    /// Reject values that cannot describe a world; the error names the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let a = &self.area;
+        positive("area.side_m", a.side_m)?;
+        positive("area.altitude_min_m", a.altitude_min_m)?;
+        positive("area.altitude_max_m", a.altitude_max_m)?;
+        if a.altitude_min_m >= a.altitude_max_m {
+            return Err(invalid(
+                "area.altitude_min_m",
+                format!(
+                    "H_min ({}) must be below H_max ({})",
+                    a.altitude_min_m, a.altitude_max_m
+                ),
+            ));
+        }
+        if !a.start_m.iter().all(|v| v.is_finite())
+            || !(0.0..=a.side_m).contains(&a.start_m[0])
+            || !(0.0..=a.side_m).contains(&a.start_m[1])
+            || !(a.altitude_min_m..=a.altitude_max_m).contains(&a.start_m[2])
+        {
+            return Err(invalid(
+                "area.start_m",
+                format!("start {:?} must lie in [0, D]² × [H_min, H_max]", a.start_m),
+            ));
+        }
+        let k = &self.kinematics;
+        positive("kinematics.v_max_mps", k.v_max_mps)?;
+        positive("kinematics.v_z_max_mps", k.v_z_max_mps)?;
+        positive("kinematics.a_max_mps2", k.a_max_mps2)?;
+        positive("kinematics.dt_s", k.dt_s)?;
+        if k.n_max == 0 {
+            return Err(invalid("kinematics.n_max", "must be at least 1"));
+        }
+        let p = &self.power;
+        non_negative("power.p_hover_w", p.p_hover_w)?;
+        positive("power.p_full_w", p.p_full_w)?;
+        if p.p_full_w <= p.p_hover_w {
+            return Err(invalid(
+                "power.p_full_w",
+                format!(
+                    "P_full ({}) must exceed P_hover ({}) so that κ > 0",
+                    p.p_full_w, p.p_hover_w
+                ),
+            ));
+        }
+        non_negative("power.kappa_z_w_per_mps", p.kappa_z_w_per_mps)?;
+        positive("power.p_max_w", p.p_max_w)?;
+        non_negative("power.p_elec_w", p.p_elec_w)?;
+        non_negative("power.beta_softmax_sharpness", p.beta_softmax_sharpness)?;
+        let c = &self.channel;
+        positive("channel.bandwidth_hz", c.bandwidth_hz)?;
+        positive("channel.noise_w", c.noise_w)?;
+        positive("channel.carrier_hz", c.carrier_hz)?;
+        positive("channel.speed_of_light_mps", c.speed_of_light_mps)?;
+        positive("channel.los_alpha", c.los_alpha)?;
+        positive("channel.los_beta", c.los_beta)?;
+        non_negative("channel.eta_los_db", c.eta_los_db)?;
+        non_negative("channel.eta_nlos_db", c.eta_nlos_db)?;
+        let s = &self.sensing;
+        positive("sensing.gain_tx", s.gain_tx)?;
+        positive("sensing.gain_rx", s.gain_rx)?;
+        positive("sensing.rcs_m2", s.rcs_m2)?;
+        positive("sensing.radar_noise_w", s.radar_noise_w)?;
+        positive("sensing.error_scale", s.error_scale)?;
+        let r = &self.reward;
+        for (field, v) in [
+            ("reward.lambda_nav", r.lambda_nav),
+            ("reward.lambda_visit", r.lambda_visit),
+            ("reward.lambda_ee", r.lambda_ee),
+            ("reward.lambda_spd", r.lambda_spd),
+            ("reward.r_done", r.r_done),
+            ("reward.lambda_term", r.lambda_term),
+            ("reward.zeta_bnd", r.zeta_bnd),
+            ("reward.zeta_unv", r.zeta_unv),
+        ] {
+            non_negative(field, v)?;
+        }
+        positive("reward.l_sens", r.l_sens)?;
+        positive("reward.eta_ref_bit_per_j", r.eta_ref_bit_per_j)?;
+        let sc = &self.scenario;
+        non_negative("scenario.node_margin_m", sc.node_margin_m)?;
+        non_negative("scenario.min_node_separation_m", sc.min_node_separation_m)?;
+        non_negative("scenario.min_start_distance_m", sc.min_start_distance_m)?;
+        if 2.0 * sc.node_margin_m >= a.side_m {
+            return Err(invalid(
+                "scenario.node_margin_m",
+                format!(
+                    "margin {} leaves no room in an area of side {}",
+                    sc.node_margin_m, a.side_m
+                ),
+            ));
+        }
+        // Rough packing bound: six discs of radius sep/2 must fit in the node square.
+        let free = a.side_m - 2.0 * sc.node_margin_m;
+        if sc.min_node_separation_m > free * 0.5 {
+            return Err(invalid(
+                "scenario.min_node_separation_m",
+                format!(
+                    "{} m cannot separate {NUM_NODES} nodes in a {free} m square",
+                    sc.min_node_separation_m
+                ),
+            ));
+        }
+        let t = &self.task;
+        positive("task.e_max_j", t.e_max_j)?;
+        non_negative("task.sensing_scale", t.sensing_scale)?;
+        Ok(())
+    }
+}
+
+/// The per-episode task: curriculum values plus energy enforcement and s_sens (spec §2).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Task {
+    /// R_min in bit/s.
+    pub r_min_bps: f64,
+    /// Γ, sensing threshold on ε.
+    pub gamma_sens: f64,
+    /// d_th, service radius (3-D distance).
+    pub d_th_m: f64,
+    /// w_pen, penalty weight.
+    pub w_pen: f64,
+    pub enforce_energy: bool,
+    pub e_max_j: f64,
+    /// s_sens.
+    pub sensing_scale: f64,
+}
+
+impl Default for Task {
+    /// The final curriculum values (c = 1) with the paper's task defaults.
+    fn default() -> Self {
+        Self::final_for(&WorldConfig::default())
+    }
+}
+
+impl Task {
+    /// Final curriculum values (c = 1), used by evaluation unless a sweep says otherwise.
+    pub fn final_for(cfg: &WorldConfig) -> Self {
+        let cur = crate::curriculum::CurriculumConfig::default();
+        cur.task_at_progress(1.0, &cfg.task)
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        positive("task.r_min_bps", self.r_min_bps)?;
+        positive("task.gamma_sens", self.gamma_sens)?;
+        positive("task.d_th_m", self.d_th_m)?;
+        non_negative("task.w_pen", self.w_pen)?;
+        positive("task.e_max_j", self.e_max_j)?;
+        non_negative("task.sensing_scale", self.sensing_scale)?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_closed_forms() {
+        let cfg = WorldConfig::default();
+        // κ = (250 − 80) / 40³ = 170 / 64000 = 0.00265625
+        assert!((cfg.kappa() - 0.002_656_25).abs() < 1e-15);
+        // V_eco = (80 / (2 · 0.00265625))^(1/3) = 15058.82^(1/3) = 24.694 m/s
+        assert!(
+            (cfg.v_eco_mps() - 24.694).abs() < 5e-4,
+            "{}",
+            cfg.v_eco_mps()
+        );
+        // P_total at V_max = 80 + κ·40³ + 5 + 10 = 265 W
+        let p = cfg.power.p_hover_w + cfg.kappa() * 40f64.powi(3) + 5.0 + 10.0;
+        assert!((p - 265.0).abs() < 1e-9);
+        assert!((cfg.p_total_at_v_max_w() - 265.0).abs() < 1e-12);
+        // E_max = 265 W × 800 s = 212 kJ
+        assert!(
+            (cfg.p_total_at_v_max_w() * f64::from(cfg.kinematics.n_max) - cfg.task.e_max_j).abs()
+                < 1e-9
+        );
+        assert_eq!(cfg.task.e_max_j, 212_000.0);
+        assert!((cfg.wavelength_m() - 0.15).abs() < 1e-15);
+    }
+
+    #[test]
+    fn toml_roundtrip_and_unknown_fields() {
+        let cfg = WorldConfig::default();
+        let text = cfg.to_toml_string();
+        assert_eq!(WorldConfig::from_toml_str(&text).unwrap(), cfg);
+        let err = WorldConfig::from_toml_str("[area]\nsidee_m = 3.0\n").unwrap_err();
+        assert!(err.to_string().contains("sidee_m"), "{err}");
+        let partial = WorldConfig::from_toml_str("[kinematics]\na_max_mps2 = 3.0\n").unwrap();
+        assert_eq!(partial.kinematics.a_max_mps2, 3.0);
+        assert_eq!(partial.kinematics.v_max_mps, 40.0);
+    }
+
+    #[test]
+    fn validate_names_the_field() {
+        let mut cfg = WorldConfig::default();
+        cfg.area.altitude_min_m = 150.0;
+        let err = cfg.validate().unwrap_err();
+        assert!(err.to_string().contains("area.altitude_min_m"), "{err}");
+
+        let mut cfg = WorldConfig::default();
+        cfg.power.p_max_w = -1.0;
+        assert!(
+            cfg.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("power.p_max_w")
+        );
+
+        let mut cfg = WorldConfig::default();
+        cfg.kinematics.n_max = 0;
+        assert!(
+            cfg.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("kinematics.n_max")
+        );
+
+        let mut cfg = WorldConfig::default();
+        cfg.channel.bandwidth_hz = f64::NAN;
+        assert!(
+            cfg.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("channel.bandwidth_hz")
+        );
+
+        let mut cfg = WorldConfig::default();
+        cfg.area.start_m = [500.0, 500.0, 10.0];
+        assert!(
+            cfg.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("area.start_m")
+        );
+
+        let mut task = Task::default();
+        task.d_th_m = 0.0;
+        assert!(
+            task.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("task.d_th_m")
+        );
+    }
+
+    #[test]
+    fn names_parse() {
+        assert_eq!(Preset::parse("paper").unwrap(), Preset::Paper);
+        assert!(matches!(
+            Preset::parse("papr"),
+            Err(ConfigError::UnknownPreset(_))
+        ));
+        for a in Ablation::ALL {
+            assert_eq!(Ablation::parse(a.name()).unwrap(), a);
+        }
+        assert!(Ablation::parse("no_speed").is_err());
+        assert_eq!(
+            Interference::parse("broadcast").unwrap(),
+            Interference::Broadcast
+        );
+    }
+}

@@ -1,0 +1,694 @@
+//! The UAV-ISAC environment: one step in the order of spec §3, with a Gymnasium-like
+//! surface (`reset` → observation, `step(action)` → [`StepResult`]). Physics in f64,
+//! observations in f32. No I/O, no clock, no allocation per step.
+
+use crate::config::{
+    ACT_DIM, Ablation, ConfigError, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, Task, WorldConfig,
+};
+use crate::physics::{self, Derived};
+use crate::scenario::{Scenario, ScenarioSet};
+use serde::{Deserialize, Serialize};
+
+/// Observation s_t (spec §3.10), 22 values.
+pub type Observation = [f32; OBS_DIM];
+/// Action a_t in [−1, 1]⁷ (after tanh).
+pub type Action = [f64; ACT_DIM];
+
+/// How an episode ended (spec §3.9), or `Running`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Running,
+    Success,
+    OutOfArea,
+    Energy,
+    Timeout,
+}
+
+impl Outcome {
+    pub const ALL: [Outcome; 5] = [
+        Outcome::Running,
+        Outcome::Success,
+        Outcome::OutOfArea,
+        Outcome::Energy,
+        Outcome::Timeout,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Running => "running",
+            Outcome::Success => "success",
+            Outcome::OutOfArea => "out_of_area",
+            Outcome::Energy => "energy",
+            Outcome::Timeout => "timeout",
+        }
+    }
+
+    /// All four end outcomes are terminal (Rem_T is in the state, so the step cap is part
+    /// of the MDP and is not bootstrapped).
+    pub fn is_terminal(self) -> bool {
+        self != Outcome::Running
+    }
+}
+
+/// Every reward part before weighting, and the weighted total (spec §3.8).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct RewardParts {
+    /// R_nav in [−1, 1].
+    pub nav: f64,
+    /// Σ ρ_j over nodes newly served, in [0, 6].
+    pub visit: f64,
+    /// η̂ in [0, 1].
+    pub ee: f64,
+    /// R_spd in [1 − max(V_eco, V_max − V_eco)/V_max, 1] = [0.383, 1] for the paper preset.
+    pub spd: f64,
+    /// Rate penalty in [0, 1].
+    pub pen_rate: f64,
+    /// Sensing penalty in [0, 1].
+    pub pen_sens: f64,
+    /// Terminal settlement (already weighted: r_done + λ_term·mean η̂, −ζ_bnd, −ζ_unv·N).
+    pub term: f64,
+    /// r, the weighted sum.
+    pub total: f64,
+}
+
+/// An arrival at node j: j was unserved, is within d_th now and was not before (spec §3.7).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Arrival {
+    /// Node index in node order (CUs 0..2, targets 3..5).
+    pub node: u8,
+    /// R_m in bit/s for a CU, ε for a target (+∞ when the target is not illuminated).
+    pub value: f64,
+    /// Whether the service requirement held at the arrival.
+    pub met: bool,
+}
+
+/// The arrivals of one step; at most one per node, kept inline so stepping never allocates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arrivals {
+    items: [Arrival; NUM_NODES],
+    len: u8,
+}
+
+impl Default for Arrivals {
+    fn default() -> Self {
+        Self {
+            items: [Arrival {
+                node: 0,
+                value: 0.0,
+                met: false,
+            }; NUM_NODES],
+            len: 0,
+        }
+    }
+}
+
+impl Arrivals {
+    fn push(&mut self, a: Arrival) {
+        if (self.len as usize) < NUM_NODES {
+            self.items[self.len as usize] = a;
+            self.len += 1;
+        }
+    }
+
+    pub fn as_slice(&self) -> &[Arrival] {
+        &self.items[..self.len as usize]
+    }
+
+    pub fn len(&self) -> usize {
+        self.len as usize
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+}
+
+/// Everything one step produces: the model's own numbers, for learners, the trace and metrics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    /// Step index after this step (1 for the first step).
+    pub t: u32,
+    pub obs: Observation,
+    pub reward: RewardParts,
+    pub outcome: Outcome,
+    pub terminated: bool,
+    pub arrivals: Arrivals,
+    /// q_{t+1}.
+    pub position_m: [f64; 3],
+    /// v_{t+1} (after the altitude clamp correction).
+    pub velocity_mps: [f64; 3],
+    /// R_m for each CU, bit/s.
+    pub rates_bps: [f64; NUM_CUS],
+    /// P_total of this slot.
+    pub p_total_w: f64,
+    /// E_{t+1}.
+    pub energy_j: f64,
+    /// ε of each target: finite only for the illuminated k*; +∞ otherwise.
+    pub eps_sens: [f64; NUM_TARGETS],
+    /// k* as an index among the targets.
+    pub tracked: Option<u8>,
+    /// b_{t+1}.
+    pub served: [bool; NUM_NODES],
+    /// ‖v_{t+1,xy}‖.
+    pub speed_xy_mps: f64,
+}
+
+/// UAV state between steps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UavState {
+    pub position_m: [f64; 3],
+    pub velocity_mps: [f64; 3],
+    pub served: [bool; NUM_NODES],
+    pub energy_j: f64,
+    pub t: u32,
+    /// Σ η̂ over the episode so far (for the terminal EE bonus).
+    pub ee_norm_sum: f64,
+    /// `Running` until the episode ends.
+    pub outcome: Outcome,
+}
+
+/// Why a step could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    #[error("the episode has ended ({0:?}); call reset first")]
+    EpisodeOver(Outcome),
+}
+
+/// Decoded action (spec §3.1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DecodedAction {
+    pub v_cmd_mps: [f64; 3],
+    /// ω, share of P_max for communication.
+    pub comm_share: f64,
+    /// β on the simplex.
+    pub beta: [f64; NUM_CUS],
+    pub p_comm_w: f64,
+    pub p_sens_w: f64,
+    /// p_m = β_m P_comm.
+    pub p_cu_w: [f64; NUM_CUS],
+}
+
+/// The environment: a world config, one scenario, one task.
+#[derive(Debug, Clone)]
+pub struct UavIsacEnv {
+    cfg: WorldConfig,
+    derived: Derived,
+    ablation: Ablation,
+    scenario: Scenario,
+    task: Task,
+    state: UavState,
+    /// 3-D node positions (z = 0), node order.
+    nodes: [[f64; 3]; NUM_NODES],
+}
+
+#[inline]
+fn norm3(v: [f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}
+
+#[inline]
+fn dist3(a: [f64; 3], b: [f64; 3]) -> f64 {
+    norm3([a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+}
+
+impl UavIsacEnv {
+    /// A validated environment, reset to scenario 0 of the training set at the final task.
+    pub fn new(cfg: WorldConfig, ablation: Ablation) -> Result<Self, ConfigError> {
+        cfg.validate()?;
+        let derived = Derived::new(&cfg);
+        let task = Task::final_for(&cfg);
+        let scenario = Scenario::from_set(ScenarioSet::Train, 0, &cfg.area, &cfg.scenario);
+        let mut env = Self {
+            cfg,
+            derived,
+            ablation,
+            scenario,
+            task,
+            state: UavState {
+                position_m: [0.0; 3],
+                velocity_mps: [0.0; 3],
+                served: [false; NUM_NODES],
+                energy_j: 0.0,
+                t: 0,
+                ee_norm_sum: 0.0,
+                outcome: Outcome::Running,
+            },
+            nodes: [[0.0; 3]; NUM_NODES],
+        };
+        env.reset_with(scenario, task)?;
+        Ok(env)
+    }
+
+    pub fn config(&self) -> &WorldConfig {
+        &self.cfg
+    }
+
+    pub fn derived(&self) -> &Derived {
+        &self.derived
+    }
+
+    pub fn ablation(&self) -> Ablation {
+        self.ablation
+    }
+
+    pub fn set_ablation(&mut self, ablation: Ablation) {
+        self.ablation = ablation;
+    }
+
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    pub fn task(&self) -> &Task {
+        &self.task
+    }
+
+    pub fn state(&self) -> &UavState {
+        &self.state
+    }
+
+    /// Gymnasium-like reset: training scenario drawn from `seed`, keeping the current task.
+    pub fn reset(&mut self, seed: u64) -> Observation {
+        let scenario = Scenario::generate(seed, &self.cfg.area, &self.cfg.scenario);
+        self.reset_scenario(scenario)
+    }
+
+    /// Reset to a given scenario, keeping the current task.
+    pub fn reset_scenario(&mut self, scenario: Scenario) -> Observation {
+        self.scenario = scenario;
+        for j in 0..NUM_NODES {
+            let p = scenario.node_xy(j);
+            self.nodes[j] = [p[0], p[1], 0.0];
+        }
+        self.state = UavState {
+            position_m: scenario.start,
+            velocity_mps: [0.0; 3],
+            served: [false; NUM_NODES],
+            energy_j: 0.0,
+            t: 0,
+            ee_norm_sum: 0.0,
+            outcome: Outcome::Running,
+        };
+        self.observation(scenario.start, [0.0; 3], 0)
+    }
+
+    /// Reset to a scenario and task (validated).
+    pub fn reset_with(
+        &mut self,
+        scenario: Scenario,
+        task: Task,
+    ) -> Result<Observation, ConfigError> {
+        task.validate()?;
+        let z = scenario.start[2];
+        if !scenario
+            .start
+            .iter()
+            .chain(scenario.cus.iter().flatten())
+            .chain(scenario.targets.iter().flatten())
+            .all(|v| v.is_finite())
+            || !(self.cfg.area.altitude_min_m..=self.cfg.area.altitude_max_m).contains(&z)
+        {
+            return Err(ConfigError::Invalid {
+                field: "scenario.start",
+                reason: format!(
+                    "positions must be finite and the start altitude within [{}, {}], got start {:?}",
+                    self.cfg.area.altitude_min_m, self.cfg.area.altitude_max_m, scenario.start
+                ),
+            });
+        }
+        self.task = task;
+        Ok(self.reset_scenario(scenario))
+    }
+
+    pub fn set_task(&mut self, task: Task) -> Result<(), ConfigError> {
+        task.validate()?;
+        self.task = task;
+        Ok(())
+    }
+
+    /// Spec §3.1. Non-finite components count as 0 and values are saturated to [−1, 1],
+    /// as an actuator would; the trace interface rejects such input before it gets here.
+    pub fn decode_action(&self, action: &Action) -> DecodedAction {
+        let mut a = [0.0; ACT_DIM];
+        for (dst, &src) in a.iter_mut().zip(action) {
+            *dst = if src.is_finite() {
+                src.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            };
+        }
+        let k = &self.cfg.kinematics;
+        let mut v_cmd = [a[0] * k.v_max_mps, a[1] * k.v_max_mps, a[2] * k.v_z_max_mps];
+        let h = (v_cmd[0] * v_cmd[0] + v_cmd[1] * v_cmd[1]).sqrt();
+        if h > k.v_max_mps {
+            let s = k.v_max_mps / h;
+            v_cmd[0] *= s;
+            v_cmd[1] *= s;
+        }
+        let comm_share = (a[3] + 1.0) * 0.5;
+        let kb = self.cfg.power.beta_softmax_sharpness;
+        let logits = [kb * a[4], kb * a[5], kb * a[6]];
+        let mx = logits[0].max(logits[1]).max(logits[2]);
+        let e = [
+            (logits[0] - mx).exp(),
+            (logits[1] - mx).exp(),
+            (logits[2] - mx).exp(),
+        ];
+        let sum = e[0] + e[1] + e[2];
+        let beta = [e[0] / sum, e[1] / sum, e[2] / sum];
+        let p_comm = comm_share * self.cfg.power.p_max_w;
+        let p_sens = (1.0 - comm_share) * self.cfg.power.p_max_w;
+        DecodedAction {
+            v_cmd_mps: v_cmd,
+            comm_share,
+            beta,
+            p_comm_w: p_comm,
+            p_sens_w: p_sens,
+            p_cu_w: [beta[0] * p_comm, beta[1] * p_comm, beta[2] * p_comm],
+        }
+    }
+
+    /// One step, spec §3 steps 1–10 in order.
+    pub fn step(&mut self, action: &Action) -> Result<StepResult, StepError> {
+        if self.state.outcome.is_terminal() {
+            return Err(StepError::EpisodeOver(self.state.outcome));
+        }
+        let cfg = &self.cfg;
+        let d = &self.derived;
+        let task = self.task;
+        let k = &cfg.kinematics;
+        let dt = k.dt_s;
+        let q_t = self.state.position_m;
+        let v_t = self.state.velocity_mps;
+        let served_t = self.state.served;
+
+        // 1. Decode.
+        let act = self.decode_action(action);
+
+        // 2. Motion filter: ‖v_{t+1} − v_t‖ ≤ a_max δt.
+        let dv = [
+            act.v_cmd_mps[0] - v_t[0],
+            act.v_cmd_mps[1] - v_t[1],
+            act.v_cmd_mps[2] - v_t[2],
+        ];
+        let dv_norm = norm3(dv);
+        let scale = if dv_norm > 0.0 {
+            (k.a_max_mps2 * dt / dv_norm).min(1.0)
+        } else {
+            1.0
+        };
+        let mut v = [
+            v_t[0] + scale * dv[0],
+            v_t[1] + scale * dv[1],
+            v_t[2] + scale * dv[2],
+        ];
+
+        // 3. Move, clamp altitude, and make v_z the real vertical motion.
+        let mut q = [q_t[0] + v[0] * dt, q_t[1] + v[1] * dt, q_t[2] + v[2] * dt];
+        let (h_min, h_max) = (cfg.area.altitude_min_m, cfg.area.altitude_max_m);
+        if q[2] < h_min || q[2] > h_max {
+            q[2] = q[2].clamp(h_min, h_max);
+            v[2] = (q[2] - q_t[2]) / dt;
+        }
+
+        // 4. Power and energy.
+        let speed_xy = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        let p_fly = physics::propulsion_power(cfg, d, v);
+        let p_total = physics::total_power(cfg, p_fly);
+        let energy = self.state.energy_j + p_total * dt;
+
+        // 5. Channel at q_{t+1}.
+        let mut dist = [0.0; NUM_NODES];
+        for j in 0..NUM_NODES {
+            dist[j] = dist3(q, self.nodes[j]);
+        }
+        let mut elevation_deg = [0.0; NUM_CUS];
+        let mut gain = [0.0; NUM_CUS];
+        for m in 0..NUM_CUS {
+            let n = self.nodes[m];
+            let r = ((q[0] - n[0]).powi(2) + (q[1] - n[1]).powi(2)).sqrt();
+            elevation_deg[m] = q[2].atan2(r).to_degrees();
+            let p_los = physics::los_probability(cfg, elevation_deg[m]);
+            gain[m] = physics::channel_gain(d, dist[m], p_los);
+        }
+        let sinr = physics::sinr(cfg, &act.p_cu_w, &gain);
+        let mut rates = [0.0; NUM_CUS];
+        for m in 0..NUM_CUS {
+            rates[m] = physics::shannon_rate(cfg, sinr[m]);
+        }
+
+        // 6. Sensing: only the nearest unserved target k* (per b_t) is illuminated.
+        let mut tracked: Option<usize> = None;
+        for kk in 0..NUM_TARGETS {
+            if !served_t[NUM_CUS + kk]
+                && tracked.is_none_or(|best| dist[NUM_CUS + kk] < dist[NUM_CUS + best])
+            {
+                tracked = Some(kk);
+            }
+        }
+        let mut eps = [f64::INFINITY; NUM_TARGETS];
+        if let Some(kk) = tracked {
+            eps[kk] = physics::sensing_error(
+                cfg,
+                d,
+                task.sensing_scale,
+                act.p_sens_w,
+                dist[NUM_CUS + kk],
+            );
+        }
+
+        // 7. Service and arrivals.
+        let mut served = served_t;
+        let mut arrivals = Arrivals::default();
+        let mut visit = 0.0;
+        for j in 0..NUM_NODES {
+            if served_t[j] {
+                continue;
+            }
+            let within = dist[j] <= task.d_th_m;
+            let (value, met, rho) = if j < NUM_CUS {
+                let r = rates[j];
+                (
+                    r,
+                    r >= task.r_min_bps,
+                    (0.5 * r / task.r_min_bps).clamp(0.0, 1.0),
+                )
+            } else {
+                let kk = j - NUM_CUS;
+                let e = eps[kk];
+                let met = tracked == Some(kk) && e <= task.gamma_sens;
+                (e, met, (0.5 * task.gamma_sens / e).clamp(0.0, 1.0))
+            };
+            if within {
+                if met {
+                    served[j] = true;
+                    visit += rho;
+                }
+                if dist3(q_t, self.nodes[j]) > task.d_th_m {
+                    arrivals.push(Arrival {
+                        node: j as u8,
+                        value,
+                        met,
+                    });
+                }
+            }
+        }
+
+        // 8. Reward parts.
+        let mut near_t = f64::INFINITY;
+        let mut near_next = f64::INFINITY;
+        for j in 0..NUM_NODES {
+            if !served_t[j] {
+                near_t = near_t.min(dist3(q_t, self.nodes[j]));
+                near_next = near_next.min(dist[j]);
+            }
+        }
+        let nav = if near_t.is_finite() {
+            ((near_t - near_next) / (k.v_max_mps * dt)).clamp(-1.0, 1.0)
+        } else {
+            0.0
+        };
+        let rw = &cfg.reward;
+        let ee =
+            ((rates[0] + rates[1] + rates[2]) / p_total / rw.eta_ref_bit_per_j).clamp(0.0, 1.0);
+        let spd = 1.0 - (speed_xy - d.v_eco).abs() / k.v_max_mps;
+        let mut pen_rate = 0.0;
+        for r in rates {
+            pen_rate += (task.r_min_bps - r).max(0.0) / task.r_min_bps;
+        }
+        pen_rate /= NUM_CUS as f64;
+        let pen_sens = match tracked {
+            None => 0.0,
+            Some(kk) => {
+                let e = eps[kk];
+                if e.is_finite() {
+                    ((e / task.gamma_sens).log10().max(0.0) / rw.l_sens).clamp(0.0, 1.0)
+                } else {
+                    1.0
+                }
+            }
+        };
+
+        // 9. Outcome and terminal settlement.
+        let t_next = self.state.t + 1;
+        let ee_norm_sum = self.state.ee_norm_sum + ee;
+        let n_unserved = served.iter().filter(|&&b| !b).count() as f64;
+        let side = cfg.area.side_m;
+        let (outcome, term) = if n_unserved == 0.0 {
+            (
+                Outcome::Success,
+                rw.r_done + rw.lambda_term * ee_norm_sum / f64::from(t_next),
+            )
+        } else if !(0.0..=side).contains(&q[0]) || !(0.0..=side).contains(&q[1]) {
+            (Outcome::OutOfArea, -rw.zeta_bnd)
+        } else if task.enforce_energy && energy > task.e_max_j {
+            (Outcome::Energy, -rw.zeta_unv * n_unserved)
+        } else if t_next >= k.n_max {
+            (Outcome::Timeout, -rw.zeta_unv * n_unserved)
+        } else {
+            (Outcome::Running, 0.0)
+        };
+
+        let (w_nav, w_ee) = (
+            if self.ablation == Ablation::NoNav {
+                0.0
+            } else {
+                rw.lambda_nav
+            },
+            if self.ablation == Ablation::NoEe {
+                0.0
+            } else {
+                rw.lambda_ee
+            },
+        );
+        let w_rate = if self.ablation == Ablation::NoRate {
+            0.0
+        } else {
+            task.w_pen
+        };
+        let w_sens = if self.ablation == Ablation::NoSens {
+            0.0
+        } else {
+            task.w_pen
+        };
+        let total = w_nav * nav + rw.lambda_visit * visit + w_ee * ee + rw.lambda_spd * spd
+            - w_rate * pen_rate
+            - w_sens * pen_sens
+            + term;
+
+        self.state = UavState {
+            position_m: q,
+            velocity_mps: v,
+            served,
+            energy_j: energy,
+            t: t_next,
+            ee_norm_sum,
+            outcome,
+        };
+
+        // 10. Observation.
+        let obs = self.observation_with(q, v, t_next, &dist, &elevation_deg, &served);
+        Ok(StepResult {
+            t: t_next,
+            obs,
+            reward: RewardParts {
+                nav,
+                visit,
+                ee,
+                spd,
+                pen_rate,
+                pen_sens,
+                term,
+                total,
+            },
+            outcome,
+            terminated: outcome.is_terminal(),
+            arrivals,
+            position_m: q,
+            velocity_mps: v,
+            rates_bps: rates,
+            p_total_w: p_total,
+            energy_j: energy,
+            eps_sens: eps,
+            tracked: tracked.map(|kk| kk as u8),
+            served,
+            speed_xy_mps: speed_xy,
+        })
+    }
+
+    fn observation(&self, q: [f64; 3], v: [f64; 3], t: u32) -> Observation {
+        let mut dist = [0.0; NUM_NODES];
+        for j in 0..NUM_NODES {
+            dist[j] = dist3(q, self.nodes[j]);
+        }
+        let mut elev = [0.0; NUM_CUS];
+        for m in 0..NUM_CUS {
+            let n = self.nodes[m];
+            let r = ((q[0] - n[0]).powi(2) + (q[1] - n[1]).powi(2)).sqrt();
+            elev[m] = q[2].atan2(r).to_degrees();
+        }
+        self.observation_with(q, v, t, &dist, &elev, &self.state.served)
+    }
+
+    /// Spec §3.10: x/D, y/D, z/H_max; v/(V_max, V_max, V_zmax); d_m/(√2 D) for the CUs;
+    /// 3-D distances/(√2 D) for the targets; θ_m/90; the 6 served flags; Rem_T.
+    fn observation_with(
+        &self,
+        q: [f64; 3],
+        v: [f64; 3],
+        t: u32,
+        dist: &[f64; NUM_NODES],
+        elevation_deg: &[f64; NUM_CUS],
+        served: &[bool; NUM_NODES],
+    ) -> Observation {
+        let cfg = &self.cfg;
+        let side = cfg.area.side_m;
+        let diag = std::f64::consts::SQRT_2 * side;
+        let k = &cfg.kinematics;
+        let mut o = [0.0f32; OBS_DIM];
+        o[0] = (q[0] / side) as f32;
+        o[1] = (q[1] / side) as f32;
+        o[2] = (q[2] / cfg.area.altitude_max_m) as f32;
+        o[3] = (v[0] / k.v_max_mps) as f32;
+        o[4] = (v[1] / k.v_max_mps) as f32;
+        o[5] = (v[2] / k.v_z_max_mps) as f32;
+        for j in 0..NUM_NODES {
+            o[6 + j] = (dist[j] / diag) as f32;
+        }
+        for m in 0..NUM_CUS {
+            o[12 + m] = (elevation_deg[m] / 90.0) as f32;
+        }
+        for j in 0..NUM_NODES {
+            o[15 + j] = if served[j] { 1.0 } else { 0.0 };
+        }
+        o[21] = (1.0 - f64::from(t) / f64::from(k.n_max)) as f32;
+        o
+    }
+}
+
+/// Documented range of each observation component, for checks and tests.
+/// Position may leave [0, 1] by at most one slot of V_max travel on the terminal
+/// `out_of_area` step.
+pub fn observation_bounds(cfg: &WorldConfig) -> [(f32, f32); OBS_DIM] {
+    let over = (cfg.kinematics.v_max_mps * cfg.kinematics.dt_s / cfg.area.side_m) as f32;
+    let zlo = (cfg.area.altitude_min_m / cfg.area.altitude_max_m) as f32;
+    let mut b = [(0.0f32, 1.0f32); OBS_DIM];
+    b[0] = (-over, 1.0 + over);
+    b[1] = (-over, 1.0 + over);
+    b[2] = (zlo, 1.0);
+    b[3] = (-1.0, 1.0);
+    b[4] = (-1.0, 1.0);
+    b[5] = (-1.0, 1.0);
+    // distances / (√2 D): within [0, 1.01] (the 1 % covers the out-of-area overshoot and altitude)
+    for j in 0..NUM_NODES {
+        b[6 + j] = (0.0, 1.01);
+    }
+    for m in 0..NUM_CUS {
+        b[12 + m] = (0.0, 1.0);
+    }
+    b
+}
+
+#[cfg(test)]
+mod tests;

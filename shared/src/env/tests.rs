@@ -1,0 +1,374 @@
+//! Hand-worked cases, one constructed action sequence per outcome, and property tests.
+
+use super::*;
+use crate::config::Interference;
+use proptest::prelude::*;
+
+/// A fixed layout for hand computations: start (500, 500, 100).
+fn hand_scenario() -> Scenario {
+    Scenario {
+        cus: [[500.0, 600.0], [700.0, 500.0], [200.0, 200.0]],
+        targets: [[800.0, 800.0], [300.0, 700.0], [900.0, 100.0]],
+        start: [500.0, 500.0, 100.0],
+    }
+}
+
+fn env_with(task: Task) -> UavIsacEnv {
+    let mut env = UavIsacEnv::new(WorldConfig::default(), Ablation::None).unwrap();
+    env.reset_with(hand_scenario(), task).unwrap();
+    env
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    if a == b {
+        0.0
+    } else {
+        (a - b).abs() / a.abs().max(b.abs())
+    }
+}
+
+#[test]
+fn hover_with_all_power_to_communication() {
+    // a = (0, 0, 0, 1, 0, 0, 0): hover, ω = 1 (P_comm = 5 W, P_sens = 0), β = (1/3, 1/3, 1/3).
+    // q stays (500, 500, 100); P_total = 80 + 0 + 5 + 10 = 95 W.
+    // CU0 (500, 600): r = 100, d = 141.421 m, θ = 45°,
+    //   P_LoS = 1/(1 + 9.61 e^{−0.16·35.39}) = 0.96769, FSPL = 81.4727 dB,
+    //   g0 = 1/(P·10^8.24727 + (1−P)·10^10.14727) = 1.60127e-9
+    // CU1 (700, 500): d = 223.607, θ = 26.565°, g1 = 7.17712e-11
+    // CU2 (200, 200): d = 435.890, θ = 13.263°, g2 = 8.87814e-12
+    // p = 5/3 W each. SINR0 = p g0 / (p g1 + p g2 + 1e-11) = 18.47987 → R0 = 10e6·log2(19.47987) = 42.8391 Mbps
+    //   SINR1 = 0.0444089 → R1 = 0.626866 Mbps; SINR2 = 0.00528763 → R2 = 0.0760834 Mbps
+    // k* = target 1 (300, 700) at 300 m (targets at 435.9 and 574.5 m); ε = ∞ (no sensing power)
+    // nav = 0 (no motion); ee = 43.5420e6 / 95 / 2e6 = 0.229169; spd = 1 − 24.694/40 = 0.382642
+    // pen_rate = ((25 − 0)/25 + (25 − 0.627)/25 + (25 − 0.076)/25)/3 = 0.657294 (R0 ≥ R_min adds 0)
+    // pen_sens = 1 (ε infinite); r = 20·0.229169 + 50·0.382642 − 5·(0.657294 + 1) = 15.429010
+    let mut env = env_with(Task::default());
+    let s = env.step(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(s.position_m, [500.0, 500.0, 100.0]);
+    assert_eq!(s.p_total_w, 95.0);
+    assert_eq!(s.energy_j, 95.0);
+    let want = [
+        42_839_118.275_244_39,
+        626_865.927_362_232_2,
+        76_083.404_360_874_26,
+    ];
+    for m in 0..3 {
+        assert!(
+            rel(s.rates_bps[m], want[m]) < 1e-9,
+            "R{m} = {}",
+            s.rates_bps[m]
+        );
+    }
+    assert_eq!(s.tracked, Some(1));
+    assert!(s.eps_sens.iter().all(|e| e.is_infinite()));
+    let r = s.reward;
+    assert_eq!(r.nav, 0.0);
+    assert!(rel(r.ee, 0.229_168_776_878_776_3) < 1e-9);
+    assert!(rel(r.spd, 0.382_642_081_001_391_85) < 1e-9);
+    assert!(rel(r.pen_rate, 0.657_294_008_910_358_6) < 1e-9);
+    assert_eq!(r.pen_sens, 1.0);
+    assert_eq!(r.visit, 0.0);
+    assert_eq!(r.term, 0.0);
+    assert!(rel(r.total, 15.429_009_543_093_327) < 1e-9, "{}", r.total);
+    assert_eq!(s.outcome, Outcome::Running);
+    // Observation: Rem_T = 1 − 1/800; θ0/90 = 0.5; d0/(√2·1000) = 0.1
+    assert!((s.obs[21] - (1.0 - 1.0 / 800.0) as f32).abs() < 1e-7);
+    assert!((s.obs[12] - 0.5).abs() < 1e-6);
+    assert!((s.obs[6] - 0.1).abs() < 1e-6);
+}
+
+#[test]
+fn moving_step_with_motion_filter() {
+    // a = (0.5, 1, −0.4, 0.2, 1, −1, 0.3):
+    //   v_cmd = (20, 40, −8) → horizontal norm 44.72 > 40, scaled to (17.889, 35.777, −8)
+    //   Δv norm = 40.79 > a_max δt = 5 → v = Δv · 5/40.79 = (2.19265, 4.38529, −0.98058)
+    //   q = (502.1926, 504.3853, 99.0194); ‖v_xy‖ = 4.90290
+    //   P_total = 80 + κ·4.9029³ + 0 + 15 = 95.31306 W
+    //   ω = 0.6: P_comm = 3 W, P_sens = 2 W; β = softmax(3, −3, 0.9) = (0.888940, 0.002203, 0.108856)
+    //   rates (85.6327, 0.00139, 0.00810) Mbps; k* = target 1, ε = 3.48921e12
+    //   nav = (300 − d_next)/40 = 0.093893; pen_sens = clip(log10(348.92)/2) = 1
+    //   r = 2·0.093893 + 20·0.449268 + 50·0.505215 − 5·(0.666540 + 1) = 26.101178
+    let mut env = env_with(Task::default());
+    let s = env.step(&[0.5, 1.0, -0.4, 0.2, 1.0, -1.0, 0.3]).unwrap();
+    let q = [
+        502.192_645_048_267_6,
+        504.385_290_096_535_13,
+        99.019_419_324_309_08,
+    ];
+    for i in 0..3 {
+        assert!((s.position_m[i] - q[i]).abs() < 1e-9);
+    }
+    assert!(rel(s.p_total_w, 95.313_060_987_957_21) < 1e-12);
+    assert!(rel(s.rates_bps[0], 85_632_724.442_120_9) < 1e-9);
+    assert!(rel(s.eps_sens[1], 3_489_207_619_351.983) < 1e-9);
+    assert!(rel(s.reward.nav, 0.093_893_141_199_767_17) < 1e-9);
+    assert!(rel(s.reward.ee, 0.449_267_975_857_142_95) < 1e-9);
+    assert!(rel(s.reward.spd, 0.505_214_665_462_756_8) < 1e-9);
+    assert!(rel(s.reward.pen_rate, 0.666_540_166_353_399_7) < 1e-9);
+    assert_eq!(s.reward.pen_sens, 1.0);
+    assert!(
+        rel(s.reward.total, 26.101_178_240_913_235) < 1e-9,
+        "{}",
+        s.reward.total
+    );
+    let dec = env.decode_action(&[0.5, 1.0, -0.4, 0.2, 1.0, -1.0, 0.3]);
+    assert!((dec.beta[0] - 0.888_940_107_302_954_6).abs() < 1e-12);
+}
+
+#[test]
+fn altitude_clamp_corrects_vertical_velocity() {
+    // Descend at full rate from 100 m: after 10 steps of a_max = 5 m/s² the UAV would pass
+    // 50 m; the clamp holds it at H_min and v_z becomes the real motion.
+    let mut env = env_with(Task::default());
+    let mut last = None;
+    for _ in 0..30 {
+        last = Some(env.step(&[0.0, 0.0, -1.0, 0.0, 0.0, 0.0, 0.0]).unwrap());
+    }
+    let s = last.unwrap();
+    assert_eq!(s.position_m[2], 50.0);
+    assert_eq!(s.velocity_mps[2], 0.0);
+    // Climbing costs κ_z·v_z: one step of +5 m/s from rest adds 60 W.
+    let mut env = env_with(Task::default());
+    let s = env.step(&[0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(s.velocity_mps[2], 5.0);
+    assert!((s.p_total_w - 155.0).abs() < 1e-12);
+}
+
+/// A scripted controller: fly at V_eco toward the nearest unserved node at H_min, slow
+/// down near it, split power toward the node type it approaches.
+fn scripted_action(env: &UavIsacEnv) -> Action {
+    let st = env.state();
+    let sc = env.scenario();
+    let q = st.position_m;
+    let mut best = None;
+    for j in 0..NUM_NODES {
+        if st.served[j] {
+            continue;
+        }
+        let p = sc.node_xy(j);
+        let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
+        if best.is_none_or(|(_, bd, _)| d < bd) {
+            best = Some((j, d, p));
+        }
+    }
+    let (j, d, p) = best.expect("an unserved node");
+    let speed = (d * 0.15).min(24.0).max(0.0) / 40.0;
+    let (dx, dy) = if d > 1e-9 {
+        ((p[0] - q[0]) / d, (p[1] - q[1]) / d)
+    } else {
+        (0.0, 0.0)
+    };
+    let descend = -1.0;
+    let mut a = [dx * speed, dy * speed, descend, 0.0, -1.0, -1.0, -1.0];
+    if j < NUM_CUS {
+        a[3] = 1.0;
+        a[4 + j] = 1.0;
+    } else {
+        a[3] = -1.0;
+    }
+    a
+}
+
+#[test]
+fn success_by_a_scripted_sequence() {
+    let mut env = env_with(Task::default());
+    let mut s = None;
+    for _ in 0..800 {
+        let a = scripted_action(&env);
+        let r = env.step(&a).unwrap();
+        let done = r.terminated;
+        s = Some(r);
+        if done {
+            break;
+        }
+    }
+    let s = s.unwrap();
+    assert_eq!(
+        s.outcome,
+        Outcome::Success,
+        "served {:?} at t = {}",
+        s.served,
+        s.t
+    );
+    assert!(s.served.iter().all(|&b| b));
+    // term = r_done + λ_term · mean η̂ over the episode, which lies in [0, 1]
+    assert!(s.reward.term >= 500.0 && s.reward.term <= 800.0);
+    assert!(
+        env.step(&[0.0; 7]).is_err(),
+        "stepping after the end is an error"
+    );
+}
+
+#[test]
+fn out_of_area_by_flying_east() {
+    let mut env = env_with(Task::default());
+    for i in 0..200 {
+        let s = env.step(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        if s.terminated {
+            assert_eq!(s.outcome, Outcome::OutOfArea);
+            assert!(s.position_m[0] > 1000.0);
+            assert_eq!(s.reward.term, -300.0);
+            assert!(i > 10);
+            return;
+        }
+    }
+    panic!("never left the area");
+}
+
+#[test]
+fn energy_by_a_small_budget() {
+    // 95 W per hover step: a 1000 J budget is exceeded at step 11 (11 · 95 = 1045 J).
+    let task = Task {
+        enforce_energy: true,
+        e_max_j: 1000.0,
+        ..Task::default()
+    };
+    let mut env = env_with(task);
+    for i in 1..=20u32 {
+        let s = env.step(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+        if s.terminated {
+            assert_eq!(s.outcome, Outcome::Energy);
+            assert_eq!(i, 11);
+            assert_eq!(s.reward.term, -80.0 * 6.0);
+            return;
+        }
+    }
+    panic!("energy budget never ended the episode");
+}
+
+#[test]
+fn timeout_by_hovering() {
+    let mut env = env_with(Task::default());
+    for i in 1..=800u32 {
+        let s = env.step(&[0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        if i < 800 {
+            assert_eq!(s.outcome, Outcome::Running);
+        } else {
+            assert_eq!(s.outcome, Outcome::Timeout);
+            assert_eq!(s.reward.term, -480.0);
+            assert_eq!(s.obs[21], 0.0);
+        }
+    }
+}
+
+#[test]
+fn arrival_is_recorded_once_and_unmet_requirement_does_not_serve() {
+    // Fly to CU0 (100 m north) with all power on sensing: the CU rate is 0, so the
+    // arrival is recorded as not met and the node stays unserved.
+    let mut env = env_with(Task::default());
+    let mut arrivals = vec![];
+    for _ in 0..40 {
+        let st = env.state().position_m;
+        let dy = (600.0 - st[1]).clamp(-10.0, 10.0) / 40.0;
+        let s = env.step(&[0.0, dy, -1.0, -1.0, 0.0, 0.0, 0.0]).unwrap();
+        arrivals.extend(s.arrivals.as_slice().iter().copied());
+    }
+    let cu0: Vec<_> = arrivals.iter().filter(|a| a.node == 0).collect();
+    assert_eq!(cu0.len(), 1, "{arrivals:?}");
+    assert!(!cu0[0].met);
+    assert_eq!(cu0[0].value, 0.0);
+    assert!(!env.state().served[0]);
+}
+
+#[test]
+fn ablations_zero_one_weight() {
+    let a = [0.5, 1.0, -0.4, 0.2, 1.0, -1.0, 0.3];
+    let base = env_with(Task::default()).step(&a).unwrap().reward;
+    for (abl, delta) in [
+        (Ablation::NoNav, 2.0 * base.nav),
+        (Ablation::NoEe, 20.0 * base.ee),
+        (Ablation::NoRate, -5.0 * base.pen_rate),
+        (Ablation::NoSens, -5.0 * base.pen_sens),
+    ] {
+        let mut env = env_with(Task::default());
+        env.set_ablation(abl);
+        let r = env.step(&a).unwrap().reward;
+        assert!((base.total - r.total - delta).abs() < 1e-9, "{abl:?}");
+        assert_eq!(r.nav, base.nav, "parts are reported before weighting");
+    }
+}
+
+#[test]
+fn broadcast_interference_changes_only_sinr() {
+    let mut cfg = WorldConfig::default();
+    cfg.channel.interference = Interference::Broadcast;
+    let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
+    env.reset_with(hand_scenario(), Task::default()).unwrap();
+    let s = env.step(&[0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0]).unwrap();
+    // broadcast: SINR0 = p g0 / (g0 · 2p + σ²) < 1/2 → R0 < 10e6·log2(1.5)
+    assert!(s.rates_bps[0] < 10e6 * 1.5f64.log2());
+    assert_eq!(s.p_total_w, 95.0);
+}
+
+fn action_strategy() -> impl Strategy<Value = Action> {
+    prop::array::uniform7(-1.0f64..=1.0)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn invariants_hold_along_random_trajectories(
+        seed in any::<u64>(),
+        actions in prop::collection::vec(action_strategy(), 1..300),
+    ) {
+        let cfg = WorldConfig::default();
+        let bounds = observation_bounds(&cfg);
+        let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
+        env.reset(seed);
+        let mut v_prev = [0.0; 3];
+        for a in &actions {
+            let dec = env.decode_action(a);
+            prop_assert!((dec.beta.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            prop_assert!(dec.beta.iter().all(|&b| (0.0..=1.0).contains(&b)));
+            prop_assert!((dec.p_comm_w + dec.p_sens_w - cfg.power.p_max_w).abs() < 1e-12);
+            let s = env.step(a).unwrap();
+            let v = s.velocity_mps;
+            // The motion filter bounds ‖v_{t+1} − v_t‖ by a_max δt. The altitude clamp that
+            // follows (spec §3.3) may then stop vertical motion at once, as the ground or
+            // ceiling would: the 3-D bound is checked on unclamped steps, the horizontal
+            // one always.
+            let dv_xy = ((v[0]-v_prev[0]).powi(2) + (v[1]-v_prev[1]).powi(2)).sqrt();
+            let dv = (dv_xy.powi(2) + (v[2]-v_prev[2]).powi(2)).sqrt();
+            let a_dt = cfg.kinematics.a_max_mps2 * cfg.kinematics.dt_s;
+            prop_assert!(dv_xy <= a_dt + 1e-9, "dv_xy = {}", dv_xy);
+            let z = s.position_m[2];
+            if z > 50.0 && z < 150.0 {
+                prop_assert!(dv <= a_dt + 1e-9, "dv = {}", dv);
+            }
+            prop_assert!((v[0]*v[0] + v[1]*v[1]).sqrt() <= cfg.kinematics.v_max_mps + 1e-9);
+            prop_assert!(v[2].abs() <= cfg.kinematics.v_z_max_mps + 1e-9);
+            prop_assert!((50.0..=150.0).contains(&s.position_m[2]));
+            for (i, (&o, &(lo, hi))) in s.obs.iter().zip(bounds.iter()).enumerate() {
+                prop_assert!(o.is_finite() && o >= lo - 1e-6 && o <= hi + 1e-6, "obs[{}] = {} not in [{}, {}]", i, o, lo, hi);
+            }
+            let r = s.reward;
+            prop_assert!((-1.0..=1.0).contains(&r.nav));
+            prop_assert!((0.0..=6.0).contains(&r.visit));
+            prop_assert!((0.0..=1.0).contains(&r.ee));
+            let v_eco = env.derived().v_eco;
+            prop_assert!(r.spd >= 1.0 - v_eco.max(40.0 - v_eco) / 40.0 - 1e-12 && r.spd <= 1.0);
+            prop_assert!((0.0..=1.0).contains(&r.pen_rate));
+            prop_assert!((0.0..=1.0).contains(&r.pen_sens));
+            prop_assert!(r.total.is_finite() && s.p_total_w.is_finite() && s.energy_j.is_finite());
+            prop_assert!(s.rates_bps.iter().all(|x| x.is_finite() && *x >= 0.0));
+            v_prev = v;
+            if s.terminated { break; }
+        }
+    }
+
+    #[test]
+    fn identical_seeds_give_identical_trajectories(
+        seed in any::<u64>(),
+        actions in prop::collection::vec(action_strategy(), 1..100),
+    ) {
+        let mut a = UavIsacEnv::new(WorldConfig::default(), Ablation::None).unwrap();
+        let mut b = UavIsacEnv::new(WorldConfig::default(), Ablation::None).unwrap();
+        prop_assert_eq!(a.reset(seed), b.reset(seed));
+        for act in &actions {
+            let (sa, sb) = (a.step(act).unwrap(), b.step(act).unwrap());
+            prop_assert_eq!(sa, sb);
+            if sa.terminated { break; }
+        }
+    }
+}
