@@ -1,1 +1,2 @@
 //! Onboard daemon library.
+pub mod trace;

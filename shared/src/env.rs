@@ -200,6 +200,8 @@ pub struct UavIsacEnv {
     state: UavState,
     /// 3-D node positions (z = 0), node order.
     nodes: [[f64; 3]; NUM_NODES],
+    /// 3-D distance from q_t to every node, kept from the last step (nav and arrivals need it).
+    dist_t: [f64; NUM_NODES],
 }
 
 #[inline]
@@ -235,6 +237,7 @@ impl UavIsacEnv {
                 outcome: Outcome::Running,
             },
             nodes: [[0.0; 3]; NUM_NODES],
+            dist_t: [0.0; NUM_NODES],
         };
         env.reset_with(scenario, task)?;
         Ok(env)
@@ -280,6 +283,7 @@ impl UavIsacEnv {
         for j in 0..NUM_NODES {
             let p = scenario.node_xy(j);
             self.nodes[j] = [p[0], p[1], 0.0];
+            self.dist_t[j] = dist3(scenario.start, self.nodes[j]);
         }
         self.state = UavState {
             position_m: scenario.start,
@@ -485,7 +489,7 @@ impl UavIsacEnv {
                     served[j] = true;
                     visit += rho;
                 }
-                if dist3(q_t, self.nodes[j]) > task.d_th_m {
+                if self.dist_t[j] > task.d_th_m {
                     arrivals.push(Arrival {
                         node: j as u8,
                         value,
@@ -500,7 +504,7 @@ impl UavIsacEnv {
         let mut near_next = f64::INFINITY;
         for j in 0..NUM_NODES {
             if !served_t[j] {
-                near_t = near_t.min(dist3(q_t, self.nodes[j]));
+                near_t = near_t.min(self.dist_t[j]);
                 near_next = near_next.min(dist[j]);
             }
         }
@@ -522,10 +526,14 @@ impl UavIsacEnv {
             None => 0.0,
             Some(kk) => {
                 let e = eps[kk];
-                if e.is_finite() {
-                    ((e / task.gamma_sens).log10().max(0.0) / rw.l_sens).clamp(0.0, 1.0)
-                } else {
+                let ratio = e / task.gamma_sens;
+                // clip(max(0, log10 ratio) / L_sens, 0, 1); the logarithm only where the clip does not decide
+                if ratio <= 1.0 {
+                    0.0
+                } else if !(ratio < d.pen_sens_saturation_ratio) {
                     1.0
+                } else {
+                    (ratio.log10() / rw.l_sens).clamp(0.0, 1.0)
                 }
             }
         };
@@ -577,6 +585,7 @@ impl UavIsacEnv {
             - w_sens * pen_sens
             + term;
 
+        self.dist_t = dist;
         self.state = UavState {
             position_m: q,
             velocity_mps: v,

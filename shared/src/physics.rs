@@ -18,6 +18,8 @@ pub struct Derived {
     pub eta_nlos_lin: f64,
     /// G_t G_r λ² σ_k / ((4π)³ σ_n²): echo SNR = s_sens · P_sens · this / d⁴.
     pub radar_snr_coeff: f64,
+    /// 10^L_sens: ε/Γ at and above which the sensing penalty saturates at 1.
+    pub pen_sens_saturation_ratio: f64,
 }
 
 impl Derived {
@@ -34,6 +36,7 @@ impl Derived {
             eta_nlos_lin: 10f64.powf(cfg.channel.eta_nlos_db / 10.0),
             radar_snr_coeff: s.gain_tx * s.gain_rx * lambda * lambda * s.rcs_m2
                 / (four_pi.powi(3) * s.radar_noise_w),
+            pen_sens_saturation_ratio: 10f64.powf(cfg.reward.l_sens),
         }
     }
 }
