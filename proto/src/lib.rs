@@ -1,4 +1,5 @@
 //! Wire types and transport between the edge server and the onboard daemon.
+pub mod link;
 pub mod messages;
 pub mod samples;
 pub mod weights;

@@ -215,6 +215,22 @@ pub enum EncodeError {
     },
 }
 
+static SCHEMA_OVERRIDE: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(0);
+
+/// Testing only: makes this process stamp `version` into every frame it sends, to play a
+/// peer built with another schema. 0 restores [`SCHEMA_VERSION`].
+#[doc(hidden)]
+pub fn __test_send_schema_version(version: u16) {
+    SCHEMA_OVERRIDE.store(version, std::sync::atomic::Ordering::Relaxed);
+}
+
+fn sent_schema_version() -> u16 {
+    match SCHEMA_OVERRIDE.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => SCHEMA_VERSION,
+        v => v,
+    }
+}
+
 /// Encodes `msg` as a whole frame into `out` (cleared first; its capacity is reused).
 pub fn encode_into<M: Message>(
     msg: &M,
@@ -250,7 +266,7 @@ pub(crate) fn encode_raw<T: Serialize + ?Sized>(
     let crc = crc32fast::hash(&out[HEADER_LEN..]);
     let h = &mut out[..HEADER_LEN];
     h[0..4].copy_from_slice(&MAGIC);
-    h[4..6].copy_from_slice(&SCHEMA_VERSION.to_le_bytes());
+    h[4..6].copy_from_slice(&sent_schema_version().to_le_bytes());
     h[6] = kind as u8;
     h[7] = 0;
     h[8..16].copy_from_slice(&sequence.to_le_bytes());

@@ -1,0 +1,213 @@
+//! Server side of the link: transitions, summaries and telemetry in; task, commands and
+//! weights out. Create it on the thread that drains the transitions (its iceoryx2 ports
+//! cannot move between threads); weights go out through a thread of their own.
+
+use std::collections::HashMap;
+use std::rc::Rc;
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use super::liveness::{self, Liveness, PeerStatus, Shared};
+use super::onboard::wait_on;
+use super::port::{self, Bell, Delivery, Doorbell, Publisher, Ringer, Subscriber};
+use super::weights::WeightsPublisher;
+use super::{LinkConfig, LinkError};
+use crate::messages::*;
+use crate::wire::DecodeError;
+
+/// Server-side counters, for the server's log and run summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ServerCounters {
+    /// Transitions received.
+    pub transitions_received: u64,
+    /// Transitions missing inside a stream (the sender dropped them while connected; the
+    /// sender counts them too, in its `transitions_dropped`).
+    pub transitions_lost: u64,
+    /// Frames received on every topic.
+    pub frames_received: u64,
+    /// Frames refused (bad header, other schema, CRC, decode).
+    pub frames_rejected: u64,
+    /// Frame sequence gaps on reliable topics.
+    pub frames_lost: u64,
+    /// Summaries received.
+    pub summaries_received: u64,
+    /// Weights publications handed to the weights thread.
+    pub weights_published: u64,
+    /// Task or command frames not delivered (no onboard, or buffer full).
+    pub frames_dropped: u64,
+    /// Times an onboard was declared dead.
+    pub peer_losses: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct StreamIdx {
+    next_index: u64,
+}
+
+/// The server end of the link. See the crate docs for an example.
+#[derive(Debug)]
+pub struct ServerLink {
+    cfg: LinkConfig,
+    transitions: Subscriber<TransitionBatch>,
+    summaries: Subscriber<EpisodeSummary>,
+    telemetry: Subscriber<Telemetry>,
+    task: Publisher<TaskConfig>,
+    commands: Publisher<Control>,
+    doorbell: Doorbell,
+    streams: HashMap<u64, StreamIdx>,
+    transitions_received: u64,
+    transitions_lost: u64,
+    summaries_received: u64,
+    weights: WeightsPublisher,
+    shared: Arc<Shared>,
+    _liveness: Liveness,
+    _ringer: Option<Rc<Ringer>>,
+    _node: port::IoxNode,
+}
+
+impl ServerLink {
+    /// Serves the fleet: opens every service, starts the heartbeat and weights threads.
+    /// Cleans up dead nodes of the fleet first.
+    pub fn open(cfg: &LinkConfig) -> Result<Self, LinkError> {
+        let shared = Shared::new(Role::Server, None);
+        let node = port::create_node(&cfg.fleet, "uav-isac-server")?;
+        let ringer = Ringer::open(&node, &cfg.fleet, Bell::Onboard)?;
+        let id = shared.incarnation;
+        let transitions = Subscriber::open(&node, cfg, &port::TRANSITIONS)?;
+        let summaries = Subscriber::open(&node, cfg, &port::SUMMARIES)?;
+        let telemetry = Subscriber::open(&node, cfg, &port::TELEMETRY)?;
+        let task = Publisher::open(&node, cfg, &port::TASK, id, ringer.clone())?;
+        let commands = Publisher::open(&node, cfg, &port::COMMANDS, id, ringer.clone())?;
+        let doorbell = Doorbell::open(&node, &cfg.fleet, Bell::Server)?;
+        let weights = WeightsPublisher::spawn(cfg, id)?;
+        let liveness = liveness::spawn(cfg, shared.clone())?;
+        tracing::info!(fleet = %cfg.fleet, "server link open");
+        Ok(ServerLink {
+            cfg: cfg.clone(),
+            transitions,
+            summaries,
+            telemetry,
+            task,
+            commands,
+            doorbell,
+            streams: HashMap::new(),
+            transitions_received: 0,
+            transitions_lost: 0,
+            summaries_received: 0,
+            weights,
+            shared,
+            _liveness: liveness,
+            _ringer: ringer,
+            _node: node,
+        })
+    }
+
+    /// Next transition frame, if any. Lost transitions (index gaps) are counted; the batch
+    /// is acknowledged to its sender with the next heartbeat.
+    pub fn try_recv_transitions(&mut self) -> Result<Option<TransitionBatch>, LinkError> {
+        let Some((h, b)) = self.transitions.try_recv()? else { return Ok(None) };
+        let n = b.items.len() as u64;
+        let s = self.streams.entry(h.stream_id).or_insert(StreamIdx { next_index: b.first_index });
+        if b.first_index > s.next_index {
+            let gap = b.first_index - s.next_index;
+            self.transitions_lost += gap;
+            tracing::warn!(stream = format_args!("{:#x}", h.stream_id), lost = gap, lost_total = self.transitions_lost,
+                "transition stream has a gap (sender dropped frames)");
+        }
+        s.next_index = s.next_index.max(b.first_index + n);
+        self.transitions_received += n;
+        self.shared.ack(h.stream_id, s.next_index);
+        Ok(Some(b))
+    }
+
+    /// Appends every waiting transition to `out`; returns how many. On a refused frame it
+    /// stops and returns the error (what was appended stays appended).
+    pub fn drain_transitions(&mut self, out: &mut Vec<Transition>) -> Result<usize, LinkError> {
+        let mut n = 0;
+        while let Some(b) = self.try_recv_transitions()? {
+            n += b.items.len();
+            out.extend(b.items);
+        }
+        Ok(n)
+    }
+
+    /// Next episode summary, if any.
+    pub fn try_recv_summary(&mut self) -> Result<Option<EpisodeSummary>, LinkError> {
+        let r = self.summaries.try_recv()?.map(|(_, s)| s);
+        if r.is_some() {
+            self.summaries_received += 1;
+        }
+        Ok(r)
+    }
+
+    /// Next telemetry report, if any.
+    pub fn try_recv_telemetry(&mut self) -> Result<Option<Telemetry>, LinkError> {
+        Ok(self.telemetry.try_recv()?.map(|(_, t)| t))
+    }
+
+    /// Blocks until a transition, summary or telemetry frame may be waiting, or `timeout`
+    /// passes (spins for [`LinkConfig::spin`] first). Returns whether something is waiting.
+    pub fn wait(&mut self, timeout: Duration) -> bool {
+        let ready =
+            |s: &Self| s.transitions.has_frames() || s.summaries.has_frames() || s.telemetry.has_frames();
+        wait_on(&self.doorbell, self.cfg.spin, timeout, || ready(self))
+    }
+
+    /// Publishes the task for the next episodes (latest wins; late joiners get it).
+    pub fn send_task(&mut self, t: &TaskConfig) -> Result<Delivery, LinkError> {
+        self.task.send(t)
+    }
+
+    /// Sends a command (`Start`, `Stop`, `Shutdown`; heartbeats are sent for you).
+    pub fn send_command(&mut self, c: &Control) -> Result<Delivery, LinkError> {
+        self.commands.send(c)
+    }
+
+    /// Hands weights to the weights thread, which encodes and publishes them (only the
+    /// latest is kept) and re-offers them to late joiners. Returns at once.
+    pub fn publish_weights(&mut self, w: ActorWeights) {
+        self.weights.publish(w);
+    }
+
+    /// Connects pending subscribers of task and commands (the weights thread does this for
+    /// weights on its own).
+    pub fn update_connections(&self) {
+        self.task.update_connections();
+        self.commands.update_connections();
+    }
+
+    /// What this side knows about every onboard it has heard from.
+    pub fn peers(&self) -> Vec<PeerStatus> {
+        self.shared.peers()
+    }
+
+    /// Whether any onboard's heartbeats arrive within the deadline.
+    pub fn any_onboard_alive(&self) -> bool {
+        self.shared.any_alive()
+    }
+
+    /// Last refused heartbeat frame, e.g. an onboard speaking another schema.
+    pub fn peer_problem(&self) -> Option<DecodeError> {
+        self.shared.heartbeat_rejection.lock().expect("rejection").clone()
+    }
+
+    /// Counters for the server's log and summary.
+    pub fn counters(&self) -> ServerCounters {
+        ServerCounters {
+            transitions_received: self.transitions_received,
+            transitions_lost: self.transitions_lost,
+            frames_received: self.transitions.frames_received
+                + self.summaries.frames_received
+                + self.telemetry.frames_received,
+            frames_rejected: self.transitions.frames_rejected
+                + self.summaries.frames_rejected
+                + self.telemetry.frames_rejected,
+            frames_lost: self.transitions.frames_lost + self.summaries.frames_lost,
+            summaries_received: self.summaries_received,
+            weights_published: self.weights.published(),
+            frames_dropped: self.task.frames_dropped + self.commands.frames_dropped,
+            peer_losses: self.shared.peer_losses.load(Ordering::Relaxed),
+        }
+    }
+}
