@@ -1,1 +1,3 @@
 //! Edge server library.
+
+pub mod doctor;

@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# The project's test command (README, CI): set up what a fresh machine needs, then run every
+# test of the workspace (unit, integration and doc tests, debug profile).
+#
+# Idempotent: a second run skips the set-up and recompiles only what changed.
+# Extra arguments go to `cargo test`, e.g. `deploy/test.sh -- --nocapture`.
+set -euo pipefail
+
+die() {
+  echo "test.sh: error: $*" >&2
+  exit 1
+}
+
+repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
+cd "$repo"
+
+command -v cargo >/dev/null 2>&1 || die "cargo not found; install Rust (rustup, toolchain >= 1.89)"
+command -v c++ >/dev/null 2>&1 || die "no C++ compiler (c++); torch-sys compiles its C++ glue, e.g. apt-get install g++"
+command -v ldd >/dev/null 2>&1 || die "ldd not found (libc-bin); the linkage tests need it"
+
+# libtorch for `server` (cached outside the checkout, .libtorch points at it).
+deploy/setup-libtorch.sh
+
+start=$SECONDS
+cargo test --workspace "$@"
+echo "test.sh: cargo test --workspace passed in $((SECONDS - start)) s" >&2
