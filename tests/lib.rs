@@ -1,5 +1,4 @@
 //! Helpers for the integration tests live here (paths to built binaries, watchdogs).
-pub mod examples_util;
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
