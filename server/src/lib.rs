@@ -1,3 +1,23 @@
-//! Edge server library.
+//! Edge server library: the CG-SAC learner (paper §IV-B, Algorithm 1) on tch / libtorch.
+//!
+//! * [`config`]: [`config::LearnerConfig`], the paper's hyper-parameters;
+//! * [`nets`]: squashed-Gaussian actor and batched twin critics, flat parameter buffers;
+//! * [`optim`]: Adam on flat tensors (checkpointable moments);
+//! * [`replay`]: FIFO replay ring and Reverb-style rate limiter;
+//! * [`learner`]: the [`learner::Learner`] trait and [`learner::Sac`] (SAC / CG-SAC);
+//! * [`core`]: [`core::LearnerCore`], the loop the transport drives;
+//! * [`weights`]: actor → `proto::ActorWeights` and the onboard safetensors file;
+//! * [`checkpoint`]: atomic checkpoints and resume;
+//! * [`bench`]: `server bench`, learner updates/s against PyTorch from Python.
 
+pub mod bench;
+pub mod checkpoint;
+pub mod config;
+pub mod core;
 pub mod doctor;
+pub mod learner;
+pub mod nets;
+pub mod optim;
+pub mod replay;
+pub mod rng;
+pub mod weights;

@@ -1,0 +1,308 @@
+//! Learner settings (`[learner]` table of the server's TOML). Defaults are the paper's
+//! Table "Simulation parameters of the UAV-ISAC system and the SAC algorithm" where it gives
+//! a value; every other default is marked **[choice]** with its reason.
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+/// Where the learner's tensors live.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum DeviceSpec {
+    /// CUDA device 0 when libtorch sees one, else the CPU.
+    #[default]
+    Auto,
+    /// The CPU.
+    Cpu,
+    /// CUDA device `n`.
+    Cuda(usize),
+}
+
+impl DeviceSpec {
+    /// The tch device this resolves to now.
+    pub fn resolve(self) -> tch::Device {
+        match self {
+            DeviceSpec::Auto => tch::Device::cuda_if_available(),
+            DeviceSpec::Cpu => tch::Device::Cpu,
+            DeviceSpec::Cuda(n) => tch::Device::Cuda(n),
+        }
+    }
+}
+
+impl FromStr for DeviceSpec {
+    type Err = ConfigError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let bad = || ConfigError::Invalid {
+            field: "device",
+            reason: format!("{s:?} is not one of auto, cpu, cuda, cuda:N"),
+        };
+        match s {
+            "auto" => Ok(Self::Auto),
+            "cpu" => Ok(Self::Cpu),
+            "cuda" => Ok(Self::Cuda(0)),
+            _ => s
+                .strip_prefix("cuda:")
+                .and_then(|n| n.parse().ok())
+                .map(Self::Cuda)
+                .ok_or_else(bad),
+        }
+    }
+}
+
+impl fmt::Display for DeviceSpec {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DeviceSpec::Auto => f.write_str("auto"),
+            DeviceSpec::Cpu => f.write_str("cpu"),
+            DeviceSpec::Cuda(n) => write!(f, "cuda:{n}"),
+        }
+    }
+}
+
+impl Serialize for DeviceSpec {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for DeviceSpec {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// A setting that cannot be used, naming the field.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// A field is out of range.
+    #[error("learner config: `{field}` {reason}")]
+    Invalid {
+        /// The TOML key.
+        field: &'static str,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The TOML did not parse (unknown keys included).
+    #[error("learner config: {0}")]
+    Parse(#[from] toml::de::Error),
+}
+
+/// SAC / CG-SAC learner settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LearnerConfig {
+    /// Width U of the two hidden layers of the actor and of each critic (paper: 256).
+    pub hidden: usize,
+    /// Adam learning rate η of actor, critics and temperature (paper: 3e-4).
+    pub lr: f64,
+    /// Discount γ (paper: 0.99).
+    pub gamma: f64,
+    /// Soft target-update coefficient τ (paper: 0.005).
+    pub tau: f64,
+    /// Mini-batch size (paper: 512).
+    pub batch_size: usize,
+    /// Target entropy H̄ of the automatic temperature (−|A| = −7, Haarnoja et al. 2018).
+    pub target_entropy: f64,
+    /// **[choice]** α at update 0: 1.0, as softlearning, SB3 and CleanRL (log α = 0); the
+    /// automatic tuning brings it down within a few thousand updates, and the floor keeps it
+    /// ≥ α_min(e) in CG-SAC.
+    pub initial_alpha: f64,
+    /// Apply the curriculum-synchronised floor α ≥ α_min(e) (CG-SAC: true; vanilla SAC: false).
+    pub use_alpha_floor: bool,
+    /// **[choice]** replay capacity in transitions; the paper does not give one (its
+    /// "B_size" is the batch). 10⁶ = 1250 full 800-step episodes, SB3's and CleanRL's default.
+    pub replay_capacity: usize,
+    /// **[choice]** transitions collected with uniform random actions before the first update
+    /// (CleanRL's `learning_starts`); also the replay's minimum size to sample.
+    pub warmup_steps: u64,
+    /// Update-to-data ratio: learner updates per inserted transition after warm-up
+    /// (Algorithm 1 updates once per environment step: 1.0). Samples per insert (Reverb's
+    /// `SampleToInsertRatio`) is this times `batch_size`.
+    pub updates_per_insert: f64,
+    /// **[choice]** how many updates the learner may run ahead of (or fall behind) the ratio
+    /// before it waits (or the inserters are told to back off): Reverb's `error_buffer`,
+    /// in updates.
+    pub rate_tolerance_updates: f64,
+    /// **[choice]** publish the actor's weights to the onboard daemons every K updates.
+    pub weights_publish_every: u64,
+    /// **[choice]** write a checkpoint every N finished episodes (and on Ctrl-C).
+    pub checkpoint_every_episodes: u64,
+    /// Include the replay contents in checkpoints (so a resume continues exactly); without
+    /// it a resumed run warms up again.
+    pub checkpoint_replay: bool,
+    /// `auto` (CUDA if libtorch sees a GPU, else CPU), `cpu`, `cuda` or `cuda:N`.
+    pub device: DeviceSpec,
+    /// libtorch intra-op threads (0: libtorch's default).
+    pub threads: usize,
+    /// Seed of network initialisation, replay sampling and policy noise.
+    pub seed: u64,
+    /// Matrix products in bfloat16 with fp32 master weights (CPU AMX / GPU tensor cores);
+    /// off by default: the reference mathematics is fp32.
+    pub bf16_matmul: bool,
+}
+
+impl Default for LearnerConfig {
+    fn default() -> Self {
+        Self {
+            hidden: 256,
+            lr: 3e-4,
+            gamma: 0.99,
+            tau: 0.005,
+            batch_size: 512,
+            target_entropy: -(shared::ACT_DIM as f64),
+            initial_alpha: 1.0,
+            use_alpha_floor: true,
+            replay_capacity: 1_000_000,
+            warmup_steps: 5_000,
+            updates_per_insert: 1.0,
+            rate_tolerance_updates: 100.0,
+            weights_publish_every: 100,
+            checkpoint_every_episodes: 100,
+            checkpoint_replay: true,
+            device: DeviceSpec::Auto,
+            threads: 2,
+            seed: 1,
+            bf16_matmul: false,
+        }
+    }
+}
+
+impl LearnerConfig {
+    /// Vanilla SAC (the paper's baseline): same learner, no α floor.
+    pub fn vanilla_sac() -> Self {
+        Self {
+            use_alpha_floor: false,
+            ..Self::default()
+        }
+    }
+
+    /// Parses a TOML table (unknown keys are errors) and validates it.
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text)?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        fn bad(field: &'static str, reason: impl Into<String>) -> Result<(), ConfigError> {
+            Err(ConfigError::Invalid {
+                field,
+                reason: reason.into(),
+            })
+        }
+        let positive = |x: f64| x.is_finite() && x > 0.0;
+        if self.hidden == 0 || self.hidden > 65_536 {
+            return bad("hidden", format!("must be in 1..=65536, got {}", self.hidden));
+        }
+        if !positive(self.lr) {
+            return bad("lr", format!("must be finite and > 0, got {}", self.lr));
+        }
+        if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
+            return bad("gamma", format!("must be in [0, 1], got {}", self.gamma));
+        }
+        if !(self.tau.is_finite() && self.tau > 0.0 && self.tau <= 1.0) {
+            return bad("tau", format!("must be in (0, 1], got {}", self.tau));
+        }
+        if self.batch_size == 0 {
+            return bad("batch_size", "must be at least 1");
+        }
+        if !self.target_entropy.is_finite() {
+            return bad("target_entropy", "must be finite");
+        }
+        if !positive(self.initial_alpha) {
+            return bad(
+                "initial_alpha",
+                format!("must be finite and > 0, got {}", self.initial_alpha),
+            );
+        }
+        if self.replay_capacity < self.batch_size {
+            return bad(
+                "replay_capacity",
+                format!(
+                    "must hold at least one batch ({}), got {}",
+                    self.batch_size, self.replay_capacity
+                ),
+            );
+        }
+        if (self.warmup_steps as u128) > self.replay_capacity as u128 {
+            return bad(
+                "warmup_steps",
+                format!(
+                    "must not exceed replay_capacity ({}), got {}",
+                    self.replay_capacity, self.warmup_steps
+                ),
+            );
+        }
+        if !positive(self.updates_per_insert) {
+            return bad(
+                "updates_per_insert",
+                format!("must be finite and > 0, got {}", self.updates_per_insert),
+            );
+        }
+        if !(self.rate_tolerance_updates.is_finite() && self.rate_tolerance_updates >= 1.0) {
+            return bad(
+                "rate_tolerance_updates",
+                format!(
+                    "must be finite and >= 1 (one update), got {}",
+                    self.rate_tolerance_updates
+                ),
+            );
+        }
+        if self.weights_publish_every == 0 {
+            return bad("weights_publish_every", "must be at least 1");
+        }
+        if self.checkpoint_every_episodes == 0 {
+            return bad("checkpoint_every_episodes", "must be at least 1");
+        }
+        if self.threads > 1024 {
+            return bad("threads", format!("must be at most 1024, got {}", self.threads));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_the_paper_values_and_valid() {
+        let c = LearnerConfig::default();
+        c.validate().unwrap();
+        assert_eq!((c.hidden, c.batch_size), (256, 512));
+        assert_eq!((c.lr, c.gamma, c.tau), (3e-4, 0.99, 0.005));
+        assert_eq!(c.target_entropy, -7.0);
+        assert!(c.use_alpha_floor && !LearnerConfig::vanilla_sac().use_alpha_floor);
+    }
+
+    #[test]
+    fn toml_round_trip_and_unknown_keys() {
+        let c = LearnerConfig::default();
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(LearnerConfig::from_toml(&text).unwrap(), c);
+        let err = LearnerConfig::from_toml("batch_sise = 3").unwrap_err();
+        assert!(err.to_string().contains("batch_sise"), "{err}");
+        let c = LearnerConfig::from_toml("device = \"cuda:1\"\nbatch_size = 256").unwrap();
+        assert_eq!((c.device, c.batch_size), (DeviceSpec::Cuda(1), 256));
+    }
+
+    #[test]
+    fn validate_names_the_field() {
+        for (text, field) in [
+            ("tau = 0.0", "tau"),
+            ("gamma = 1.5", "gamma"),
+            ("batch_size = 0", "batch_size"),
+            ("replay_capacity = 10", "replay_capacity"),
+            ("warmup_steps = 2000000", "warmup_steps"),
+            ("updates_per_insert = -1.0", "updates_per_insert"),
+            ("device = \"tpu\"", "device"),
+            ("lr = nan", "lr"),
+        ] {
+            let err = LearnerConfig::from_toml(text).unwrap_err().to_string();
+            assert!(err.contains(field), "{text}: {err}");
+        }
+    }
+}

@@ -1,0 +1,373 @@
+//! The transport-agnostic learner loop of Algorithm 1 (paper §IV-B): replay, rate limiter,
+//! learner, weight publication, curriculum-synchronised α floor, checkpoints. The server's
+//! transport (onboard daemons over iceoryx2) drives it:
+//!
+//! ```text
+//! for each received transition t:   core.insert(&t)?
+//! while core.can_update():          let stats = core.update()?;   // log stats.named()
+//! if core.weights_due():            publish(core.publish_weights()?)
+//! at an episode start:              core.begin_episode(e, &curriculum)   // sets α_min(e)
+//! at an episode end:                if core.end_episode() { core.save_checkpoint(dir)? }
+//! on Ctrl-C:                        core.save_checkpoint(dir)?
+//! ```
+//!
+//! Actors should act uniformly at random while [`LearnerCore::in_warmup`]
+//! ([`LearnerCore::exploration`] gives the mode to send them).
+
+use std::path::Path;
+
+use shared::CurriculumConfig;
+
+use crate::checkpoint::{self, CheckpointError, CheckpointMeta, Progress};
+use crate::config::LearnerConfig;
+use crate::learner::{Learner, LearnerError, Sac, UpdateStats};
+use crate::replay::{RateLimiter, Replay, ReplayError};
+use crate::rng::Rng;
+
+/// Failures of the learner loop.
+#[derive(Debug, thiserror::Error)]
+pub enum CoreError {
+    /// From the learner.
+    #[error(transparent)]
+    Learner(#[from] LearnerError),
+    /// From the replay.
+    #[error(transparent)]
+    Replay(#[from] ReplayError),
+    /// From reading or writing a checkpoint.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// A checkpoint that does not belong to this run.
+    #[error("checkpoint in {dir}: {reason}")]
+    Mismatch {
+        /// The checkpoint directory.
+        dir: String,
+        /// What differs.
+        reason: String,
+    },
+}
+
+/// Replay + rate limiter + learner + publication and checkpoint cadence.
+#[derive(Debug)]
+pub struct LearnerCore {
+    cfg: LearnerConfig,
+    device: tch::Device,
+    learner: Box<dyn Learner>,
+    replay: Replay,
+    limiter: RateLimiter,
+    sample_rng: Rng,
+    batch_buf: Vec<f32>,
+    progress: Progress,
+    weights_version: u64,
+    last_published_update: u64,
+    episodes_since_checkpoint: u64,
+    /// Free-form loop state saved with checkpoints.
+    pub extra: serde_json::Value,
+}
+
+impl LearnerCore {
+    /// A core around any learner built for `cfg` on `device`.
+    pub fn new(cfg: LearnerConfig, device: tch::Device, learner: Box<dyn Learner>) -> Self {
+        Self {
+            replay: Replay::new(cfg.replay_capacity),
+            limiter: RateLimiter::for_learner(&cfg),
+            sample_rng: Rng::derived(cfg.seed, 3),
+            batch_buf: Vec::new(),
+            progress: Progress::default(),
+            weights_version: 0,
+            last_published_update: 0,
+            episodes_since_checkpoint: 0,
+            extra: serde_json::Value::Null,
+            device,
+            learner,
+            cfg,
+        }
+    }
+
+    /// A SAC / CG-SAC core: sets the thread count, resolves `cfg.device`.
+    pub fn sac(cfg: LearnerConfig) -> Self {
+        if cfg.threads > 0 {
+            tch::set_num_threads(cfg.threads as i32);
+        }
+        let device = cfg.device.resolve();
+        let learner = Box::new(Sac::new(&cfg, device));
+        Self::new(cfg, device, learner)
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LearnerConfig {
+        &self.cfg
+    }
+    /// The learner.
+    pub fn learner(&self) -> &dyn Learner {
+        self.learner.as_ref()
+    }
+    /// The device the learner runs on.
+    pub fn device(&self) -> tch::Device {
+        self.device
+    }
+    /// The replay.
+    pub fn replay(&self) -> &Replay {
+        &self.replay
+    }
+    /// Episodes and steps so far.
+    pub fn progress(&self) -> Progress {
+        self.progress
+    }
+    /// The last published weights version (0: none yet).
+    pub fn weights_version(&self) -> u64 {
+        self.weights_version
+    }
+
+    /// Stores one transition from any actor.
+    pub fn insert(&mut self, t: &proto::Transition) -> Result<(), CoreError> {
+        self.replay.push_transition(t)?;
+        self.limiter.on_insert(1);
+        self.progress.env_steps += 1;
+        Ok(())
+    }
+
+    /// Whether actors should still act uniformly at random.
+    pub fn in_warmup(&self) -> bool {
+        self.limiter.in_warmup() || self.replay.len() < self.cfg.batch_size
+    }
+
+    /// The exploration mode to send to actors now.
+    pub fn exploration(&self) -> proto::ExplorationMode {
+        if self.in_warmup() {
+            proto::ExplorationMode::Uniform
+        } else {
+            proto::ExplorationMode::Stochastic
+        }
+    }
+
+    /// Whether the rate limiter allows one more update now.
+    pub fn can_update(&self) -> bool {
+        !self.in_warmup() && self.limiter.can_sample(self.cfg.batch_size as u64)
+    }
+
+    /// Whether the learner is so far behind the data that actors should be held back
+    /// (Reverb's insert side of the limiter; advisory).
+    pub fn inserts_over_limit(&self) -> bool {
+        !self.limiter.can_insert(0)
+    }
+
+    /// One update if the limiter allows it (`None` otherwise).
+    pub fn update(&mut self) -> Result<Option<UpdateStats>, CoreError> {
+        if !self.can_update() {
+            return Ok(None);
+        }
+        let n = self.cfg.batch_size;
+        let batch = self
+            .replay
+            .sample(&mut self.sample_rng, n, self.device, &mut self.batch_buf);
+        self.limiter.on_sample(n as u64);
+        Ok(Some(self.learner.update(&batch)?))
+    }
+
+    /// Whether `weights_publish_every` updates passed since the last publication.
+    pub fn weights_due(&self) -> bool {
+        self.learner.updates() >= self.last_published_update + self.cfg.weights_publish_every
+    }
+
+    /// The current actor as the next weights version (increments the version).
+    pub fn publish_weights(&mut self) -> Result<proto::weights::ActorWeights, CoreError> {
+        let p = self.learner.actor_params()?;
+        self.weights_version += 1;
+        self.last_published_update = self.learner.updates();
+        Ok(crate::weights::to_actor_weights(
+            &p,
+            self.weights_version,
+            self.last_published_update,
+        ))
+    }
+
+    /// Starts curriculum episode `episode` (Algorithm 1 line 7: α_min from the phase).
+    /// With `use_alpha_floor = false` (vanilla SAC) the floor stays off.
+    pub fn begin_episode(&mut self, episode: u64, curriculum: &CurriculumConfig) {
+        let floor = if self.cfg.use_alpha_floor {
+            curriculum.alpha_min(curriculum.progress(episode))
+        } else {
+            0.0
+        };
+        self.learner.set_alpha_floor(floor);
+    }
+
+    /// Counts a finished episode; returns whether a checkpoint is due.
+    pub fn end_episode(&mut self) -> bool {
+        self.progress.episodes += 1;
+        self.episodes_since_checkpoint += 1;
+        self.episodes_since_checkpoint >= self.cfg.checkpoint_every_episodes
+    }
+
+    /// Writes a checkpoint into `dir` (atomically, see [`crate::checkpoint`]).
+    pub fn save_checkpoint(&mut self, dir: &Path) -> Result<(), CoreError> {
+        let state = self.learner.state()?;
+        let meta = CheckpointMeta {
+            format: checkpoint::FORMAT.to_owned(),
+            learner: self.learner.name().to_owned(),
+            learner_meta: serde_json::Value::Null,
+            progress: self.progress,
+            weights_version: self.weights_version,
+            last_published_update: self.last_published_update,
+            sample_rng: self.sample_rng.state(),
+            limiter: self.limiter.counters(),
+            replay_file: None,
+            config: self.cfg.clone(),
+            extra: self.extra.clone(),
+        };
+        let replay = self.cfg.checkpoint_replay.then(|| self.replay.state());
+        checkpoint::save(dir, &meta, &state, replay.as_ref())?;
+        self.episodes_since_checkpoint = 0;
+        Ok(())
+    }
+
+    /// Continues the run saved in `dir` with a freshly built `learner` of the same kind
+    /// (`--resume DIR`). The checkpoint's configuration is used; `threads` and `device`
+    /// may differ from it.
+    pub fn resume(
+        dir: &Path,
+        device: tch::Device,
+        mut learner: Box<dyn Learner>,
+        threads: usize,
+    ) -> Result<Self, CoreError> {
+        let (meta, state, replay) = checkpoint::load(dir)?;
+        let mismatch = |reason: String| CoreError::Mismatch {
+            dir: dir.display().to_string(),
+            reason,
+        };
+        if meta.learner != learner.name() {
+            return Err(mismatch(format!(
+                "written by learner {:?}, resuming with {:?}",
+                meta.learner,
+                learner.name()
+            )));
+        }
+        learner.load_state(&state)?;
+        let mut cfg = meta.config.clone();
+        cfg.threads = threads;
+        let mut core = Self::new(cfg, device, learner);
+        if let Some(r) = &replay {
+            core.replay.restore(r)?;
+        }
+        core.sample_rng = Rng::from_state(meta.sample_rng);
+        let (inserts, samples) = meta.limiter;
+        if replay.is_some() {
+            core.limiter.set_counters(inserts, samples);
+        }
+        // Without the replay the limiter starts over (a new warm-up fills the ring).
+        core.progress = meta.progress;
+        core.weights_version = meta.weights_version;
+        core.last_published_update = meta.last_published_update;
+        core.extra = meta.extra;
+        Ok(core)
+    }
+
+    /// [`LearnerCore::resume`] for SAC: rebuilds the learner from the checkpoint's config.
+    pub fn resume_sac(dir: &Path, threads: usize) -> Result<Self, CoreError> {
+        let (meta, _, _) = checkpoint::load(dir)?;
+        if threads > 0 {
+            tch::set_num_threads(threads as i32);
+        }
+        let device = meta.config.device.resolve();
+        let learner = Box::new(Sac::new(&meta.config, device));
+        Self::resume(dir, device, learner, threads)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn transition(rng: &mut Rng, i: u64) -> proto::Transition {
+        let mut t = proto::samples::transition(0, 0, i as u32);
+        rng.fill_normal(&mut t.obs);
+        rng.fill_uniform(&mut t.action, -1.0, 1.0);
+        rng.fill_normal(&mut t.next_obs);
+        t.reward.total = rng.uniform() as f32;
+        t.terminated = i % 40 == 39;
+        t
+    }
+
+    fn cfg() -> LearnerConfig {
+        LearnerConfig {
+            hidden: 32,
+            batch_size: 8,
+            replay_capacity: 500,
+            warmup_steps: 20,
+            updates_per_insert: 0.5,
+            rate_tolerance_updates: 2.0,
+            weights_publish_every: 4,
+            checkpoint_every_episodes: 2,
+            device: crate::config::DeviceSpec::Cpu,
+            threads: 1,
+            ..LearnerConfig::default()
+        }
+    }
+
+    #[test]
+    fn warmup_ratio_and_publication() {
+        let mut core = LearnerCore::sac(cfg());
+        let mut rng = Rng::new(1);
+        for i in 0..19 {
+            core.insert(&transition(&mut rng, i)).unwrap();
+        }
+        assert!(core.in_warmup() && core.update().unwrap().is_none());
+        assert_eq!(core.exploration(), proto::ExplorationMode::Uniform);
+        let mut updates = 0;
+        for i in 19..119 {
+            core.insert(&transition(&mut rng, i)).unwrap();
+            while core.update().unwrap().is_some() {
+                updates += 1;
+            }
+        }
+        // (119 − 20)·0.5 + 2 = 51.5 → 51 updates.
+        assert_eq!(updates, 51);
+        assert!(core.weights_due());
+        let w = core.publish_weights().unwrap();
+        w.verify().unwrap();
+        assert_eq!((w.version, w.learner_step), (1, 51));
+        assert!(!core.weights_due());
+    }
+
+    #[test]
+    fn checkpoint_resume_continues_identically() {
+        let dir = tempfile::tempdir().unwrap();
+        let curriculum = CurriculumConfig::default();
+        let mut a = LearnerCore::sac(cfg());
+        let mut rng = Rng::new(2);
+        for i in 0..60 {
+            a.insert(&transition(&mut rng, i)).unwrap();
+            while a.update().unwrap().is_some() {}
+        }
+        a.begin_episode(0, &curriculum);
+        assert!(!a.end_episode());
+        a.save_checkpoint(dir.path()).unwrap();
+        let mut b = LearnerCore::resume_sac(dir.path(), 1).unwrap();
+        assert_eq!(b.progress(), a.progress());
+        let mut rng_b = rng.clone();
+        for i in 60..90 {
+            a.insert(&transition(&mut rng, i)).unwrap();
+            b.insert(&transition(&mut rng_b, i)).unwrap();
+            loop {
+                let (sa, sb) = (a.update().unwrap(), b.update().unwrap());
+                assert_eq!(sa, sb);
+                if sa.is_none() {
+                    break;
+                }
+            }
+        }
+        assert_eq!(
+            a.publish_weights().unwrap().params,
+            b.publish_weights().unwrap().params
+        );
+    }
+
+    #[test]
+    fn resume_from_a_bad_directory_names_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let err = LearnerCore::resume_sac(&dir.path().join("nope"), 1)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("learner.safetensors"), "{err}");
+    }
+}

@@ -1,0 +1,130 @@
+//! The learner interface: whatever algorithm runs (SAC / CG-SAC here; TD3, DDPG, PPO in the
+//! baseline issue), the training loop drives it through [`Learner`] only.
+
+pub mod sac;
+
+use std::collections::BTreeMap;
+
+use tch::{TchError, Tensor};
+
+use crate::replay::Batch;
+
+pub use sac::Sac;
+
+/// What one update measured (CleanRL's TensorBoard names in [`UpdateStats::named`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct UpdateStats {
+    /// `J_Q(φ1)`.
+    pub qf1_loss: f64,
+    /// `J_Q(φ2)`.
+    pub qf2_loss: f64,
+    /// `J_π(θ)`.
+    pub actor_loss: f64,
+    /// `J(α)`.
+    pub alpha_loss: f64,
+    /// α used in this update (before the temperature step).
+    pub alpha: f64,
+    /// α after the temperature step and the floor.
+    pub alpha_next: f64,
+    /// Mean `Q_φ1(s, a)` over the batch.
+    pub qf1_mean: f64,
+    /// Mean `Q_φ2(s, a)` over the batch.
+    pub qf2_mean: f64,
+    /// Policy entropy estimate `−E[log π(ã|s)]`.
+    pub entropy: f64,
+    /// Updates done, this one included.
+    pub update: u64,
+}
+
+impl UpdateStats {
+    /// `(name, value)` pairs: `losses/qf1`, `losses/qf2`, `losses/actor`, `losses/alpha`,
+    /// `losses/alpha_value`, `values/qf1`, `values/qf2`, `policy/entropy`.
+    pub fn named(&self) -> [(&'static str, f64); 8] {
+        [
+            ("losses/qf1", self.qf1_loss),
+            ("losses/qf2", self.qf2_loss),
+            ("losses/actor", self.actor_loss),
+            ("losses/alpha", self.alpha_loss),
+            ("losses/alpha_value", self.alpha),
+            ("values/qf1", self.qf1_mean),
+            ("values/qf2", self.qf2_mean),
+            ("policy/entropy", self.entropy),
+        ]
+    }
+}
+
+/// The actor in the plain parameter layout (see `proto::ActorWeights`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActorParams {
+    /// `[22, U, U, out]`.
+    pub layer_sizes: Vec<u32>,
+    /// Meaning of the last layer.
+    pub head: onboard::policy::HeadKind,
+    /// Per layer: weight `[out, in]` row-major, then bias.
+    pub params: Vec<f32>,
+}
+
+/// Everything a learner needs to continue exactly: named CPU tensors (networks, targets,
+/// optimiser moments) and a JSON value for scalars (α, step counters, RNG state).
+#[derive(Debug, Default)]
+pub struct LearnerState {
+    /// Named f32 tensors on the CPU.
+    pub tensors: BTreeMap<String, Tensor>,
+    /// Scalars, algorithm-specific.
+    pub meta: serde_json::Value,
+}
+
+/// Learner failures.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnerError {
+    /// libtorch refused an operation.
+    #[error("libtorch: {0}")]
+    Torch(#[from] TchError),
+    /// A loss became NaN or infinite; the update was applied, the run should stop.
+    #[error("non-finite {what} at update {update}")]
+    NonFinite {
+        /// Which quantity.
+        what: &'static str,
+        /// Update index.
+        update: u64,
+    },
+    /// A restored state does not match this learner.
+    #[error("learner state: {0}")]
+    BadState(String),
+    /// The batch cannot be used.
+    #[error("batch: {0}")]
+    BadBatch(String),
+}
+
+/// A learner behind the training loop (SAC now; the baselines slot in here).
+pub trait Learner: Send + std::fmt::Debug {
+    /// Short algorithm name, stored in checkpoints (`sac`).
+    fn name(&self) -> &'static str;
+
+    /// One gradient update on a mini-batch.
+    fn update(&mut self, batch: &Batch) -> Result<UpdateStats, LearnerError>;
+
+    /// Updates done so far.
+    fn updates(&self) -> u64;
+
+    /// The current actor as plain parameters (for publishing and export).
+    fn actor_params(&self) -> Result<ActorParams, LearnerError>;
+
+    /// Sets the entropy-temperature floor α ≥ `alpha_min` (CG-SAC's curriculum-synchronised
+    /// schedule); learners without a temperature ignore it.
+    fn set_alpha_floor(&mut self, alpha_min: f64);
+
+    /// Current temperature, if the algorithm has one.
+    fn alpha(&self) -> Option<f64>;
+
+    /// Snapshot for a checkpoint.
+    fn state(&self) -> Result<LearnerState, LearnerError>;
+
+    /// Restores a [`Learner::state`] of a learner built with the same configuration.
+    fn load_state(&mut self, state: &LearnerState) -> Result<(), LearnerError>;
+}
+
+/// Builds a `[n, k]` f32 tensor from a row-major slice (helper for tests and callers).
+pub fn tensor2(data: &[f32], n: i64, k: i64) -> Tensor {
+    Tensor::from_slice(data).view([n, k])
+}

@@ -1,0 +1,589 @@
+//! Soft Actor-Critic with automatic temperature — Haarnoja et al., "Soft Actor-Critic
+//! Algorithms and Applications", arXiv:1812.05905 (2018), Algorithm 1 — and the CG-SAC
+//! temperature floor of the paper (§IV-B "SAC Update and Curriculum Schedule", Algorithm 1
+//! line "update α by minimizing J(α) subject to α ≥ α_min").
+//!
+//! One [`Sac::update`] on a batch `(s, a, r, s', d)`:
+//! 1. target `y = r + γ(1 − d)(min_c Q̂_c(s', ã') − α log π(ã'|s'))`, `ã' ~ π(·|s')`;
+//! 2. critics: minimise `J_Q(φ_c) = E[½ (Q_c(s, a) − y)²]` for c = 1, 2 (one Adam step on both);
+//! 3. actor: minimise `J_π(θ) = E[α log π(ã|s) − min_c Q_c(s, ã)]` with `ã = tanh(μ + σε)`
+//!    (reparameterised, the critics just updated; no gradients for critic parameters);
+//! 4. temperature: minimise `J(α) = E[−log α · (log π(ã|s) + H̄)]` (softlearning's and SB3's
+//!    log-α form) with the log π of step 3, then **the floor**: `log α ← max(log α, log α_min)`,
+//!    the projection of the Adam step onto the feasible set `α ≥ α_min(e)`. The Adam moments
+//!    are kept, so while α sits on the floor its momentum keeps pushing down, and α leaves
+//!    the floor as soon as the gradient turns;
+//! 5. targets: `φ̂_c ← τ φ_c + (1 − τ) φ̂_c`.
+//!
+//! α of the update is the value before step 4 (as in CleanRL). Vanilla SAC is this with the
+//! floor off (`use_alpha_floor = false`) and the final constraints from episode 0.
+
+use serde::{Deserialize, Serialize};
+use tch::{Device, Kind, Tensor};
+
+use super::{ActorParams, Learner, LearnerError, LearnerState, UpdateStats};
+use crate::config::LearnerConfig;
+use crate::nets::{ACT_DIM, Actor, TwinCritic};
+use crate::optim::{Adam, ScalarAdam};
+use crate::replay::{Batch, ROW};
+use crate::rng::Rng;
+
+const STATE_FORMAT: &str = "sac/1";
+
+/// `y = r + γ (1 − d) (min_q_next − α log π(ã'|s'))`, all `[B, 1]`.
+pub fn td_target(
+    reward: &Tensor,
+    done: &Tensor,
+    min_q_next: &Tensor,
+    log_prob_next: &Tensor,
+    alpha: f64,
+    gamma: f64,
+) -> Tensor {
+    let v = min_q_next - log_prob_next * alpha;
+    reward + (1.0 - done) * v * gamma
+}
+
+/// `[J_Q(φ1), J_Q(φ2)]` = `½ mean((Q_c − y)²)` for twin outputs `q [2, B, 1]`, `y [B, 1]`.
+pub fn critic_losses(q: &Tensor, y: &Tensor) -> Tensor {
+    (q - y.unsqueeze(0))
+        .square()
+        .mean_dim([1i64, 2].as_slice(), false, Kind::Float)
+        * 0.5
+}
+
+/// `J_π = mean(α log π − min_c Q_c)` for `log_prob [B, 1]`, twin `q [2, B, 1]`.
+pub fn actor_loss(log_prob: &Tensor, q_twin: &Tensor, alpha: f64) -> Tensor {
+    (log_prob * alpha - q_twin.amin([0i64].as_slice(), false)).mean(Kind::Float)
+}
+
+/// `(J(α), ∂J/∂log α)` for `J(α) = −log α · (mean log π + H̄)`.
+pub fn alpha_loss_and_grad(log_alpha: f64, mean_log_prob: f64, target_entropy: f64) -> (f64, f64) {
+    let g = -(mean_log_prob + target_entropy);
+    (log_alpha * g, g)
+}
+
+/// Scalars of the SAC state (the tensors travel separately).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct SacMeta {
+    format: String,
+    hidden: usize,
+    log_alpha: f64,
+    alpha_floor: f64,
+    alpha_opt: ScalarAdam,
+    actor_opt_t: u64,
+    critic_opt_t: u64,
+    updates: u64,
+    noise_rng: u64,
+}
+
+/// SAC / CG-SAC learner.
+#[derive(Debug)]
+pub struct Sac {
+    hidden: usize,
+    gamma: f64,
+    tau: f64,
+    target_entropy: f64,
+    use_floor: bool,
+    device: Device,
+    actor: Actor,
+    critic: TwinCritic,
+    target: TwinCritic,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    log_alpha: f64,
+    alpha_opt: ScalarAdam,
+    alpha_floor: f64,
+    noise_rng: Rng,
+    noise: Vec<f32>,
+    updates: u64,
+}
+
+impl Sac {
+    /// Fresh networks from `cfg.seed` on `device` (targets = critics).
+    pub fn new(cfg: &LearnerConfig, device: Device) -> Self {
+        let mut init = Rng::derived(cfg.seed, 1);
+        let h = cfg.hidden as i64;
+        let actor = Actor::new(device, h, cfg.bf16_matmul, &mut init);
+        let critic = TwinCritic::new(device, h, cfg.bf16_matmul, true, &mut init);
+        let mut target = TwinCritic::new(device, h, cfg.bf16_matmul, false, &mut init);
+        tch::no_grad(|| target.p.flat.copy_(&critic.p.flat));
+        Self {
+            hidden: cfg.hidden,
+            gamma: cfg.gamma,
+            tau: cfg.tau,
+            target_entropy: cfg.target_entropy,
+            use_floor: cfg.use_alpha_floor,
+            device,
+            actor_opt: Adam::new(&actor.p.flat, cfg.lr),
+            critic_opt: Adam::new(&critic.p.flat, cfg.lr),
+            actor,
+            critic,
+            target,
+            log_alpha: cfg.initial_alpha.ln(),
+            alpha_opt: ScalarAdam::new(cfg.lr),
+            alpha_floor: 0.0,
+            noise_rng: Rng::derived(cfg.seed, 2),
+            noise: Vec::new(),
+            updates: 0,
+        }
+    }
+
+    /// The actor network (for evaluation and tests).
+    pub fn actor(&self) -> &Actor {
+        &self.actor
+    }
+
+    /// The device the networks live on.
+    pub fn device(&self) -> Device {
+        self.device
+    }
+
+    fn apply_floor(&mut self) {
+        if self.use_floor && self.alpha_floor > 0.0 {
+            self.log_alpha = self.log_alpha.max(self.alpha_floor.ln());
+        }
+    }
+}
+
+impl Learner for Sac {
+    fn name(&self) -> &'static str {
+        "sac"
+    }
+
+    fn update(&mut self, batch: &Batch) -> Result<UpdateStats, LearnerError> {
+        let n = batch.len();
+        if n == 0 || batch.data.size().get(1) != Some(&(ROW as i64)) {
+            return Err(LearnerError::BadBatch(format!(
+                "shape {:?}, expected [B > 0, {ROW}]",
+                batch.data.size()
+            )));
+        }
+        let alpha = self.log_alpha.exp();
+        // ε for s' and for s, drawn from the learner's own generator (checkpointed).
+        self.noise.resize((2 * n * ACT_DIM) as usize, 0.0);
+        self.noise_rng.fill_normal(&mut self.noise);
+        let noise = Tensor::from_slice(&self.noise)
+            .view([2, n, ACT_DIM])
+            .to_device(self.device);
+        let (obs, next_obs) = (batch.obs(), batch.next_obs());
+
+        // 1. TD target, no autograd.
+        let y = tch::no_grad(|| {
+            let next = self.actor.sample(&next_obs, &noise.get(0));
+            let q_next = self
+                .target
+                .forward(&Tensor::cat(&[&next_obs, &next.action], 1));
+            td_target(
+                &batch.reward(),
+                &batch.done(),
+                &q_next.amin([0i64].as_slice(), false),
+                &next.log_prob,
+                alpha,
+                self.gamma,
+            )
+        });
+
+        // 2. Critics: one backward for both, gradients only for the critic parameters.
+        let q = self.critic.forward(&batch.obs_action());
+        let qf_losses = critic_losses(&q, &y);
+        let grads = Tensor::f_run_backward(
+            &[qf_losses.sum(Kind::Float)],
+            &self.critic.p.params,
+            false,
+            false,
+        )?;
+        let g = self.critic.p.flat_grad(&grads);
+        self.critic_opt.step(&mut self.critic.p.flat, &g);
+
+        // 3. Actor through the updated critics; only actor gradients are computed.
+        let pi = self.actor.sample(&obs, &noise.get(1));
+        let q_pi = self.critic.forward(&Tensor::cat(&[&obs, &pi.action], 1));
+        let pi_loss = actor_loss(&pi.log_prob, &q_pi, alpha);
+        let grads = Tensor::f_run_backward(&[&pi_loss], &self.actor.p.params, false, false)?;
+        let g = self.actor.p.flat_grad(&grads);
+        self.actor_opt.step(&mut self.actor.p.flat, &g);
+
+        // One device → host copy for every scalar of the update.
+        let scalars = tch::no_grad(|| {
+            Tensor::stack(
+                &[
+                    qf_losses.get(0),
+                    qf_losses.get(1),
+                    pi_loss.shallow_clone(),
+                    pi.log_prob.mean(Kind::Float),
+                    q.get(0).mean(Kind::Float),
+                    q.get(1).mean(Kind::Float),
+                ],
+                0,
+            )
+            .to_kind(Kind::Double)
+            .to_device(Device::Cpu)
+        });
+        let s = Vec::<f64>::try_from(&scalars)?;
+
+        // 4. Temperature, then the CG-SAC floor (projection onto α ≥ α_min).
+        let (alpha_loss, g_alpha) =
+            alpha_loss_and_grad(self.log_alpha, s[3], self.target_entropy);
+        self.log_alpha = self.alpha_opt.step(self.log_alpha, g_alpha);
+        self.apply_floor();
+
+        // 5. Targets.
+        self.target.soft_update_from(&self.critic, self.tau);
+        self.updates += 1;
+
+        let stats = UpdateStats {
+            qf1_loss: s[0],
+            qf2_loss: s[1],
+            actor_loss: s[2],
+            alpha_loss,
+            alpha,
+            alpha_next: self.log_alpha.exp(),
+            qf1_mean: s[4],
+            qf2_mean: s[5],
+            entropy: -s[3],
+            update: self.updates,
+        };
+        for (what, v) in [
+            ("critic loss", s[0] + s[1]),
+            ("actor loss", s[2]),
+            ("log alpha", self.log_alpha),
+        ] {
+            if !v.is_finite() {
+                return Err(LearnerError::NonFinite {
+                    what,
+                    update: self.updates,
+                });
+            }
+        }
+        Ok(stats)
+    }
+
+    fn updates(&self) -> u64 {
+        self.updates
+    }
+
+    fn actor_params(&self) -> Result<ActorParams, LearnerError> {
+        let sizes: Vec<u32> = self.actor.layer_sizes().iter().map(|&x| x as u32).collect();
+        crate::weights::actor_params_from_varstore(
+            &self.actor.p.vs,
+            &sizes,
+            onboard::policy::HeadKind::SquashedGaussian,
+        )
+        .map_err(|e| LearnerError::BadState(e.to_string()))
+    }
+
+    fn set_alpha_floor(&mut self, alpha_min: f64) {
+        self.alpha_floor = if alpha_min.is_finite() && alpha_min > 0.0 {
+            alpha_min
+        } else {
+            0.0
+        };
+        self.apply_floor();
+    }
+
+    fn alpha(&self) -> Option<f64> {
+        Some(self.log_alpha.exp())
+    }
+
+    fn state(&self) -> Result<LearnerState, LearnerError> {
+        let cpu = |t: &Tensor| t.to_device(Device::Cpu).copy();
+        let mut st = LearnerState::default();
+        for (name, t) in [
+            ("actor", &self.actor.p.flat),
+            ("critic", &self.critic.p.flat),
+            ("critic_target", &self.target.p.flat),
+            ("adam_actor.m", &self.actor_opt.m),
+            ("adam_actor.v", &self.actor_opt.v),
+            ("adam_critic.m", &self.critic_opt.m),
+            ("adam_critic.v", &self.critic_opt.v),
+        ] {
+            st.tensors.insert(name.to_owned(), cpu(t));
+        }
+        let meta = SacMeta {
+            format: STATE_FORMAT.to_owned(),
+            hidden: self.hidden,
+            log_alpha: self.log_alpha,
+            alpha_floor: self.alpha_floor,
+            alpha_opt: self.alpha_opt,
+            actor_opt_t: self.actor_opt.t,
+            critic_opt_t: self.critic_opt.t,
+            updates: self.updates,
+            noise_rng: self.noise_rng.state(),
+        };
+        st.meta = serde_json::to_value(meta)
+            .map_err(|e| LearnerError::BadState(format!("encoding the SAC scalars: {e}")))?;
+        Ok(st)
+    }
+
+    fn load_state(&mut self, st: &LearnerState) -> Result<(), LearnerError> {
+        let meta: SacMeta = serde_json::from_value(st.meta.clone())
+            .map_err(|e| LearnerError::BadState(format!("SAC scalars: {e}")))?;
+        if meta.format != STATE_FORMAT {
+            return Err(LearnerError::BadState(format!(
+                "format {:?}, expected {STATE_FORMAT:?}",
+                meta.format
+            )));
+        }
+        if meta.hidden != self.hidden {
+            return Err(LearnerError::BadState(format!(
+                "checkpoint has hidden = {}, the config says {}",
+                meta.hidden, self.hidden
+            )));
+        }
+        // Check every tensor before changing anything.
+        let targets: [(&str, &Tensor); 7] = [
+            ("actor", &self.actor.p.flat),
+            ("critic", &self.critic.p.flat),
+            ("critic_target", &self.target.p.flat),
+            ("adam_actor.m", &self.actor_opt.m),
+            ("adam_actor.v", &self.actor_opt.v),
+            ("adam_critic.m", &self.critic_opt.m),
+            ("adam_critic.v", &self.critic_opt.v),
+        ];
+        for (name, dst) in targets {
+            let src = st
+                .tensors
+                .get(name)
+                .ok_or_else(|| LearnerError::BadState(format!("missing tensor {name:?}")))?;
+            if src.size() != dst.size() || src.kind() != Kind::Float {
+                return Err(LearnerError::BadState(format!(
+                    "tensor {name:?} is {:?} {:?}, expected {:?} Float",
+                    src.kind(),
+                    src.size(),
+                    dst.size()
+                )));
+            }
+        }
+        let dev = self.device;
+        tch::no_grad(|| -> Result<(), LearnerError> {
+            let get = |name: &str| st.tensors[name].to_device(dev);
+            self.actor.p.flat.f_copy_(&get("actor"))?;
+            self.critic.p.flat.f_copy_(&get("critic"))?;
+            self.target.p.flat.f_copy_(&get("critic_target"))?;
+            self.actor_opt.m.f_copy_(&get("adam_actor.m"))?;
+            self.actor_opt.v.f_copy_(&get("adam_actor.v"))?;
+            self.critic_opt.m.f_copy_(&get("adam_critic.m"))?;
+            self.critic_opt.v.f_copy_(&get("adam_critic.v"))?;
+            Ok(())
+        })?;
+        self.actor_opt.t = meta.actor_opt_t;
+        self.critic_opt.t = meta.critic_opt_t;
+        self.log_alpha = meta.log_alpha;
+        self.alpha_floor = meta.alpha_floor;
+        self.alpha_opt = meta.alpha_opt;
+        self.updates = meta.updates;
+        self.noise_rng = Rng::from_state(meta.noise_rng);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::replay::Replay;
+
+    fn t(v: &[f32], shape: &[i64]) -> Tensor {
+        Tensor::from_slice(v).view(shape)
+    }
+    fn vals(x: &Tensor) -> Vec<f32> {
+        Vec::<f32>::try_from(&x.reshape([-1])).unwrap()
+    }
+
+    #[test]
+    fn td_target_by_hand() {
+        // Row 1: r = 1, d = 0, min Q' = 10, log π' = −2, α = 0.5, γ = 0.9:
+        //        y = 1 + 0.9·(10 + 1) = 10.9.
+        // Row 2: terminated: y = r = −3.
+        let y = td_target(
+            &t(&[1.0, -3.0], &[2, 1]),
+            &t(&[0.0, 1.0], &[2, 1]),
+            &t(&[10.0, 99.0], &[2, 1]),
+            &t(&[-2.0, 5.0], &[2, 1]),
+            0.5,
+            0.9,
+        );
+        let y = vals(&y);
+        assert!((y[0] - 10.9).abs() < 1e-5 && (y[1] + 3.0).abs() < 1e-6, "{y:?}");
+    }
+
+    #[test]
+    fn critic_losses_by_hand() {
+        // y = [1, 2]; Q1 = [2, 2] → ½·mean(1, 0) = 0.25; Q2 = [0, 5] → ½·mean(1, 9) = 2.5.
+        let q = t(&[2.0, 2.0, 0.0, 5.0], &[2, 2, 1]);
+        let l = vals(&critic_losses(&q, &t(&[1.0, 2.0], &[2, 1])));
+        assert!((l[0] - 0.25).abs() < 1e-6 && (l[1] - 2.5).abs() < 1e-6, "{l:?}");
+    }
+
+    #[test]
+    fn actor_loss_by_hand() {
+        // log π = [−1, 3], α = 0.2; Q1 = [4, 1], Q2 = [2, 6] → min = [2, 1];
+        // J = mean(−0.2 − 2, 0.6 − 1) = mean(−2.2, −0.4) = −1.3.
+        let l = actor_loss(
+            &t(&[-1.0, 3.0], &[2, 1]),
+            &t(&[4.0, 1.0, 2.0, 6.0], &[2, 2, 1]),
+            0.2,
+        );
+        assert!((l.double_value(&[]) + 1.3).abs() < 1e-6);
+    }
+
+    #[test]
+    fn alpha_loss_by_hand() {
+        // log α = ln 0.5, mean log π = 3 (entropy −3), H̄ = −7: g = −(3 − 7) = 4 > 0, so a
+        // descent step lowers α: the policy is more random than the target asks for.
+        // J = log α · g = 4 ln 0.5 = −2.772589.
+        let (loss, g) = alpha_loss_and_grad(0.5f64.ln(), 3.0, -7.0);
+        assert!((g - 4.0).abs() < 1e-12);
+        assert!((loss - 4.0 * 0.5f64.ln()).abs() < 1e-12);
+    }
+
+    fn filled_replay(n: usize, seed: u64) -> Replay {
+        let mut r = Replay::new(n);
+        let mut rng = Rng::new(seed);
+        for i in 0..n {
+            let mut o = [0.0f32; 22];
+            let mut a = [0.0f32; 7];
+            let mut o2 = [0.0f32; 22];
+            rng.fill_normal(&mut o);
+            rng.fill_uniform(&mut a, -1.0, 1.0);
+            rng.fill_normal(&mut o2);
+            let r_ = rng.uniform() as f32 - 0.5;
+            r.push(&o, &a, r_, &o2, i % 50 == 49, 0).unwrap();
+        }
+        r
+    }
+
+    fn small_cfg() -> LearnerConfig {
+        LearnerConfig {
+            hidden: 32,
+            batch_size: 16,
+            seed: 11,
+            ..LearnerConfig::default()
+        }
+    }
+
+    #[test]
+    fn floor_clamps_alpha_and_vanilla_does_not() {
+        tch::set_num_threads(1);
+        let replay = filled_replay(200, 1);
+        // lr 0.5 drives α down fast: log π ≫ −7 for a fresh 7-d policy (entropy too high).
+        for (use_floor, expect_floor) in [(true, true), (false, false)] {
+            let cfg = LearnerConfig {
+                lr: 0.05,
+                use_alpha_floor: use_floor,
+                ..small_cfg()
+            };
+            let mut sac = Sac::new(&cfg, Device::Cpu);
+            sac.set_alpha_floor(0.5);
+            let mut rng = Rng::new(3);
+            let mut buf = Vec::new();
+            let mut last = UpdateStats::default();
+            for _ in 0..40 {
+                let b = replay.sample(&mut rng, 16, Device::Cpu, &mut buf);
+                last = sac.update(&b).unwrap();
+            }
+            let alpha = sac.alpha().unwrap();
+            if expect_floor {
+                assert!((alpha - 0.5).abs() < 1e-12, "{alpha}");
+            } else {
+                assert!(alpha < 0.5, "{alpha}");
+            }
+            assert!(last.qf1_loss.is_finite() && last.entropy.is_finite());
+        }
+    }
+
+    #[test]
+    fn critic_loss_falls_on_a_fixed_batch() {
+        tch::set_num_threads(1);
+        let replay = filled_replay(64, 2);
+        let cfg = LearnerConfig {
+            lr: 1e-3,
+            gamma: 0.0, // y = r: a plain regression
+            ..small_cfg()
+        };
+        let mut sac = Sac::new(&cfg, Device::Cpu);
+        let mut buf = Vec::new();
+        let b = replay.sample(&mut Rng::new(4), 64, Device::Cpu, &mut buf);
+        let first = sac.update(&b).unwrap();
+        let mut last = first;
+        for _ in 0..200 {
+            last = sac.update(&b).unwrap();
+        }
+        assert!(
+            last.qf1_loss < 0.3 * first.qf1_loss && last.qf2_loss < 0.3 * first.qf2_loss,
+            "{first:?} → {last:?}"
+        );
+    }
+
+    #[test]
+    fn state_round_trip_gives_identical_next_updates() {
+        tch::set_num_threads(1);
+        let replay = filled_replay(300, 5);
+        let cfg = small_cfg();
+        let mut a = Sac::new(&cfg, Device::Cpu);
+        let mut rng = Rng::new(8);
+        let mut buf = Vec::new();
+        for _ in 0..5 {
+            let b = replay.sample(&mut rng, 16, Device::Cpu, &mut buf);
+            a.update(&b).unwrap();
+        }
+        a.set_alpha_floor(0.05);
+        let st = a.state().unwrap();
+        let rng_at = rng.state();
+        // A learner from another seed, then restored.
+        let mut b = Sac::new(
+            &LearnerConfig {
+                seed: 999,
+                ..cfg.clone()
+            },
+            Device::Cpu,
+        );
+        b.load_state(&st).unwrap();
+        let mut rng_b = Rng::from_state(rng_at);
+        for _ in 0..3 {
+            let ba = replay.sample(&mut rng, 16, Device::Cpu, &mut buf);
+            let sa = a.update(&ba).unwrap();
+            let bb = replay.sample(&mut rng_b, 16, Device::Cpu, &mut buf);
+            let sb = b.update(&bb).unwrap();
+            assert_eq!(sa, sb);
+        }
+        assert_eq!(
+            a.actor_params().unwrap().params,
+            b.actor_params().unwrap().params
+        );
+    }
+
+    #[test]
+    fn bad_states_are_refused_by_name() {
+        let cfg = small_cfg();
+        let a = Sac::new(&cfg, Device::Cpu);
+        let mut st = a.state().unwrap();
+        st.tensors.remove("adam_critic.v");
+        let mut b = Sac::new(&cfg, Device::Cpu);
+        let err = b.load_state(&st).unwrap_err().to_string();
+        assert!(err.contains("adam_critic.v"), "{err}");
+        let st = a.state().unwrap();
+        let mut c = Sac::new(
+            &LearnerConfig {
+                hidden: 16,
+                ..cfg
+            },
+            Device::Cpu,
+        );
+        let err = c.load_state(&st).unwrap_err().to_string();
+        assert!(err.contains("hidden"), "{err}");
+    }
+
+    #[test]
+    fn actor_step_computes_no_critic_gradients() {
+        // The critics' parameters are not inputs of the actor backward: their .grad stays
+        // undefined (no accumulation anywhere) after full updates.
+        let replay = filled_replay(64, 6);
+        let mut sac = Sac::new(&small_cfg(), Device::Cpu);
+        let mut buf = Vec::new();
+        let b = replay.sample(&mut Rng::new(1), 16, Device::Cpu, &mut buf);
+        sac.update(&b).unwrap();
+        for p in sac.critic.p.params.iter().chain(&sac.actor.p.params) {
+            assert!(!p.grad().defined());
+        }
+    }
+}

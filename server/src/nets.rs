@@ -1,0 +1,407 @@
+//! The networks of SAC (Haarnoja et al. 2018, arXiv:1812.05905, §5 and appendix C; the CG-SAC
+//! paper §IV-B, "2-layer, 256-unit" MLPs, ReLU): a squashed-Gaussian actor and twin critics.
+//!
+//! Every network keeps **all of its parameters in one flat tensor** (`FlatParams::flat`);
+//! the named weights are views of it, registered in the network's own `VarStore`. That makes
+//! the whole optimiser step, the soft target update and checkpoints a handful of operations
+//! on one buffer per network instead of a dozen small ones per layer.
+//!
+//! * Actor `22 → U → U → 14`, tensors `fc1.weight [U, 22]`, `fc1.bias`, `fc2.*`,
+//!   `head.weight [14, U]`, `head.bias` in `nn.Linear`'s `[out, in]` layout and in that order,
+//!   so `flat` *is* the plain parameter layout of `proto::ActorWeights` and of the onboard
+//!   safetensors file (`onboard::policy::TENSOR_NAMES`).
+//! * Twin critics `Q_φ1, Q_φ2: 29 → U → U → 1` evaluated as **one batched network**: weights
+//!   stacked as `[2, in, out]`, input broadcast to `[2, B, in]`, one `baddbmm` per layer.
+
+use std::f64::consts::LN_2;
+
+use tch::nn::VarStore;
+use tch::{Device, Kind, TchError, Tensor};
+
+use crate::rng::Rng;
+
+/// Observation size |S|.
+pub const OBS_DIM: i64 = shared::OBS_DIM as i64;
+/// Action size |A|.
+pub const ACT_DIM: i64 = shared::ACT_DIM as i64;
+/// Lower log-std clamp, the same as the onboard actor's (`onboard::policy::LOG_STD_MIN`).
+pub const LOG_STD_MIN: f64 = onboard::policy::LOG_STD_MIN as f64;
+/// Upper log-std clamp (`onboard::policy::LOG_STD_MAX`).
+pub const LOG_STD_MAX: f64 = onboard::policy::LOG_STD_MAX as f64;
+/// ½ ln 2π.
+const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
+
+/// One named parameter inside a [`FlatParams`].
+#[derive(Debug, Clone)]
+struct ParamSpec {
+    name: String,
+    shape: Vec<i64>,
+    /// Initialisation bound 1/√fan_in (PyTorch's `nn.Linear` default for weight and bias).
+    bound: f32,
+}
+
+/// All parameters of one network in one contiguous f32 tensor, plus named leaf views of it.
+#[derive(Debug)]
+pub struct FlatParams {
+    /// The buffer (no autograd); optimiser, soft update and checkpoints work on it.
+    pub flat: Tensor,
+    /// Leaf views of `flat` in declaration order (`requires_grad` when trainable).
+    pub params: Vec<Tensor>,
+    /// Names of `params`, e.g. `fc1.weight`.
+    pub names: Vec<String>,
+    /// The network's VarStore: the same views, by name.
+    pub vs: VarStore,
+}
+
+impl FlatParams {
+    fn new(specs: &[ParamSpec], device: Device, trainable: bool, rng: &mut Rng) -> Self {
+        let sizes: Vec<i64> = specs.iter().map(|s| s.shape.iter().product()).collect();
+        let mut init = vec![0.0f32; sizes.iter().sum::<i64>() as usize];
+        let mut off = 0usize;
+        for (spec, &n) in specs.iter().zip(&sizes) {
+            let n = n as usize;
+            rng.fill_uniform(&mut init[off..off + n], -spec.bound, spec.bound);
+            off += n;
+        }
+        let flat = Tensor::from_slice(&init).to_device(device);
+        let vs = VarStore::new(device);
+        let mut params = Vec::with_capacity(specs.len());
+        let mut off = 0i64;
+        for (spec, &n) in specs.iter().zip(&sizes) {
+            let view = flat.narrow(0, off, n).view(spec.shape.as_slice()).detach();
+            off += n;
+            let mut path = vs.root();
+            let mut parts = spec.name.split('.').peekable();
+            let mut leaf = "";
+            while let Some(p) = parts.next() {
+                if parts.peek().is_some() {
+                    path = path.sub(p);
+                } else {
+                    leaf = p;
+                }
+            }
+            params.push(path.add(leaf, view, trainable));
+        }
+        Self {
+            flat,
+            params,
+            names: specs.iter().map(|s| s.name.clone()).collect(),
+            vs,
+        }
+    }
+
+    /// Number of scalars.
+    pub fn numel(&self) -> i64 {
+        self.flat.size()[0]
+    }
+
+    /// Concatenates per-parameter gradients (as returned by `run_backward` for `params`)
+    /// into one flat gradient matching `flat`.
+    pub fn flat_grad(&self, grads: &[Tensor]) -> Tensor {
+        let views: Vec<Tensor> = grads.iter().map(|g| g.reshape([-1])).collect();
+        Tensor::cat(&views, 0)
+    }
+
+    /// Overwrites the values from `src` (same length), without autograd.
+    pub fn copy_from(&mut self, src: &Tensor) -> Result<(), TchError> {
+        tch::no_grad(|| self.flat.f_copy_(src))
+    }
+}
+
+/// `y = x Wᵀ + b`, optionally followed by ReLU, in fp32 or with bf16 operands.
+fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool, bf16: bool) -> Tensor {
+    if bf16 {
+        let y = b
+            .to_kind(Kind::BFloat16)
+            .addmm(&x.to_kind(Kind::BFloat16), &w.to_kind(Kind::BFloat16).tr())
+            .to_kind(Kind::Float);
+        if relu { y.relu() } else { y }
+    } else if relu {
+        // (`_addmm_activation` would fuse the ReLU but has no autograd formula.)
+        b.addmm(x, &w.tr()).relu()
+    } else {
+        b.addmm(x, &w.tr())
+    }
+}
+
+/// The SAC actor π_θ(a|s): a diagonal Gaussian over pre-tanh actions, squashed by tanh.
+#[derive(Debug)]
+pub struct Actor {
+    /// Parameters, in the plain `ActorWeights` layout.
+    pub p: FlatParams,
+    layer_sizes: Vec<i64>,
+    bf16: bool,
+}
+
+/// An actor sample: the action in `[-1, 1]^7` and its log-density.
+#[derive(Debug)]
+pub struct ActorSample {
+    /// `a = tanh(μ + σ ε)`, `[B, 7]`.
+    pub action: Tensor,
+    /// `log π(a|s)` with the tanh correction, `[B, 1]`.
+    pub log_prob: Tensor,
+}
+
+impl Actor {
+    /// A freshly initialised actor `22 → hidden → hidden → 14`.
+    pub fn new(device: Device, hidden: i64, bf16: bool, rng: &mut Rng) -> Self {
+        let sizes = vec![OBS_DIM, hidden, hidden, 2 * ACT_DIM];
+        let names = ["fc1", "fc2", "head"];
+        let mut specs = Vec::new();
+        for (pair, name) in sizes.windows(2).zip(names) {
+            let bound = 1.0 / (pair[0] as f32).sqrt();
+            specs.push(ParamSpec {
+                name: format!("{name}.weight"),
+                shape: vec![pair[1], pair[0]],
+                bound,
+            });
+            specs.push(ParamSpec {
+                name: format!("{name}.bias"),
+                shape: vec![pair[1]],
+                bound,
+            });
+        }
+        Self {
+            p: FlatParams::new(&specs, device, true, rng),
+            layer_sizes: sizes,
+            bf16,
+        }
+    }
+
+    /// `[22, U, U, 14]`.
+    pub fn layer_sizes(&self) -> &[i64] {
+        &self.layer_sizes
+    }
+
+    /// Head outputs: the pre-tanh mean `[B, 7]` and log σ clamped to
+    /// [`LOG_STD_MIN`]`..=`[`LOG_STD_MAX`] `[B, 7]`.
+    pub fn forward(&self, obs: &Tensor) -> (Tensor, Tensor) {
+        let w = &self.p.params;
+        let h = linear(obs, &w[0], &w[1], true, self.bf16);
+        let h = linear(&h, &w[2], &w[3], true, self.bf16);
+        let out = linear(&h, &w[4], &w[5], false, self.bf16);
+        let mean = out.narrow(1, 0, ACT_DIM);
+        let log_std = out.narrow(1, ACT_DIM, ACT_DIM).clamp(LOG_STD_MIN, LOG_STD_MAX);
+        (mean, log_std)
+    }
+
+    /// The deterministic action `tanh(μ(s))` the UAV flies at evaluation (paper §IV-D).
+    pub fn mean_action(&self, obs: &Tensor) -> Tensor {
+        tch::no_grad(|| self.forward(obs).0.tanh())
+    }
+
+    /// Reparameterised sample `a = tanh(u)`, `u = μ + σ ε`, with caller-supplied standard
+    /// normal noise `ε [B, 7]`, and its log-density with the change-of-variables correction
+    /// (Haarnoja et al. 2018, appendix C, eq. 21):
+    ///
+    /// `log π(a|s) = Σ_i [ −ε_i²/2 − log σ_i − ½ log 2π − log(1 − tanh²(u_i)) ]`,
+    /// with `log(1 − tanh²u) = 2 (log 2 − u − softplus(−2u))`, exact and stable for large |u|
+    /// (the same formula as `onboard::policy::ActorPolicy::sample_action`).
+    pub fn sample(&self, obs: &Tensor, eps: &Tensor) -> ActorSample {
+        let (mean, log_std) = self.forward(obs);
+        squash(&mean, &log_std, eps)
+    }
+
+    /// The parameters as the plain layout (weight `[out, in]` then bias, per layer), on the CPU.
+    pub fn params_vec(&self) -> Result<Vec<f32>, TchError> {
+        let cpu = self.p.flat.to_device(Device::Cpu);
+        Vec::<f32>::try_from(&cpu)
+    }
+}
+
+/// The squashed-Gaussian sample and log-prob of [`Actor::sample`], on given head outputs.
+pub fn squash(mean: &Tensor, log_std: &Tensor, eps: &Tensor) -> ActorSample {
+    let u = mean + log_std.exp() * eps;
+    let action = u.tanh();
+    // log(1 − tanh²u) = 2(log 2 − u − softplus(−2u))
+    let log_det: Tensor = ((&u * -2.0).softplus() + &u - LN_2) * 2.0;
+    let log_prob = (eps.square() * -0.5 - log_std - HALF_LN_2PI + log_det).sum_dim_intlist(
+        [1i64].as_slice(),
+        true,
+        Kind::Float,
+    );
+    ActorSample { action, log_prob }
+}
+
+/// Twin critics `Q_φ1, Q_φ2 : (s, a) ↦ ℝ` as one batched network (leading dimension 2).
+#[derive(Debug)]
+pub struct TwinCritic {
+    /// Parameters `l{1,2,3}.{weight,bias}`, weights `[2, in, out]`, biases `[2, 1, out]`.
+    pub p: FlatParams,
+    bf16: bool,
+}
+
+impl TwinCritic {
+    /// Fresh twin critics `29 → hidden → hidden → 1` (independent initialisations).
+    /// A target network is built with `trainable = false` and then copied from the critics.
+    pub fn new(device: Device, hidden: i64, bf16: bool, trainable: bool, rng: &mut Rng) -> Self {
+        let sizes = [OBS_DIM + ACT_DIM, hidden, hidden, 1];
+        let mut specs = Vec::new();
+        for (i, pair) in sizes.windows(2).enumerate() {
+            let bound = 1.0 / (pair[0] as f32).sqrt();
+            specs.push(ParamSpec {
+                name: format!("l{}.weight", i + 1),
+                shape: vec![2, pair[0], pair[1]],
+                bound,
+            });
+            specs.push(ParamSpec {
+                name: format!("l{}.bias", i + 1),
+                shape: vec![2, 1, pair[1]],
+                bound,
+            });
+        }
+        Self {
+            p: FlatParams::new(&specs, device, trainable, rng),
+            bf16,
+        }
+    }
+
+    /// `[Q1(s,a), Q2(s,a)]` as `[2, B, 1]`, for `sa = [s, a]` of shape `[B, 29]`.
+    pub fn forward(&self, sa: &Tensor) -> Tensor {
+        let w = &self.p.params;
+        let b = sa.size()[0];
+        let x = sa.unsqueeze(0).expand([2, b, OBS_DIM + ACT_DIM], false);
+        let layer = |x: &Tensor, wi: &Tensor, bi: &Tensor| {
+            if self.bf16 {
+                bi.to_kind(Kind::BFloat16)
+                    .baddbmm(
+                        &x.to_kind(Kind::BFloat16),
+                        &wi.to_kind(Kind::BFloat16),
+                        1.0,
+                        1.0,
+                    )
+                    .to_kind(Kind::Float)
+            } else {
+                bi.baddbmm(x, wi, 1.0, 1.0)
+            }
+        };
+        let h = layer(&x, &w[0], &w[1]).relu();
+        let h = layer(&h, &w[2], &w[3]).relu();
+        layer(&h, &w[4], &w[5])
+    }
+
+    /// Soft update `φ̂ ← τ φ + (1 − τ) φ̂` of `self` (the target) towards `src`: one `lerp_`.
+    pub fn soft_update_from(&mut self, src: &TwinCritic, tau: f64) {
+        tch::no_grad(|| {
+            let _ = self.p.flat.lerp_(&src.p.flat, tau);
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn t(v: &[f32], shape: &[i64]) -> Tensor {
+        Tensor::from_slice(v).view(shape)
+    }
+
+    fn vec(x: &Tensor) -> Vec<f32> {
+        Vec::<f32>::try_from(&x.reshape([-1])).unwrap()
+    }
+
+    #[test]
+    fn log_prob_correction_matches_hand_values() {
+        // μ = 0, log σ = 0, ε = 0 → u = 0, a = 0, log π = −½ ln 2π per dim, no correction.
+        // Second row: μ = 1, log σ = ln 0.5, ε = 2 → u = 1 + 0.5·2 = 2, a = tanh 2 = 0.964028,
+        // log N = −2 − ln 0.5 − 0.918939 = −2.225791,
+        // log(1 − tanh²2) = 2(ln 2 − 2 − softplus(−4)) = 2(0.693147 − 2 − 0.018150) = −2.650005,
+        // log π = −2.225791 + 2.650005 = 0.424214 (per dim).
+        let mean = t(&[0.0, 1.0], &[2, 1]);
+        let log_std = t(&[0.0, 0.5f32.ln()], &[2, 1]);
+        let eps = t(&[0.0, 2.0], &[2, 1]);
+        let s = squash(&mean, &log_std, &eps);
+        let a = vec(&s.action);
+        let lp = vec(&s.log_prob);
+        assert!((a[0] - 0.0).abs() < 1e-7 && (a[1] - 0.964_028).abs() < 1e-6, "{a:?}");
+        assert!((lp[0] + 0.918_939).abs() < 1e-5, "{lp:?}");
+        assert!((lp[1] - 0.424_214).abs() < 1e-5, "{lp:?}");
+    }
+
+    #[test]
+    fn log_prob_is_stable_when_saturated() {
+        // u = 30: 1 − tanh² underflows in f32, the exact form gives 2(ln2 − 30 − ~0) = −58.6137.
+        let s = squash(&t(&[30.0], &[1, 1]), &t(&[0.0], &[1, 1]), &t(&[0.0], &[1, 1]));
+        let lp = vec(&s.log_prob)[0];
+        assert!((lp - (-0.918_939 + 58.613_706)).abs() < 1e-3, "{lp}");
+    }
+
+    #[test]
+    fn log_prob_sums_dims_and_matches_onboard() {
+        let mut rng = Rng::new(5);
+        let actor = Actor::new(Device::Cpu, 16, false, &mut rng);
+        let mut obs = vec![0.0f32; 3 * OBS_DIM as usize];
+        rng.fill_normal(&mut obs);
+        let mut eps = vec![0.0f32; 3 * ACT_DIM as usize];
+        rng.fill_normal(&mut eps);
+        let s = actor.sample(&t(&obs, &[3, OBS_DIM]), &t(&eps, &[3, ACT_DIM]));
+        let sizes: Vec<u32> = actor.layer_sizes().iter().map(|&x| x as u32).collect();
+        let mut pol = onboard::policy::ActorPolicy::from_parts(
+            &sizes,
+            onboard::policy::HeadKind::SquashedGaussian,
+            &actor.params_vec().unwrap(),
+            1,
+        )
+        .unwrap();
+        let (a, lp) = (vec(&s.action), vec(&s.log_prob));
+        for i in 0..3 {
+            let o: [f32; 22] = obs[i * 22..(i + 1) * 22].try_into().unwrap();
+            let e: [f32; 7] = eps[i * 7..(i + 1) * 7].try_into().unwrap();
+            let (oa, olp) = pol.sample_action(&o, &e);
+            for j in 0..7 {
+                assert!((oa[j] - a[i * 7 + j]).abs() < 1e-5);
+            }
+            assert!((olp - lp[i]).abs() < 1e-3, "{olp} vs {}", lp[i]);
+        }
+    }
+
+    #[test]
+    fn twin_critic_batched_equals_two_separate_mlps() {
+        let mut rng = Rng::new(9);
+        let q = TwinCritic::new(Device::Cpu, 8, false, true, &mut rng);
+        let mut x = vec![0.0f32; 4 * 29];
+        rng.fill_normal(&mut x);
+        let x = t(&x, &[4, 29]);
+        let out = q.forward(&x);
+        assert_eq!(out.size(), [2, 4, 1]);
+        let w = &q.p.params;
+        for c in 0..2 {
+            let h = (x.mm(&w[0].get(c)) + w[1].get(c)).relu();
+            let h = (h.mm(&w[2].get(c)) + w[3].get(c)).relu();
+            let y = h.mm(&w[4].get(c)) + w[5].get(c);
+            let diff = (y - out.get(c)).abs().max().double_value(&[]);
+            assert!(diff < 1e-5, "{diff}");
+        }
+    }
+
+    #[test]
+    fn soft_update_is_lerp() {
+        // φ̂ = 1, φ = 3, τ = 0.25 → 0.25·3 + 0.75·1 = 1.5.
+        let mut rng = Rng::new(1);
+        let src = TwinCritic::new(Device::Cpu, 4, false, true, &mut rng);
+        let mut dst = TwinCritic::new(Device::Cpu, 4, false, false, &mut rng);
+        tch::no_grad(|| {
+            let _ = src.p.flat.shallow_clone().fill_(3.0);
+        });
+        dst.p.flat.shallow_clone().fill_(1.0);
+        dst.soft_update_from(&src, 0.25);
+        assert!(vec(&dst.p.flat).iter().all(|&v| (v - 1.5).abs() < 1e-7));
+        // The named views see the new values.
+        assert!(vec(&dst.p.params[2]).iter().all(|&v| (v - 1.5).abs() < 1e-7));
+    }
+
+    #[test]
+    fn actor_varstore_has_the_onboard_names() {
+        let actor = Actor::new(Device::Cpu, 256, false, &mut Rng::new(1));
+        let mut names: Vec<String> = actor.p.vs.variables().into_keys().collect();
+        names.sort();
+        let mut expected: Vec<String> = onboard::policy::TENSOR_NAMES
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        expected.sort();
+        assert_eq!(names, expected);
+        assert_eq!(actor.p.names, onboard::policy::TENSOR_NAMES);
+        assert_eq!(actor.p.numel(), 22 * 256 + 256 + 256 * 256 + 256 + 14 * 256 + 14);
+    }
+}
