@@ -88,6 +88,8 @@ pub enum ExplorationMode {
     },
     /// The mean action, no noise (evaluation, spec §4).
     Mean,
+    /// Uniform random actions in [−1, 1]^7, ignoring the network (the learner's warm-up).
+    Uniform,
 }
 
 impl Default for ExplorationMode {

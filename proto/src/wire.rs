@@ -217,8 +217,9 @@ pub enum EncodeError {
 
 static SCHEMA_OVERRIDE: std::sync::atomic::AtomicU16 = std::sync::atomic::AtomicU16::new(0);
 
-/// Testing only: makes this process stamp `version` into every frame it sends, to play a
-/// peer built with another schema. 0 restores [`SCHEMA_VERSION`].
+/// Testing only: makes this process stamp `version` into every frame it sends and expect
+/// it in every frame it receives, to play a peer built with another schema. 0 restores
+/// [`SCHEMA_VERSION`].
 #[doc(hidden)]
 pub fn __test_send_schema_version(version: u16) {
     SCHEMA_OVERRIDE.store(version, std::sync::atomic::Ordering::Relaxed);
@@ -286,8 +287,9 @@ pub fn decode_header(frame: &[u8]) -> Result<WireHeader, DecodeError> {
         return Err(DecodeError::BadMagic { expected: MAGIC, found: magic });
     }
     let theirs = u16::from_le_bytes([frame[4], frame[5]]);
-    if theirs != SCHEMA_VERSION {
-        return Err(DecodeError::SchemaMismatch { ours: SCHEMA_VERSION, theirs });
+    let ours = sent_schema_version();
+    if theirs != ours {
+        return Err(DecodeError::SchemaMismatch { ours, theirs });
     }
     if frame.len() < HEADER_LEN {
         return Err(DecodeError::TooShort { len: frame.len(), needed: HEADER_LEN });

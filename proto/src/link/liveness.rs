@@ -224,26 +224,7 @@ fn run(
     let mut last_sweep = Instant::now();
     while !sh.stopping() {
         // 1. our heartbeat
-        let acks = if sh.role == Role::Server {
-            sh.acks
-                .lock()
-                .expect("acks")
-                .iter()
-                .map(|(s, (n, _))| StreamAck { stream_id: *s, next_index: *n })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        let hb = Control::Heartbeat(Heartbeat {
-            role: sh.role,
-            actor_id: sh.actor_id,
-            incarnation: sh.incarnation,
-            uptime_ms: sh.started.elapsed().as_millis() as u64,
-            acks,
-        });
-        if let Err(e) = publ.send(&hb) {
-            tracing::warn!(error = %e, "heartbeat send failed");
-        }
+        send_heartbeat(sh, &mut publ);
         // 2. the peers' heartbeats
         loop {
             match sub.try_recv() {
@@ -304,6 +285,31 @@ fn run(
             }
             std::thread::park_timeout(next - now);
         }
+    }
+    // a last heartbeat carries the final acks of a clean shutdown
+    send_heartbeat(sh, &mut publ);
+}
+
+fn send_heartbeat(sh: &Shared, publ: &mut Publisher<Control>) {
+    let acks = if sh.role == Role::Server {
+        sh.acks
+            .lock()
+            .expect("acks")
+            .iter()
+            .map(|(s, (n, _))| StreamAck { stream_id: *s, next_index: *n })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let hb = Control::Heartbeat(Heartbeat {
+        role: sh.role,
+        actor_id: sh.actor_id,
+        incarnation: sh.incarnation,
+        uptime_ms: sh.started.elapsed().as_millis() as u64,
+        acks,
+    });
+    if let Err(e) = publ.send(&hb) {
+        tracing::warn!(error = %e, "heartbeat send failed");
     }
 }
 

@@ -47,7 +47,7 @@ pub use fleet::{Fleet, FleetArgs, remove_fleet_files};
 pub use liveness::PeerStatus;
 pub use onboard::OnboardLink;
 pub use port::{Delivery, RawInjector, SendReport};
-pub use server::{ServerCounters, ServerLink};
+pub use server::{ServerCounters, ServerLink, StreamStats};
 pub use weights::{WeightsReceiver, WeightsThread, spawn_weights_receiver};
 
 use crate::wire::DecodeError;

@@ -347,6 +347,12 @@ impl Doorbell {
 
     /// Blocks until rung or `timeout`; true if rung.
     pub fn wait(&self, timeout: Duration) -> bool {
+        if timeout.is_zero() {
+            return self.listener.try_wait(|_| {}).is_ok_and(|n| n > 0);
+        }
+        // iceoryx2 0.10 turns the timeout into a socket SO_RCVTIMEO by truncating it to whole
+        // microseconds, and a zero timeval means "block forever": never hand it less than 1 µs.
+        let timeout = timeout.max(Duration::from_micros(1));
         match self.listener.timed_wait(|_| {}, timeout) {
             Ok(n) => n > 0,
             Err(e) => {

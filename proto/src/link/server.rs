@@ -1,6 +1,6 @@
 //! Server side of the link: transitions, summaries and telemetry in; task, commands and
-//! weights out. Create it on the thread that drains the transitions (its iceoryx2 ports
-//! cannot move between threads); weights go out through a thread of their own.
+//! weights out (task and weights through a thread of their own). Create it on the thread that drains the transitions (its iceoryx2 ports
+//! cannot move between threads).
 
 use std::collections::HashMap;
 use std::rc::Rc;
@@ -34,15 +34,27 @@ pub struct ServerCounters {
     pub summaries_received: u64,
     /// Weights publications handed to the weights thread.
     pub weights_published: u64,
-    /// Task or command frames not delivered (no onboard, or buffer full).
+    /// Command frames not delivered (no onboard, or buffer full).
     pub frames_dropped: u64,
     /// Times an onboard was declared dead.
     pub peer_losses: u64,
 }
 
-#[derive(Debug, Clone, Copy)]
-struct StreamIdx {
-    next_index: u64,
+/// What the server knows about one transition stream (one onboard link incarnation).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StreamStats {
+    /// Stream id (the onboard link's incarnation).
+    pub stream_id: u64,
+    /// Actor id of its first transition.
+    pub actor_id: u32,
+    /// Index of the first transition this server saw.
+    pub first_index: u64,
+    /// Index after the last transition seen.
+    pub next_index: u64,
+    /// Transitions received.
+    pub received: u64,
+    /// Transitions missing between `first_index` and `next_index`.
+    pub lost: u64,
 }
 
 /// The server end of the link. See the crate docs for an example.
@@ -52,10 +64,9 @@ pub struct ServerLink {
     transitions: Subscriber<TransitionBatch>,
     summaries: Subscriber<EpisodeSummary>,
     telemetry: Subscriber<Telemetry>,
-    task: Publisher<TaskConfig>,
     commands: Publisher<Control>,
     doorbell: Doorbell,
-    streams: HashMap<u64, StreamIdx>,
+    streams: HashMap<u64, StreamStats>,
     transitions_received: u64,
     transitions_lost: u64,
     summaries_received: u64,
@@ -77,7 +88,6 @@ impl ServerLink {
         let transitions = Subscriber::open(&node, cfg, &port::TRANSITIONS)?;
         let summaries = Subscriber::open(&node, cfg, &port::SUMMARIES)?;
         let telemetry = Subscriber::open(&node, cfg, &port::TELEMETRY)?;
-        let task = Publisher::open(&node, cfg, &port::TASK, id, ringer.clone())?;
         let commands = Publisher::open(&node, cfg, &port::COMMANDS, id, ringer.clone())?;
         let doorbell = Doorbell::open(&node, &cfg.fleet, Bell::Server)?;
         let weights = WeightsPublisher::spawn(cfg, id)?;
@@ -88,7 +98,6 @@ impl ServerLink {
             transitions,
             summaries,
             telemetry,
-            task,
             commands,
             doorbell,
             streams: HashMap::new(),
@@ -108,9 +117,18 @@ impl ServerLink {
     pub fn try_recv_transitions(&mut self) -> Result<Option<TransitionBatch>, LinkError> {
         let Some((h, b)) = self.transitions.try_recv()? else { return Ok(None) };
         let n = b.items.len() as u64;
-        let s = self.streams.entry(h.stream_id).or_insert(StreamIdx { next_index: b.first_index });
+        let s = self.streams.entry(h.stream_id).or_insert(StreamStats {
+            stream_id: h.stream_id,
+            actor_id: b.items.first().map_or(0, |t| t.actor_id),
+            first_index: b.first_index,
+            next_index: b.first_index,
+            received: 0,
+            lost: 0,
+        });
+        s.received += n;
         if b.first_index > s.next_index {
             let gap = b.first_index - s.next_index;
+            s.lost += gap;
             self.transitions_lost += gap;
             tracing::warn!(stream = format_args!("{:#x}", h.stream_id), lost = gap, lost_total = self.transitions_lost,
                 "transition stream has a gap (sender dropped frames)");
@@ -154,9 +172,11 @@ impl ServerLink {
         wait_on(&self.doorbell, self.cfg.spin, timeout, || ready(self))
     }
 
-    /// Publishes the task for the next episodes (latest wins; late joiners get it).
-    pub fn send_task(&mut self, t: &TaskConfig) -> Result<Delivery, LinkError> {
-        self.task.send(t)
+    /// Publishes the task for the next episodes through the latest-wins thread: only the
+    /// newest task is kept, and onboards that join later get it within
+    /// [`LinkConfig::weights_refresh`]. Returns at once.
+    pub fn publish_task(&mut self, t: TaskConfig) {
+        self.weights.publish_task(t);
     }
 
     /// Sends a command (`Start`, `Stop`, `Shutdown`; heartbeats are sent for you).
@@ -170,12 +190,6 @@ impl ServerLink {
         self.weights.publish(w);
     }
 
-    /// Connects pending subscribers of task and commands (the weights thread does this for
-    /// weights on its own).
-    pub fn update_connections(&self) {
-        self.task.update_connections();
-        self.commands.update_connections();
-    }
 
     /// What this side knows about every onboard it has heard from.
     pub fn peers(&self) -> Vec<PeerStatus> {
@@ -192,6 +206,13 @@ impl ServerLink {
         self.shared.heartbeat_rejection.lock().expect("rejection").clone()
     }
 
+    /// Every transition stream seen, by actor id.
+    pub fn streams(&self) -> Vec<StreamStats> {
+        let mut v: Vec<_> = self.streams.values().copied().collect();
+        v.sort_by_key(|s| (s.actor_id, s.stream_id));
+        v
+    }
+
     /// Counters for the server's log and summary.
     pub fn counters(&self) -> ServerCounters {
         ServerCounters {
@@ -206,7 +227,7 @@ impl ServerLink {
             frames_lost: self.transitions.frames_lost + self.summaries.frames_lost,
             summaries_received: self.summaries_received,
             weights_published: self.weights.published(),
-            frames_dropped: self.task.frames_dropped + self.commands.frames_dropped,
+            frames_dropped: self.commands.frames_dropped,
             peer_losses: self.shared.peer_losses.load(Ordering::Relaxed),
         }
     }

@@ -63,7 +63,7 @@ fn in_process_round_trip_of_every_kind() {
     assert_eq!(server.try_recv_summary().unwrap(), Some(samples::summary()));
     assert_eq!(server.try_recv_telemetry().unwrap(), Some(samples::telemetry()));
 
-    assert_eq!(server.send_task(&samples::task()).unwrap(), Delivery::Delivered);
+    server.publish_task(samples::task());
     assert!(onboard.wait(Duration::from_secs(1)));
     assert_eq!(onboard.try_recv_task().unwrap(), Some(samples::task()));
     server.send_command(&Control::Start { actor: Some(1) }).unwrap();

@@ -9,17 +9,31 @@ use std::time::{Duration, Instant};
 
 use super::port::{self, Bell, Doorbell, Publisher, Ringer, Subscriber};
 use super::{LinkConfig, LinkError};
-use crate::messages::ActorWeights;
+use crate::messages::{ActorWeights, TaskConfig};
 
 #[derive(Debug, Default)]
 struct WpInner {
-    slot: Mutex<Option<ActorWeights>>,
+    slot: Mutex<Slots>,
     cv: Condvar,
     stop: AtomicBool,
     published: AtomicU64,
 }
 
-/// Server-side weights thread (owned by [`super::ServerLink`]).
+#[derive(Debug, Default)]
+struct Slots {
+    weights: Option<ActorWeights>,
+    task: Option<TaskConfig>,
+}
+
+impl Slots {
+    fn is_empty(&self) -> bool {
+        self.weights.is_none() && self.task.is_none()
+    }
+}
+
+/// Server-side thread for the latest-wins topics, weights and task (owned by
+/// [`super::ServerLink`]): encodes and publishes off the learner thread, and refreshes
+/// connections every `weights_refresh` so late joiners get both within that time.
 #[derive(Debug)]
 pub(crate) struct WeightsPublisher {
     inner: Arc<WpInner>,
@@ -39,23 +53,31 @@ impl WeightsPublisher {
                     let node = port::create_node(&cfg.fleet, "uav-isac-server-weights")?;
                     let ringer = Ringer::open(&node, &cfg.fleet, Bell::Weights)?;
                     let publ = Publisher::<ActorWeights>::open(&node, &cfg, &port::WEIGHTS, stream_id, ringer.clone())?;
-                    Ok((node, ringer, publ))
+                    let task_ringer = Ringer::open(&node, &cfg.fleet, Bell::Onboard)?;
+                    let task = Publisher::<TaskConfig>::open(&node, &cfg, &port::TASK, stream_id, task_ringer)?;
+                    Ok((node, ringer, publ, task))
                 };
                 match setup() {
-                    Ok((_node, ringer, mut publ)) => {
+                    Ok((_node, ringer, mut publ, mut task_publ)) => {
                         let _ = tx.send(Ok(()));
                         let mut subs = publ.subscriber_count();
                         while !inn.stop.load(Ordering::Relaxed) {
-                            let next = {
+                            let (next, next_task) = {
                                 let g = inn.slot.lock().expect("weights slot");
                                 let (mut g, _) = inn
                                     .cv
                                     .wait_timeout_while(g, cfg.weights_refresh, |s| {
-                                        s.is_none() && !inn.stop.load(Ordering::Relaxed)
+                                        s.is_empty() && !inn.stop.load(Ordering::Relaxed)
                                     })
                                     .expect("weights slot");
-                                g.take()
+                                (g.weights.take(), g.task.take())
                             };
+                            if let Some(t) = next_task
+                                && let Err(e) = task_publ.send(&t)
+                            {
+                                tracing::error!(task = t.task_id, error = %e, "task not published");
+                            }
+                            task_publ.update_connections();
                             if let Some(w) = next {
                                 match publ.send(&w) {
                                     Ok(d) => tracing::debug!(version = w.version, delivery = ?d, "weights published"),
@@ -92,8 +114,13 @@ impl WeightsPublisher {
         }
     }
 
+    pub fn publish_task(&self, t: TaskConfig) {
+        self.inner.slot.lock().expect("weights slot").task = Some(t);
+        self.inner.cv.notify_one();
+    }
+
     pub fn publish(&self, w: ActorWeights) {
-        *self.inner.slot.lock().expect("weights slot") = Some(w);
+        self.inner.slot.lock().expect("weights slot").weights = Some(w);
         self.inner.published.fetch_add(1, Ordering::Relaxed);
         self.inner.cv.notify_one();
     }
