@@ -237,10 +237,11 @@ fn le_chunks<const N: usize>(data: &[u8]) -> impl Iterator<Item = [u8; N]> + '_ 
     })
 }
 
-/// Reads a checkpoint written by [`save`]: the scalars, the learner state, and the replay
-/// contents if the checkpoint has them.
+/// Reads a checkpoint written by [`save`]: the scalars, the learner state, and (when
+/// `with_replay` and the checkpoint has them) the replay contents.
 pub fn load(
     dir: &Path,
+    with_replay: bool,
 ) -> Result<(CheckpointMeta, LearnerState, Option<ReplayState>), CheckpointError> {
     let path = dir.join(LEARNER_FILE);
     let bytes = read(&path)?;
@@ -280,6 +281,7 @@ pub fn load(
     };
 
     let replay = match &meta.replay_file {
+        Some(_) if !with_replay => None,
         None => None,
         Some(name) => {
             if name.contains('/') || name.contains("..") {
@@ -362,7 +364,7 @@ mod tests {
         replay.inserted = 3;
         save(dir.path(), &meta(), &st, Some(&replay)).unwrap();
         assert!(!dir.path().join("replay-2.safetensors").exists());
-        let (m, l, r) = load(dir.path()).unwrap();
+        let (m, l, r) = load(dir.path(), true).unwrap();
         assert_eq!(m.progress, meta().progress);
         assert_eq!(m.replay_file.as_deref(), Some("replay-3.safetensors"));
         assert_eq!(l.meta, st.meta);
@@ -382,10 +384,10 @@ mod tests {
     #[test]
     fn bad_directories_name_the_file() {
         let dir = tempfile::tempdir().unwrap();
-        let err = load(dir.path()).unwrap_err().to_string();
+        let err = load(dir.path(), true).unwrap_err().to_string();
         assert!(err.contains(LEARNER_FILE), "{err}");
         fs::write(dir.path().join(LEARNER_FILE), b"garbage").unwrap();
-        let err = load(dir.path()).unwrap_err().to_string();
+        let err = load(dir.path(), true).unwrap_err().to_string();
         assert!(err.contains(LEARNER_FILE), "{err}");
         // A valid file that names a missing replay file.
         let mut m = meta();
@@ -398,7 +400,7 @@ mod tests {
             HashMap::from([(META_KEY.to_owned(), json)]),
         )
         .unwrap();
-        let err = load(dir.path()).unwrap_err().to_string();
+        let err = load(dir.path(), true).unwrap_err().to_string();
         assert!(err.contains("replay-9.safetensors"), "{err}");
     }
 }

@@ -230,7 +230,7 @@ impl LearnerCore {
         mut learner: Box<dyn Learner>,
         threads: usize,
     ) -> Result<Self, CoreError> {
-        let (meta, state, replay) = checkpoint::load(dir)?;
+        let (meta, state, replay) = checkpoint::load(dir, true)?;
         let mismatch = |reason: String| CoreError::Mismatch {
             dir: dir.display().to_string(),
             reason,
@@ -262,9 +262,21 @@ impl LearnerCore {
         Ok(core)
     }
 
+    fn resume_sac_without_replay(dir: &Path) -> Result<Self, CoreError> {
+        let (mut meta, state, _) = checkpoint::load(dir, false)?;
+        meta.config.replay_capacity = meta.config.batch_size;
+        meta.config.warmup_steps = 0;
+        let device = tch::Device::Cpu;
+        let mut learner = Box::new(Sac::new(&meta.config, device));
+        learner.load_state(&state)?;
+        let mut core = Self::new(meta.config, device, learner);
+        core.weights_version = meta.weights_version;
+        Ok(core)
+    }
+
     /// [`LearnerCore::resume`] for SAC: rebuilds the learner from the checkpoint's config.
     pub fn resume_sac(dir: &Path, threads: usize) -> Result<Self, CoreError> {
-        let (meta, _, _) = checkpoint::load(dir)?;
+        let (meta, _, _) = checkpoint::load(dir, false)?;
         if threads > 0 {
             tch::set_num_threads(threads as i32);
         }
@@ -272,6 +284,22 @@ impl LearnerCore {
         let learner = Box::new(Sac::new(&meta.config, device));
         Self::resume(dir, device, learner, threads)
     }
+}
+
+/// `server export`: writes the actor of the SAC checkpoint in `dir` to `out` as the onboard
+/// safetensors file; returns its `(version, learner_step)` metadata (version = the last
+/// published version + 1, so onboard treats it as newer than anything it flew).
+pub fn export_checkpoint_actor(dir: &Path, out: &Path) -> Result<(u64, u64), CoreError> {
+    let core = LearnerCore::resume_sac_without_replay(dir)?;
+    let p = core.learner.actor_params()?;
+    let (version, step) = (core.weights_version + 1, core.learner.updates());
+    crate::weights::export_safetensors(out, &p, version, step).map_err(|e| {
+        CoreError::Mismatch {
+            dir: out.display().to_string(),
+            reason: e.to_string(),
+        }
+    })?;
+    Ok((version, step))
 }
 
 #[cfg(test)]
@@ -360,6 +388,19 @@ mod tests {
             a.publish_weights().unwrap().params,
             b.publish_weights().unwrap().params
         );
+    }
+
+    #[test]
+    fn export_writes_a_file_onboard_flies() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut core = LearnerCore::sac(cfg());
+        let w = core.publish_weights().unwrap();
+        core.save_checkpoint(dir.path()).unwrap();
+        let out = dir.path().join("actor.safetensors");
+        assert_eq!(export_checkpoint_actor(dir.path(), &out).unwrap(), (2, 0));
+        let file = onboard::policy::read_safetensors_file(&out).unwrap();
+        assert_eq!(file.params, w.params);
+        assert_eq!(file.version, Some(2));
     }
 
     #[test]
