@@ -1,2 +1,10 @@
 //! Onboard daemon library.
+pub mod actor_loop;
+pub mod bench;
+pub mod convert;
+pub mod daemon;
+pub mod fly;
+pub mod latency;
+pub mod policy;
 pub mod trace;
+pub mod weight_slot;

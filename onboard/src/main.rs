@@ -24,6 +24,114 @@ enum Command {
         #[arg(long)]
         scenario: PathBuf,
     },
+    /// Fly an exported actor with its mean action on held-out scenarios (no server needed).
+    Fly(FlyArgs),
+    /// Join a fleet: fly the server's tasks with its weights, stream transitions back.
+    Train(TrainArgs),
+    /// Forward latency of every kernel, then a real-time run while weight updates arrive.
+    Bench(BenchArgs),
+}
+
+#[derive(Debug, clap::Args)]
+struct BenchArgs {
+    /// Timed forward calls per kernel.
+    #[arg(long, default_value_t = 200_000)]
+    iters: u64,
+    /// Weight updates delivered during the real-time run.
+    #[arg(long, default_value_t = 100)]
+    swaps: u64,
+    /// Control tick of the real-time run, microseconds.
+    #[arg(long, default_value_t = 1000)]
+    tick_us: u64,
+    /// Gap between weight updates, milliseconds.
+    #[arg(long, default_value_t = 30)]
+    update_every_ms: u64,
+}
+
+#[derive(Debug, clap::Args)]
+struct TrainArgs {
+    #[command(flatten)]
+    fleet: proto::link::FleetArgs,
+    /// This UAV's actor id within the fleet.
+    #[arg(long, default_value_t = 0)]
+    actor_id: u32,
+    /// Pace the control loop in real time (one step per δt / speed-up) and count deadline misses.
+    #[arg(long)]
+    realtime: bool,
+    /// Speed-up of real-time pacing: 1000 gives a 1 ms tick for δt = 1 s.
+    #[arg(long, default_value_t = 1.0, requires = "realtime")]
+    speedup: f64,
+    /// When new weights may replace the flying ones.
+    #[arg(long, value_enum, default_value_t = SwapAt::AnyStep)]
+    swap_at: SwapAt,
+    /// Transitions per wire frame.
+    #[arg(long, default_value_t = 32)]
+    batch: usize,
+    /// Weights to fly until the server's first update (safetensors).
+    #[arg(long)]
+    initial_weights: Option<PathBuf>,
+    /// Exit after this many episodes.
+    #[arg(long)]
+    max_episodes: Option<u64>,
+    /// Telemetry period in milliseconds.
+    #[arg(long, default_value_t = 500)]
+    telemetry_ms: u64,
+    /// Seed of the exploration noise.
+    #[arg(long, default_value_t = 0x5EED)]
+    seed: u64,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum SwapAt {
+    AnyStep,
+    EpisodeBoundary,
+}
+
+#[derive(Debug, clap::Args)]
+struct FlyArgs {
+    /// Actor weights (safetensors, as `server export` writes them).
+    #[arg(long)]
+    weights: PathBuf,
+    /// Number of scenarios from the seeded test set (ignored with --scenario-file).
+    #[arg(long, default_value_t = 100)]
+    scenarios: usize,
+    /// Which seeded set --scenarios draws from.
+    #[arg(long, value_enum, default_value_t = SetArg::Test)]
+    set: SetArg,
+    /// Scenarios from a file: one JSON object per line, the `trace` input without `actions`.
+    #[arg(long, conflicts_with = "scenarios")]
+    scenario_file: Option<PathBuf>,
+    /// World preset.
+    #[arg(long, default_value = "paper")]
+    preset: String,
+    /// Reward ablation (none, no_nav, no_rate, no_sens, no_ee): changes only reported returns.
+    #[arg(long, default_value = "none")]
+    ablation: String,
+    /// End episodes that exceed the energy budget (the paper's E_max sweep).
+    #[arg(long)]
+    enforce_energy: bool,
+    /// Energy budget E_max in joules.
+    #[arg(long)]
+    e_max_j: Option<f64>,
+    /// Sensing-channel scale s_sens (the paper's zeta_sens sweep).
+    #[arg(long)]
+    sensing_scale: Option<f64>,
+    /// Rate threshold of the satisfaction share, bit/s.
+    #[arg(long, default_value_t = 25e6)]
+    rate_threshold_bps: f64,
+    /// Sensing threshold of the satisfaction share.
+    #[arg(long, default_value_t = 1e10)]
+    sensing_threshold: f64,
+    /// One JSON line per episode, then one summary line.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum SetArg {
+    Test,
+    Ablation,
+    Train,
 }
 
 fn init_tracing() {
@@ -53,6 +161,89 @@ fn run(cli: Cli) -> Result<()> {
             let stdout = std::io::stdout();
             let mut out = std::io::BufWriter::new(stdout.lock());
             onboard::trace::trace_file(&scenario, &mut out)?;
+            Ok(())
+        }
+        Command::Fly(a) => {
+            use onboard::fly::{FlyOptions, ScenarioSource, TaskOverrides};
+            let set = match a.set {
+                SetArg::Test => shared::ScenarioSet::Test,
+                SetArg::Ablation => shared::ScenarioSet::Ablation,
+                SetArg::Train => shared::ScenarioSet::Train,
+            };
+            let opts = FlyOptions {
+                weights: a.weights,
+                source: match a.scenario_file {
+                    Some(f) => ScenarioSource::File(f),
+                    None => ScenarioSource::Set {
+                        set,
+                        count: a.scenarios,
+                    },
+                },
+                preset: shared::Preset::parse(&a.preset)?,
+                ablation: shared::Ablation::parse(&a.ablation)?,
+                overrides: TaskOverrides {
+                    enforce_energy: a.enforce_energy.then_some(true),
+                    e_max_j: a.e_max_j,
+                    sensing_scale: a.sensing_scale,
+                },
+                json: a.json,
+                rate_threshold_bps: a.rate_threshold_bps,
+                sensing_threshold: a.sensing_threshold,
+            };
+            let stdout = std::io::stdout();
+            onboard::fly::fly(&opts, std::io::BufWriter::new(stdout.lock()))?;
+            Ok(())
+        }
+        Command::Bench(a) => {
+            if a.iters == 0 || a.swaps == 0 || a.tick_us == 0 || a.update_every_ms == 0 {
+                anyhow::bail!(
+                    "--iters, --swaps, --tick-us and --update-every-ms must all be at least 1"
+                );
+            }
+            let opts = onboard::bench::BenchOptions {
+                forward_iters: a.iters,
+                swaps: a.swaps,
+                tick: std::time::Duration::from_micros(a.tick_us),
+                update_every: std::time::Duration::from_millis(a.update_every_ms),
+            };
+            let res = onboard::bench::run_bench(&opts)?;
+            print!("{}", res.render(&opts));
+            Ok(())
+        }
+        Command::Train(a) => {
+            use onboard::daemon::{Pacing, TrainOptions};
+            if a.batch == 0 {
+                anyhow::bail!("--batch must be at least 1");
+            }
+            if !(a.speedup.is_finite() && a.speedup > 0.0) {
+                anyhow::bail!("--speedup must be a positive number, got {}", a.speedup);
+            }
+            let link = proto::link::LinkConfig::new(a.fleet.fleet()?).with_actor(a.actor_id);
+            let mut opts = TrainOptions::new(link);
+            let dt = shared::WorldConfig::default().kinematics.dt_s;
+            opts.pacing = if a.realtime {
+                Pacing::RealTime {
+                    tick: std::time::Duration::from_secs_f64(dt / a.speedup),
+                }
+            } else {
+                Pacing::Free
+            };
+            opts.swap_policy = match a.swap_at {
+                SwapAt::AnyStep => onboard::weight_slot::SwapPolicy::AnyStep,
+                SwapAt::EpisodeBoundary => onboard::weight_slot::SwapPolicy::EpisodeBoundary,
+            };
+            opts.batch_transitions = a.batch;
+            opts.initial_weights = a.initial_weights;
+            opts.max_episodes = a.max_episodes;
+            opts.telemetry_period = std::time::Duration::from_millis(a.telemetry_ms.max(1));
+            opts.noise_seed = a.seed;
+            // SIGINT/SIGTERM: finish the current step, flush, print the table, exit 0.
+            let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+            for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+                signal_hook::flag::register(sig, stop.clone())?;
+            }
+            let report = onboard::daemon::run_train(&opts, &stop)?;
+            print!("{}", report.render());
             Ok(())
         }
     }

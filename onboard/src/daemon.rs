@@ -1,0 +1,406 @@
+//! `onboard train`: the daemon of the edge deployment. It flies episodes on the task the
+//! server sends, with the weights the server publishes, and streams every transition,
+//! episode summary and telemetry back over the link.
+//!
+//! Threads: the **control thread** (this function) owns the world, the flying policy and
+//! the link's ports; the **weights thread** receives, verifies and builds each new actor
+//! and offers it to the [`WeightSlot`], from which the control loop takes it between two
+//! steps without blocking or allocating.
+
+use crate::actor_loop::{EpisodeRunner, Exploration};
+use crate::convert;
+use crate::latency::{LatencyRecorder, LatencySummary};
+use crate::policy::{ActorPolicy, HeadKind, PAPER_LAYER_SIZES, PolicyError};
+use crate::weight_slot::{SwapPolicy, WeightSlot};
+use proto::link::{LinkConfig, LinkError, OnboardLink, spawn_weights_receiver};
+use shared::scenario::mix_seed;
+use shared::{ConfigError, Scenario};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, thiserror::Error)]
+pub enum DaemonError {
+    #[error("edge link")]
+    Link(#[from] LinkError),
+    #[error("cannot load initial weights `{path}`")]
+    Weights {
+        path: String,
+        #[source]
+        source: PolicyError,
+    },
+    #[error("world model refused the task")]
+    Config(#[from] ConfigError),
+}
+
+/// How fast the control loop runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Pacing {
+    /// As fast as the CPU allows (training).
+    Free,
+    /// One step per `tick` (δt divided by the speed-up); a step that ends past its
+    /// deadline counts as a miss and the schedule restarts from now.
+    RealTime { tick: Duration },
+}
+
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub link: LinkConfig,
+    pub pacing: Pacing,
+    pub swap_policy: SwapPolicy,
+    /// Transitions per wire frame (the last frame of an episode may be shorter).
+    pub batch_transitions: usize,
+    pub telemetry_period: Duration,
+    /// Weights to fly before the server's first update (safetensors export).
+    pub initial_weights: Option<PathBuf>,
+    /// Stop after this many episodes (tests, benches).
+    pub max_episodes: Option<u64>,
+    /// Seed of the exploration noise.
+    pub noise_seed: u64,
+}
+
+impl TrainOptions {
+    pub fn new(link: LinkConfig) -> Self {
+        Self {
+            link,
+            pacing: Pacing::Free,
+            swap_policy: SwapPolicy::AnyStep,
+            batch_transitions: 32,
+            telemetry_period: Duration::from_millis(500),
+            initial_weights: None,
+            max_episodes: None,
+            noise_seed: 0x5EED,
+        }
+    }
+}
+
+/// Latency of the steps flown on one weights version.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VersionLatency {
+    pub version: u64,
+    pub latency: LatencySummary,
+}
+
+/// What a daemon run did, printed at exit.
+#[derive(Debug, Clone, Default)]
+pub struct DaemonReport {
+    pub episodes: u64,
+    pub steps: u64,
+    pub inference: LatencySummary,
+    pub per_version: Vec<VersionLatency>,
+    pub swaps: u64,
+    /// Message arrival → first step flown on the new weights, largest seen.
+    pub swap_max_us: f64,
+    pub swap_last_us: f64,
+    pub deadline_misses: u64,
+    pub weights_rejected: u64,
+    pub weights_version: u64,
+    pub link: proto::LinkCounters,
+}
+
+impl DaemonReport {
+    /// The latency table printed at exit.
+    pub fn render(&self) -> String {
+        let mut t = String::new();
+        t.push_str(&format!(
+            "episodes {}  steps {}  swaps {} (max {:.1} us arrival→first step)  deadline misses {}  rejected updates {}\n",
+            self.episodes, self.steps, self.swaps, self.swap_max_us, self.deadline_misses, self.weights_rejected
+        ));
+        t.push_str(&format!(
+            "transitions sent {}  dropped {}  unacked at peer loss {}\n",
+            self.link.transitions_sent,
+            self.link.transitions_dropped,
+            self.link.transitions_unacked_at_peer_loss
+        ));
+        t.push_str("weights version      steps    p50 us    p99 us  p99.9 us    max us\n");
+        let row = |name: String, l: &LatencySummary| {
+            format!(
+                "{name:<15} {:>10} {:>9.2} {:>9.2} {:>9.2} {:>9.2}\n",
+                l.count, l.p50_us, l.p99_us, l.p999_us, l.max_us
+            )
+        };
+        for v in &self.per_version {
+            t.push_str(&row(v.version.to_string(), &v.latency));
+        }
+        t.push_str(&row("all".to_string(), &self.inference));
+        t
+    }
+}
+
+fn placeholder_policy() -> ActorPolicy {
+    let n: usize = PAPER_LAYER_SIZES
+        .windows(2)
+        .map(|w| (w[0] * w[1] + w[1]) as usize)
+        .sum();
+    // Version 0 marks "no weights yet": it is never flown except under uniform exploration,
+    // which ignores the network.
+    ActorPolicy::from_parts(
+        &PAPER_LAYER_SIZES,
+        HeadKind::SquashedGaussian,
+        &vec![0.0; n],
+        0,
+    )
+    .expect("the paper architecture with zero weights is valid")
+}
+
+/// Book a taken update. The first weights after start (replacing the version-0
+/// placeholder) are an install, not a swap: they are not counted or timed.
+fn note_swap(
+    rec: &crate::weight_slot::SwapRecord,
+    report: &mut DaemonReport,
+    swap_arrival: &mut Option<Instant>,
+    current: &mut LatencyRecorder,
+    per_version: &mut Vec<VersionLatency>,
+) {
+    if rec.from_version == 0 {
+        return;
+    }
+    report.swaps += 1;
+    *swap_arrival = Some(rec.arrived_at);
+    // Pre-reserved: pushing never allocates on the control thread.
+    if per_version.len() < per_version.capacity() {
+        per_version.push(VersionLatency {
+            version: rec.from_version,
+            latency: current.summary(),
+        });
+    }
+    current.reset();
+}
+
+fn wire_latency(l: &LatencySummary) -> proto::LatencyUs {
+    proto::LatencyUs {
+        p50: l.p50_us as f32,
+        p99: l.p99_us as f32,
+        p999: l.p999_us as f32,
+        max: l.max_us as f32,
+    }
+}
+
+/// Run the daemon until `stop` is set, a `Shutdown` command arrives, or `max_episodes`.
+/// On stop the current step finishes, unsent transitions are flushed, and the report is
+/// returned.
+pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport, DaemonError> {
+    let started = Instant::now();
+    let actor_id = opts.link.actor_id;
+    let mut link = OnboardLink::open(&opts.link)?;
+    let mut policy = match &opts.initial_weights {
+        Some(p) => {
+            ActorPolicy::from_safetensors_file(p).map_err(|source| DaemonError::Weights {
+                path: p.display().to_string(),
+                source,
+            })?
+        }
+        None => placeholder_policy(),
+    };
+    // Only weights newer than the flying ones may replace them.
+    let slot = Arc::new(WeightSlot::new(policy.version(), opts.swap_policy));
+    let slot_rx = slot.clone();
+    let weights_thread = spawn_weights_receiver(&opts.link, move |w| {
+        let arrived = Instant::now();
+        // A refusal is counted and logged by the slot; the flying weights stay.
+        let _ = slot_rx.submit(&convert::update_from_wire(&w), arrived);
+    })?;
+    let _weights_thread = weights_thread;
+
+    let mut report = DaemonReport::default();
+    let mut overall = LatencyRecorder::new();
+    let mut current = LatencyRecorder::new();
+    let mut per_version: Vec<VersionLatency> = Vec::with_capacity(1024);
+    let mut task: Option<proto::TaskConfig> = None;
+    let mut episodes_on_task = 0u64;
+    let mut paused = false;
+    let mut shutdown = false;
+    let mut runner: Option<(proto::Preset, proto::Interference, EpisodeRunner)> = None;
+    let mut batch: Vec<proto::Transition> = Vec::with_capacity(opts.batch_transitions.max(1));
+    let mut last_telemetry = Instant::now();
+    let mut episode_id = 0u64;
+    // Arrival time of weights taken but not flown yet (for arrival → first step).
+    let mut swap_arrival: Option<Instant> = None;
+
+    let send_telemetry =
+        |link: &mut OnboardLink, report: &DaemonReport, overall: &LatencyRecorder, version: u64| {
+            let t = proto::Telemetry {
+                actor_id,
+                uptime_ms: started.elapsed().as_millis() as u64,
+                weights_version: version,
+                inference_us: wire_latency(&overall.summary()),
+                deadline_misses: report.deadline_misses,
+                weight_swaps: report.swaps,
+                last_swap_us: report.swap_last_us as f32,
+                weights_rejected: report.weights_rejected,
+                link: link.counters(),
+            };
+            if let Err(e) = link.send_telemetry(&t) {
+                tracing::warn!(error = %e, "telemetry not sent");
+            }
+        };
+
+    'episodes: while !stop.load(Ordering::Relaxed) && !shutdown {
+        if opts.max_episodes.is_some_and(|m| report.episodes >= m) {
+            break;
+        }
+        // Commands and the newest task.
+        while let Some(c) = link.try_recv_command()? {
+            if !c.is_for(actor_id) {
+                continue;
+            }
+            match c {
+                proto::Control::Start { .. } => paused = false,
+                proto::Control::Stop { .. } => paused = true,
+                proto::Control::Shutdown { .. } => shutdown = true,
+                proto::Control::Heartbeat(_) => {}
+            }
+        }
+        while let Some(t) = link.try_recv_task()? {
+            if t.actor.is_none_or(|a| a == actor_id)
+                && task.as_ref().is_none_or(|old| old.task_id != t.task_id)
+            {
+                task = Some(t);
+                episodes_on_task = 0;
+            }
+        }
+        if shutdown {
+            break;
+        }
+        if let Some(rec) = slot.take_if_newer(&mut policy, true) {
+            note_swap(
+                &rec,
+                &mut report,
+                &mut swap_arrival,
+                &mut current,
+                &mut per_version,
+            );
+        }
+        report.weights_rejected = slot.reject_counts().total();
+        if last_telemetry.elapsed() >= opts.telemetry_period {
+            send_telemetry(&mut link, &report, &overall, policy.version());
+            last_telemetry = Instant::now();
+        }
+        let Some(tc) = task.clone() else {
+            link.wait(Duration::from_millis(50));
+            continue;
+        };
+        let exploration = convert::exploration_from_wire(tc.exploration);
+        if paused || (policy.version() == 0 && exploration != Exploration::Uniform) {
+            link.wait(Duration::from_millis(50));
+            continue;
+        }
+
+        // (Re)build the world when the preset or interference model changes.
+        if runner
+            .as_ref()
+            .is_none_or(|(p, i, _)| *p != tc.preset || *i != tc.interference)
+        {
+            let mut world = convert::preset_from_wire(tc.preset).world();
+            world.channel.interference = convert::interference_from_wire(tc.interference);
+            let r = EpisodeRunner::new(
+                world,
+                convert::ablation_from_wire(tc.ablation),
+                mix_seed(opts.noise_seed, actor_id.into()),
+            )?;
+            runner = Some((tc.preset, tc.interference, r));
+        }
+        let (_, _, r) = runner.as_mut().expect("built above");
+        r.set_ablation(convert::ablation_from_wire(tc.ablation));
+        let world = r.env().config().clone();
+        let seed = if episodes_on_task == 0 {
+            tc.scenario_seed
+        } else {
+            mix_seed(tc.scenario_seed, episodes_on_task)
+        };
+        let scenario = Scenario::generate(seed, &world.area, &world.scenario);
+        let wtask = convert::task_from_wire(&tc);
+        r.begin(scenario, wtask, exploration)?;
+        episodes_on_task += 1;
+        episode_id += 1;
+        let stochastic = exploration == Exploration::Stochastic;
+        let mut versions = proto::PolicyVersions {
+            first: policy.version(),
+            last: policy.version(),
+        };
+        let mut next_deadline = Instant::now();
+        let mut first_step = true;
+
+        while r.is_running() {
+            if let Some(rec) = slot.take_if_newer(&mut policy, first_step) {
+                note_swap(
+                    &rec,
+                    &mut report,
+                    &mut swap_arrival,
+                    &mut current,
+                    &mut per_version,
+                );
+            }
+            first_step = false;
+            let t0 = Instant::now();
+            let (a, lp) = r.act(&mut policy);
+            let dt = t0.elapsed();
+            current.record(dt);
+            overall.record(dt);
+            let Some(step) = r.apply(a, lp) else { break };
+            if let Some(arrived) = swap_arrival.take() {
+                let us = arrived.elapsed().as_secs_f64() * 1e6;
+                report.swap_last_us = us;
+                report.swap_max_us = report.swap_max_us.max(us);
+            }
+            versions.last = policy.version();
+            report.steps += 1;
+            let stopping = stop.load(Ordering::Relaxed);
+            batch.push(convert::transition_to_wire(
+                &step,
+                actor_id,
+                episode_id,
+                policy.version(),
+                stochastic,
+                stopping && !step.terminated,
+            ));
+            if batch.len() >= opts.batch_transitions || step.terminated || stopping {
+                link.send_transitions(&batch)?;
+                batch.clear();
+            }
+            if let Pacing::RealTime { tick } = opts.pacing {
+                next_deadline += tick;
+                let now = Instant::now();
+                if now > next_deadline {
+                    report.deadline_misses += 1;
+                    next_deadline = now;
+                } else {
+                    std::thread::sleep(next_deadline - now);
+                }
+            }
+            if stopping {
+                break 'episodes;
+            }
+            if last_telemetry.elapsed() >= opts.telemetry_period {
+                send_telemetry(&mut link, &report, &overall, policy.version());
+                last_telemetry = Instant::now();
+            }
+        }
+        report.episodes += 1;
+        let ep = r.report();
+        let summary =
+            convert::summary_to_wire(&ep, actor_id, episode_id, tc.task_id, versions, &wtask);
+        if let Err(e) = link.send_summary(&summary) {
+            tracing::warn!(error = %e, episode = episode_id, "episode summary not sent");
+        }
+        tracing::debug!(episode = episode_id, outcome = ?ep.outcome, steps = ep.steps, "episode done");
+    }
+    if !batch.is_empty() {
+        link.send_transitions(&batch)?;
+    }
+    per_version.push(VersionLatency {
+        version: policy.version(),
+        latency: current.summary(),
+    });
+    report.weights_rejected = slot.reject_counts().total();
+    send_telemetry(&mut link, &report, &overall, policy.version());
+    report.inference = overall.summary();
+    report.per_version = per_version
+        .into_iter()
+        .filter(|v| v.latency.count > 0)
+        .collect();
+    report.weights_version = policy.version();
+    report.link = link.counters();
+    Ok(report)
+}

@@ -1,0 +1,475 @@
+//! `onboard fly`: evaluation episodes with the deterministic mean action (spec §4), on
+//! the seeded test set or on scenarios from a file, with no server present.
+
+use crate::actor_loop::{EpisodeRunner, Exploration};
+use crate::latency::LatencyRecorder;
+use crate::policy::{ActorPolicy, PolicyError};
+use crate::trace::{ScenarioSpec, TraceError, scenario_spec};
+use serde::{Deserialize, Serialize};
+use shared::metrics::ArrivalRecord;
+use shared::{
+    Ablation, ConfigError, EpisodeReport, EvalSummary, Outcome, Preset, Scenario, ScenarioSet, Task,
+};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, thiserror::Error)]
+pub enum FlyError {
+    #[error("cannot load actor weights from `{path}`")]
+    Weights {
+        path: String,
+        #[source]
+        source: PolicyError,
+    },
+    #[error("cannot read scenario file `{path}`")]
+    Read {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("scenario file `{path}` line {line}")]
+    Line {
+        path: String,
+        line: usize,
+        #[source]
+        source: TraceError,
+    },
+    #[error("scenario file `{0}` holds no scenarios")]
+    Empty(String),
+    #[error("world model refused the settings")]
+    Config(#[from] ConfigError),
+    #[error("writing results failed")]
+    Write(#[from] std::io::Error),
+}
+
+/// Where the evaluation scenarios come from.
+#[derive(Debug, Clone)]
+pub enum ScenarioSource {
+    /// The first `count` scenarios of a seeded set (the test set by default).
+    Set { set: ScenarioSet, count: usize },
+    /// One JSON object per line, the `onboard trace` input without `actions`.
+    File(PathBuf),
+}
+
+/// Task overrides for the paper's sweeps (energy budget, sensing channel).
+#[derive(Debug, Clone, Default)]
+pub struct TaskOverrides {
+    pub enforce_energy: Option<bool>,
+    pub e_max_j: Option<f64>,
+    pub sensing_scale: Option<f64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct FlyOptions {
+    pub weights: PathBuf,
+    pub source: ScenarioSource,
+    pub preset: Preset,
+    pub ablation: Ablation,
+    pub overrides: TaskOverrides,
+    /// One JSON line per episode, then a summary line.
+    pub json: bool,
+    /// Rate threshold for the satisfaction share (25 Mbps in the paper).
+    pub rate_threshold_bps: f64,
+    /// Sensing threshold for the satisfaction share (1e10 in the paper).
+    pub sensing_threshold: f64,
+}
+
+/// One line of `fly --scenario-file`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ScenarioLine {
+    cus: Vec<Vec<f64>>,
+    targets: Vec<Vec<f64>>,
+    #[serde(default)]
+    start: Option<Vec<f64>>,
+    #[serde(default)]
+    task: Option<Task>,
+    #[serde(default)]
+    preset: Option<String>,
+    #[serde(default)]
+    ablation: Option<String>,
+    #[serde(default)]
+    interference: Option<String>,
+}
+
+/// Read a scenario file: one JSON object per line (blank lines skipped).
+pub fn read_scenario_file(path: &Path) -> Result<Vec<ScenarioSpec>, FlyError> {
+    let p = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| FlyError::Read {
+        path: p.clone(),
+        source,
+    })?;
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        let err = |source| FlyError::Line {
+            path: p.clone(),
+            line: i + 1,
+            source,
+        };
+        let l: ScenarioLine = serde_json::from_str(line).map_err(|e| err(TraceError::Json(e)))?;
+        let spec = scenario_spec(
+            &l.cus,
+            &l.targets,
+            l.start.as_deref(),
+            l.task,
+            l.preset.as_deref(),
+            l.ablation.as_deref(),
+            l.interference.as_deref(),
+        )
+        .map_err(err)?;
+        out.push(spec);
+    }
+    if out.is_empty() {
+        return Err(FlyError::Empty(p));
+    }
+    Ok(out)
+}
+
+/// One episode line of `fly --json`.
+#[derive(Debug, Serialize)]
+pub struct EpisodeLine<'a> {
+    pub episode: usize,
+    pub outcome: Outcome,
+    pub steps: u32,
+    pub served: u32,
+    pub bits: f64,
+    pub energy_j: f64,
+    pub ee_mbit_per_j: f64,
+    pub mean_speed_mps: f64,
+    pub episode_return: f64,
+    pub arrivals: &'a [ArrivalRecord],
+}
+
+/// The summary line of `fly --json`.
+#[derive(Debug, Serialize)]
+pub struct FlySummary {
+    #[serde(flatten)]
+    pub eval: EvalSummary,
+    pub weights_version: u64,
+    pub kernel: &'static str,
+    pub forward_p50_us: f64,
+    pub forward_p99_us: f64,
+    pub forward_max_us: f64,
+}
+
+/// Results of a fly run (also returned to callers such as the training job).
+#[derive(Debug)]
+pub struct FlyResult {
+    pub reports: Vec<EpisodeReport>,
+    pub summary: FlySummary,
+}
+
+/// Build the list of (scenario, task, ablation) to fly.
+fn plan(opts: &FlyOptions) -> Result<Vec<(Scenario, Task, Ablation)>, FlyError> {
+    let world = opts.preset.world();
+    let apply = |mut t: Task| {
+        if let Some(v) = opts.overrides.enforce_energy {
+            t.enforce_energy = v;
+        }
+        if let Some(v) = opts.overrides.e_max_j {
+            t.e_max_j = v;
+        }
+        if let Some(v) = opts.overrides.sensing_scale {
+            t.sensing_scale = v;
+        }
+        t.validate().map(|()| t)
+    };
+    match &opts.source {
+        ScenarioSource::Set { set, count } => {
+            let task = apply(Task::final_for(&world))?;
+            Ok((0..*count as u64)
+                .map(|i| {
+                    (
+                        Scenario::from_set(*set, i, &world.area, &world.scenario),
+                        task,
+                        opts.ablation,
+                    )
+                })
+                .collect())
+        }
+        ScenarioSource::File(path) => read_scenario_file(path)?
+            .into_iter()
+            .map(|s| Ok((s.scenario, apply(s.task)?, s.ablation)))
+            .collect(),
+    }
+}
+
+/// Fly `policy` over the planned scenarios with the mean action.
+pub fn fly_policy(
+    policy: &mut ActorPolicy,
+    opts: &FlyOptions,
+    mut out: impl Write,
+) -> Result<FlyResult, FlyError> {
+    let plan = plan(opts)?;
+    let world = opts.preset.world();
+    let mut runner = EpisodeRunner::new(world, opts.ablation, 0)?;
+    let mut latency = LatencyRecorder::new();
+    let mut reports = Vec::with_capacity(plan.len());
+    for (i, (scenario, task, ablation)) in plan.into_iter().enumerate() {
+        runner.set_ablation(ablation);
+        runner.begin(scenario, task, Exploration::Mean)?;
+        while runner.is_running() {
+            let t0 = Instant::now();
+            let (a, lp) = runner.act(policy);
+            latency.record(t0.elapsed());
+            runner.apply(a, lp);
+        }
+        let r = runner.report();
+        if opts.json {
+            let line = EpisodeLine {
+                episode: i,
+                outcome: r.outcome,
+                steps: r.steps,
+                served: r.served,
+                bits: r.bits,
+                energy_j: r.energy_j,
+                ee_mbit_per_j: r.ee_mbit_per_j,
+                mean_speed_mps: r.mean_speed_mps,
+                episode_return: r.episode_return,
+                arrivals: &r.arrivals,
+            };
+            serde_json::to_writer(&mut out, &line).map_err(std::io::Error::from)?;
+            out.write_all(b"\n")?;
+        }
+        reports.push(r);
+    }
+    let eval = EvalSummary::from_reports(&reports, opts.rate_threshold_bps, opts.sensing_threshold);
+    let lat = latency.summary();
+    let summary = FlySummary {
+        eval,
+        weights_version: policy.version(),
+        kernel: policy.kernel().as_str(),
+        forward_p50_us: lat.p50_us,
+        forward_p99_us: lat.p99_us,
+        forward_max_us: lat.max_us,
+    };
+    if opts.json {
+        serde_json::to_writer(&mut out, &serde_json::json!({ "summary": &summary }))
+            .map_err(std::io::Error::from)?;
+        out.write_all(b"\n")?;
+    } else {
+        out.write_all(render_summary(&summary).as_bytes())?;
+    }
+    out.flush()?;
+    Ok(FlyResult { reports, summary })
+}
+
+/// `onboard fly --weights FILE …`.
+pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
+    let mut policy =
+        ActorPolicy::from_safetensors_file(&opts.weights).map_err(|source| FlyError::Weights {
+            path: opts.weights.display().to_string(),
+            source,
+        })?;
+    fly_policy(&mut policy, opts, out)
+}
+
+fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
+    v.map_or_else(
+        || "n/a".to_string(),
+        |x| format!("{:.*}", digits, x * scale),
+    )
+}
+
+/// The terminal table of a fly run.
+pub fn render_summary(s: &FlySummary) -> String {
+    let e = &s.eval;
+    let rows = [
+        ("episodes", e.episodes.to_string()),
+        ("completion", format!("{:.1} %", 100.0 * e.completion_rate)),
+        (
+            "EE, all episodes (Mbit/J)",
+            format!("{:.3}", e.mean_ee_mbit_per_j),
+        ),
+        (
+            "EE, completed (Mbit/J)",
+            opt(e.mean_ee_completed_mbit_per_j, 1.0, 3),
+        ),
+        ("steps, completed", opt(e.mean_steps_completed, 1.0, 1)),
+        (
+            "rate satisfaction",
+            format!(
+                "{} % (>= {:.0} Mbps)",
+                opt(e.rate_satisfaction, 100.0, 1),
+                e.rate_threshold_bps / 1e6
+            ),
+        ),
+        (
+            "sensing satisfaction",
+            format!(
+                "{} % (eps <= {:.0e})",
+                opt(e.sensing_satisfaction, 100.0, 1),
+                e.sensing_threshold
+            ),
+        ),
+        ("served nodes / episode", format!("{:.2}", e.mean_served)),
+        ("mean speed (m/s)", format!("{:.2}", e.mean_speed_mps)),
+        (
+            "outcomes (success/out/energy/timeout)",
+            format!(
+                "{}/{}/{}/{}",
+                e.outcomes[1], e.outcomes[2], e.outcomes[3], e.outcomes[4]
+            ),
+        ),
+        ("weights version", s.weights_version.to_string()),
+        (
+            "inference p50 / p99 (us)",
+            format!(
+                "{:.2} / {:.2} ({})",
+                s.forward_p50_us, s.forward_p99_us, s.kernel
+            ),
+        ),
+    ];
+    let w = rows.iter().map(|r| r.0.len()).max().unwrap_or(0);
+    let mut t = String::new();
+    for (k, v) in rows {
+        t.push_str(&format!("{k:<w$}  {v}\n"));
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::policy::{ActorMeta, HeadKind, PAPER_LAYER_SIZES, write_safetensors_file};
+
+    fn weights_file(dir: &Path) -> PathBuf {
+        let n: usize = PAPER_LAYER_SIZES
+            .windows(2)
+            .map(|w| (w[0] * w[1] + w[1]) as usize)
+            .sum();
+        // small deterministic weights: a policy that drifts, not a trivial zero one
+        let params: Vec<f32> = (0..n)
+            .map(|i| ((i * 7919 % 1000) as f32 / 1000.0 - 0.5) * 0.05)
+            .collect();
+        let path = dir.join("actor.safetensors");
+        write_safetensors_file(
+            &path,
+            &PAPER_LAYER_SIZES,
+            HeadKind::SquashedGaussian,
+            &params,
+            &ActorMeta {
+                version: 3,
+                learner_step: 10,
+            },
+        )
+        .unwrap();
+        path
+    }
+
+    fn opts(weights: PathBuf, source: ScenarioSource) -> FlyOptions {
+        FlyOptions {
+            weights,
+            source,
+            preset: Preset::Paper,
+            ablation: Ablation::None,
+            overrides: TaskOverrides::default(),
+            json: true,
+            rate_threshold_bps: 25e6,
+            sensing_threshold: 1e10,
+        }
+    }
+
+    #[test]
+    fn json_lines_then_summary() {
+        let dir = tempfile::tempdir().unwrap();
+        let w = weights_file(dir.path());
+        let mut out = Vec::new();
+        let res = fly(
+            &opts(
+                w,
+                ScenarioSource::Set {
+                    set: ScenarioSet::Test,
+                    count: 3,
+                },
+            ),
+            &mut out,
+        )
+        .unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let lines: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect();
+        assert_eq!(lines.len(), 4);
+        for l in &lines[..3] {
+            for k in [
+                "outcome",
+                "steps",
+                "served",
+                "bits",
+                "energy_j",
+                "ee_mbit_per_j",
+                "mean_speed_mps",
+                "arrivals",
+            ] {
+                assert!(l.get(k).is_some(), "{k}");
+            }
+        }
+        let s = &lines[3]["summary"];
+        assert_eq!(s["episodes"], 3);
+        assert_eq!(s["weights_version"], 3);
+        assert!(s["forward_p50_us"].as_f64().unwrap() > 0.0);
+        assert_eq!(res.reports.len(), 3);
+        // deterministic: flying again gives the same episodes
+        let again = fly(
+            &opts(
+                dir.path().join("actor.safetensors"),
+                ScenarioSource::Set {
+                    set: ScenarioSet::Test,
+                    count: 3,
+                },
+            ),
+            Vec::new(),
+        )
+        .unwrap();
+        assert_eq!(again.reports, res.reports);
+    }
+
+    #[test]
+    fn scenario_file_and_its_errors() {
+        let dir = tempfile::tempdir().unwrap();
+        let w = weights_file(dir.path());
+        let f = dir.path().join("sc.jsonl");
+        std::fs::write(
+            &f,
+            "{\"cus\": [[500, 600], [700, 500], [200, 200]], \"targets\": [[800, 800], [300, 700], [900, 100]]}\n\n\
+             {\"cus\": [[100, 600], [700, 500], [200, 200]], \"targets\": [[800, 800], [300, 700], [900, 100]], \"task\": {\"enforce_energy\": true, \"e_max_j\": 5000}}\n",
+        )
+        .unwrap();
+        let res = fly(
+            &opts(w.clone(), ScenarioSource::File(f.clone())),
+            Vec::new(),
+        )
+        .unwrap();
+        assert_eq!(res.reports.len(), 2);
+        assert_eq!(res.reports[1].outcome, Outcome::Energy);
+        std::fs::write(&f, "{\"cus\": [[1, 2]], \"targets\": []}\n").unwrap();
+        let err = format!(
+            "{:#}",
+            anyhow::Error::from(
+                fly(
+                    &opts(w.clone(), ScenarioSource::File(f.clone())),
+                    Vec::new()
+                )
+                .unwrap_err()
+            )
+        );
+        assert!(err.contains("line 1") && err.contains("cus"), "{err}");
+        let err = format!(
+            "{:#}",
+            anyhow::Error::from(
+                fly(
+                    &opts(dir.path().join("none"), ScenarioSource::File(f)),
+                    Vec::new()
+                )
+                .unwrap_err()
+            )
+        );
+        assert!(err.contains("cannot load actor weights"), "{err}");
+    }
+}
