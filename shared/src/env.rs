@@ -209,6 +209,13 @@ fn norm3(v: [f64; 3]) -> f64 {
     (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
 }
 
+/// θ = atan2(z, r) in degrees. z ≥ H_min > 0 and r ≥ 0, so atan(z / r) is the same
+/// angle (r = 0 gives +∞ and 90°) at a lower cost than atan2.
+#[inline]
+fn elevation_deg_of(z: f64, r: f64) -> f64 {
+    (z / r).atan().to_degrees()
+}
+
 #[inline]
 fn dist3(a: [f64; 3], b: [f64; 3]) -> f64 {
     norm3([a[0] - b[0], a[1] - b[1], a[2] - b[2]])
@@ -432,7 +439,7 @@ impl UavIsacEnv {
         for m in 0..NUM_CUS {
             let n = self.nodes[m];
             let r = ((q[0] - n[0]).powi(2) + (q[1] - n[1]).powi(2)).sqrt();
-            elevation_deg[m] = q[2].atan2(r).to_degrees();
+            elevation_deg[m] = elevation_deg_of(q[2], r);
             let p_los = physics::los_probability(cfg, elevation_deg[m]);
             gain[m] = physics::channel_gain(d, dist[m], p_los);
         }
@@ -635,7 +642,7 @@ impl UavIsacEnv {
         for m in 0..NUM_CUS {
             let n = self.nodes[m];
             let r = ((q[0] - n[0]).powi(2) + (q[1] - n[1]).powi(2)).sqrt();
-            elev[m] = q[2].atan2(r).to_degrees();
+            elev[m] = elevation_deg_of(q[2], r);
         }
         self.observation_with(q, v, t, &dist, &elev, &self.state.served)
     }

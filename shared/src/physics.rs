@@ -98,7 +98,7 @@ pub fn sinr(cfg: &WorldConfig, p: &[f64; NUM_CUS], g: &[f64; NUM_CUS]) -> [f64; 
 /// Shannon rate R = B log₂(1 + SINR) in bit/s.
 #[inline]
 pub fn shannon_rate(cfg: &WorldConfig, sinr: f64) -> f64 {
-    cfg.channel.bandwidth_hz * sinr.ln_1p() * std::f64::consts::LOG2_E
+    cfg.channel.bandwidth_hz * (1.0 + sinr).log2()
 }
 
 /// Sensing-error surrogate ε = ξ / SNR_echo (spec §3.6; paper eq. (sensing_error));
