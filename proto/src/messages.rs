@@ -76,9 +76,10 @@ pub enum Interference {
 }
 
 /// How the onboard actor turns its network output into an action.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub enum ExplorationMode {
     /// Sample the squashed Gaussian (SAC, PPO); the transition carries its log-probability.
+    #[default]
     Stochastic,
     /// Deterministic output plus Gaussian noise of this standard deviation, then clipped to
     /// [−1, 1] (TD3, DDPG).
@@ -90,12 +91,6 @@ pub enum ExplorationMode {
     Mean,
     /// Uniform random actions in [−1, 1]^7, ignoring the network (the learner's warm-up).
     Uniform,
-}
-
-impl Default for ExplorationMode {
-    fn default() -> Self {
-        ExplorationMode::Stochastic
-    }
 }
 
 /// Curriculum values of one episode (spec §1, "Curriculum").

@@ -279,7 +279,7 @@ pub(crate) mod f32_le_bytes {
             f.write_str("a byte string of little-endian f32 values")
         }
         fn visit_bytes<E: Error>(self, b: &[u8]) -> Result<Vec<f32>, E> {
-            if b.len() % 4 != 0 {
+            if !b.len().is_multiple_of(4) {
                 return Err(E::invalid_length(b.len(), &"a multiple of 4 bytes"));
             }
             Ok(from_le(b))

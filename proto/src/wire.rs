@@ -369,6 +369,31 @@ pub fn decode_any(frame: &[u8]) -> Result<(WireHeader, AnyMessage), DecodeError>
     Ok((h, m))
 }
 
+/// Encodes any message as a frame.
+pub fn encode_any(m: &AnyMessage, sequence: u64, stream_id: u64) -> Result<Vec<u8>, EncodeError> {
+    match m {
+        AnyMessage::Transitions(x) => encode(x, sequence, stream_id),
+        AnyMessage::Task(x) => encode(x, sequence, stream_id),
+        AnyMessage::Weights(x) => encode(x, sequence, stream_id),
+        AnyMessage::Summary(x) => encode(x, sequence, stream_id),
+        AnyMessage::Telemetry(x) => encode(x, sequence, stream_id),
+        AnyMessage::Control(x) => encode(x, sequence, stream_id),
+    }
+}
+
+/// Puts a valid header (this schema, `kind`, correct length and CRC) in front of `payload`,
+/// so fuzzers and tests reach the payload decoder with arbitrary bytes.
+pub fn frame_raw_payload(kind: MessageKind, payload: &[u8]) -> Vec<u8> {
+    let mut out = vec![0u8; HEADER_LEN];
+    out.extend_from_slice(payload);
+    out[0..4].copy_from_slice(&MAGIC);
+    out[4..6].copy_from_slice(&sent_schema_version().to_le_bytes());
+    out[6] = kind as u8;
+    out[24..28].copy_from_slice(&(payload.len() as u32).to_le_bytes());
+    out[28..32].copy_from_slice(&crc32fast::hash(payload).to_le_bytes());
+    out
+}
+
 /// Decodes the payload bytes alone (no header) as every message type in turn. Used by the
 /// fuzz target to reach the postcard decoder without first forging a valid CRC.
 pub fn decode_payload_as_each(payload: &[u8]) -> [bool; 6] {

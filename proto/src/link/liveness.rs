@@ -128,10 +128,10 @@ impl Shared {
         let e = a.entry(stream_id).or_insert((0, Instant::now()));
         e.0 = e.0.max(next_index);
         e.1 = Instant::now();
-        if a.len() > 64 {
-            if let Some(oldest) = a.iter().min_by_key(|(_, v)| v.1).map(|(k, _)| *k) {
-                a.remove(&oldest);
-            }
+        if a.len() > 64
+            && let Some(oldest) = a.iter().min_by_key(|(_, v)| v.1).map(|(k, _)| *k)
+        {
+            a.remove(&oldest);
         }
     }
 
@@ -317,10 +317,10 @@ fn on_heartbeat(sh: &Shared, h: Heartbeat) {
     if h.role == sh.role {
         return;
     }
-    if sh.role == Role::Onboard {
-        if let Some(a) = h.acks.iter().find(|a| a.stream_id == sh.incarnation) {
-            sh.accounted_end.fetch_max(a.next_index, Ordering::AcqRel);
-        }
+    if sh.role == Role::Onboard
+        && let Some(a) = h.acks.iter().find(|a| a.stream_id == sh.incarnation)
+    {
+        sh.accounted_end.fetch_max(a.next_index, Ordering::AcqRel);
     }
     let key = if sh.role == Role::Server { h.actor_id } else { None };
     let now = Instant::now();

@@ -25,6 +25,8 @@ use crate::wire::{self, DecodeError, Message, MessageKind, WireHeader};
 
 pub(crate) type Ipc = ipc::Service;
 pub(crate) type IoxNode = Node<Ipc>;
+/// Port factory of a `[u8]` publish-subscribe service.
+pub(crate) type Frames = PsFactory<Ipc, [u8], ()>;
 
 /// Which receiving side a doorbell wakes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -220,7 +222,7 @@ pub(crate) fn open_topic(
     node: &IoxNode,
     fleet: &Fleet,
     t: &Topic,
-) -> Result<(String, PsFactory<Ipc, [u8], ()>), LinkError> {
+) -> Result<(String, Frames), LinkError> {
     let (full, name) = service_name(fleet, t.name)?;
     let deadline = Instant::now() + Duration::from_secs(2);
     loop {
@@ -614,10 +616,11 @@ impl<M: Message> Subscriber<M> {
 
     fn track(&mut self, h: &WireHeader) {
         let now = Instant::now();
-        if self.streams.len() >= MAX_TRACKED_STREAMS && !self.streams.contains_key(&h.stream_id) {
-            if let Some(oldest) = self.streams.iter().min_by_key(|(_, s)| s.last_seen).map(|(k, _)| *k) {
-                self.streams.remove(&oldest);
-            }
+        if self.streams.len() >= MAX_TRACKED_STREAMS
+            && !self.streams.contains_key(&h.stream_id)
+            && let Some(oldest) = self.streams.iter().min_by_key(|(_, s)| s.last_seen).map(|(k, _)| *k)
+        {
+            self.streams.remove(&oldest);
         }
         let s = self.streams.entry(h.stream_id).or_insert(StreamSeq { next_seq: h.sequence, last_seen: now });
         if h.sequence > s.next_seq {
