@@ -323,6 +323,30 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         let mut first_step = true;
 
         while r.is_running() {
+            // Commands between two steps: `Stop` holds the loop here (the server's flow
+            // control while its learner catches up; the simulated episode resumes where it
+            // stopped), `Start` releases it, `Shutdown` ends the run after this step.
+            loop {
+                while let Some(c) = link.try_recv_command()? {
+                    if c.is_for(actor_id) {
+                        match c {
+                            proto::Control::Start { .. } => paused = false,
+                            proto::Control::Stop { .. } => paused = true,
+                            proto::Control::Shutdown { .. } => shutdown = true,
+                            proto::Control::Heartbeat(_) => {}
+                        }
+                    }
+                }
+                if !paused || shutdown || stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                link.wait(Duration::from_millis(5));
+                // Time spent held is not a missed deadline.
+                next_deadline = Instant::now();
+            }
+            if shutdown {
+                break 'episodes;
+            }
             if let Some(rec) = slot.take_if_newer(&mut policy, first_step) {
                 note_swap(
                     &rec,
