@@ -1,1 +1,194 @@
-fn main() {}
+//! Learning check (not a test): CG-SAC's learner on a one-node task of the real world model.
+//!
+//! The UAV starts at a random point of the central 200 m × 200 m square at 100 m altitude;
+//! communication user 0 sits at (700, 600) m, the other five nodes in the far corners. An
+//! episode succeeds when the UAV comes within d_th = 80 m (3-D) of user 0, and ends there;
+//! it is cut after 60 steps otherwise. Reward: the world model's navigation term R_nav
+//! (progress towards the nearest unserved node, in [−1, 1]) plus 5 on success.
+//!
+//! The loop is the deployment path in miniature: transitions go into `LearnerCore`, the rate
+//! limiter decides the updates, the published `ActorWeights` are loaded into the onboard
+//! `ActorPolicy`, which acts (sampled actions while training, `tanh(mean)` when evaluated).
+//!
+//! `cargo run --release -p server --example learn_one_node` (≈ 3 min on 2 cores).
+
+use std::time::Instant;
+
+use onboard::policy::{ActorPolicy, HeadKind};
+use server::config::{DeviceSpec, LearnerConfig};
+use server::core::LearnerCore;
+use server::rng::Rng;
+use shared::{Ablation, CurriculumConfig, Scenario, UavIsacEnv, WorldConfig};
+
+const MAX_STEPS: u32 = 60;
+const GOAL: [f64; 2] = [700.0, 600.0];
+const BONUS: f32 = 5.0;
+const TRAIN_STEPS: u64 = 15_000;
+const EVAL_EPISODES: usize = 200;
+
+fn scenario(rng: &mut Rng) -> Scenario {
+    let start = [
+        400.0 + 200.0 * rng.uniform(),
+        400.0 + 200.0 * rng.uniform(),
+        100.0,
+    ];
+    Scenario {
+        cus: [GOAL, [50.0, 50.0], [50.0, 950.0]],
+        targets: [[950.0, 50.0], [950.0, 950.0], [60.0, 60.0]],
+        start,
+    }
+}
+
+fn goal_distance(p: [f64; 3]) -> f64 {
+    ((p[0] - GOAL[0]).powi(2) + (p[1] - GOAL[1]).powi(2) + p[2].powi(2)).sqrt()
+}
+
+/// How an episode's actions are chosen.
+enum Mode<'a> {
+    Uniform(&'a mut Rng),
+    Sample(&'a mut ActorPolicy, &'a mut Rng),
+    Mean(&'a mut ActorPolicy),
+}
+
+/// Runs one episode; `sink` gets every transition. Returns whether it reached the goal.
+fn episode(
+    env: &mut UavIsacEnv,
+    task: shared::Task,
+    scen: Scenario,
+    mut mode: Mode,
+    mut sink: impl FnMut(&[f32; 22], &[f32; 7], f32, &[f32; 22], bool),
+) -> anyhow::Result<bool> {
+    let mut obs = env.reset_with(scen, task)?;
+    let d_th = task.d_th_m;
+    for _ in 0..MAX_STEPS {
+        let mut a = [0.0f32; 7];
+        match &mut mode {
+            Mode::Uniform(rng) => rng.fill_uniform(&mut a, -1.0, 1.0),
+            Mode::Sample(pol, rng) => {
+                let mut eps = [0.0f32; 7];
+                rng.fill_normal(&mut eps);
+                a = pol.sample_action(&obs, &eps).0;
+            }
+            Mode::Mean(pol) => a = pol.mean_action(&obs),
+        }
+        let step = env.step(&a.map(f64::from))?;
+        let success = goal_distance(step.position_m) <= d_th;
+        let reward = step.reward.nav as f32 + if success { BONUS } else { 0.0 };
+        // The world's own terminal outcomes (energy, ...) end the MDP too.
+        let terminated = success || step.terminated;
+        sink(&obs, &a, reward, &step.obs, terminated);
+        obs = step.obs;
+        if terminated {
+            return Ok(success);
+        }
+    }
+    Ok(false)
+}
+
+fn evaluate(
+    env: &mut UavIsacEnv,
+    task: shared::Task,
+    policy: Option<&mut ActorPolicy>,
+) -> anyhow::Result<f64> {
+    let mut rng = Rng::new(0xE7A1);
+    let mut act_rng = Rng::new(0xAC7);
+    let mut wins = 0;
+    let mut policy = policy;
+    for _ in 0..EVAL_EPISODES {
+        let scen = scenario(&mut rng);
+        let mode = match policy.as_deref_mut() {
+            Some(p) => Mode::Mean(p),
+            None => Mode::Uniform(&mut act_rng),
+        };
+        if episode(env, task, scen, mode, |_, _, _, _, _| {})? {
+            wins += 1;
+        }
+    }
+    Ok(wins as f64 / EVAL_EPISODES as f64)
+}
+
+fn main() -> anyhow::Result<()> {
+    let world = WorldConfig::default();
+    let curriculum = CurriculumConfig::default();
+    let task = curriculum.task_at_progress(0.0, &world.task);
+    let mut env = UavIsacEnv::new(world, Ablation::None)?;
+
+    let cfg = LearnerConfig {
+        warmup_steps: 2_000,
+        replay_capacity: 100_000,
+        weights_publish_every: 50,
+        rate_tolerance_updates: 10.0,
+        use_alpha_floor: false,
+        device: DeviceSpec::Cpu,
+        threads: 2,
+        seed: 7,
+        ..LearnerConfig::default()
+    };
+    println!(
+        "learn_one_node: SAC (hidden {}, batch {}, lr {}, γ {}, τ {}), {} env steps, \
+         {} libtorch threads, d_th = {} m",
+        cfg.hidden, cfg.batch_size, cfg.lr, cfg.gamma, cfg.tau, TRAIN_STEPS, cfg.threads, task.d_th_m
+    );
+    let random = evaluate(&mut env, task, None)?;
+    println!("random policy success: {:.1}%", 100.0 * random);
+
+    let mut core = LearnerCore::sac(cfg);
+    let mut rng = Rng::new(1);
+    let mut act_rng = Rng::new(2);
+    let mut policy: Option<ActorPolicy> = None;
+    let t0 = Instant::now();
+    let (mut episodes, mut recent) = (0u64, Vec::new());
+    while core.progress().env_steps < TRAIN_STEPS {
+        let scen = scenario(&mut rng);
+        let version = core.weights_version();
+        let mut pending = Vec::new();
+        let mode = match policy.as_mut() {
+            Some(p) if !core.in_warmup() => Mode::Sample(p, &mut act_rng),
+            _ => Mode::Uniform(&mut act_rng),
+        };
+        // Collect the episode, then feed it step by step with the updates it allows.
+        let won = episode(&mut env, task, scen, mode, |o, a, r, o2, d| {
+            pending.push((*o, *a, r, *o2, d));
+        })?;
+        for (o, a, r, o2, d) in pending {
+            core.insert_parts(&o, &a, r, &o2, d, version)?;
+            while let Some(_stats) = core.update()? {}
+            if core.weights_due() {
+                let w = core.publish_weights()?;
+                policy = Some(ActorPolicy::from_parts(
+                    &w.arch.layer_sizes,
+                    HeadKind::SquashedGaussian,
+                    &w.params,
+                    w.version,
+                )?);
+            }
+        }
+        episodes += 1;
+        recent.push(won);
+        if episodes % 50 == 0 {
+            let n = recent.len().min(50);
+            let rate = recent[recent.len() - n..].iter().filter(|&&w| w).count() as f64 / n as f64;
+            println!(
+                "  episode {episodes:5}  steps {:6}  updates {:6}  α {:.3}  train success (last 50) {:5.1}%  {:.0} s",
+                core.progress().env_steps,
+                core.learner().updates(),
+                core.learner().alpha().unwrap_or(0.0),
+                100.0 * rate,
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+    let w = core.publish_weights()?;
+    let mut trained =
+        ActorPolicy::from_parts(&w.arch.layer_sizes, HeadKind::SquashedGaussian, &w.params, w.version)?;
+    let learned = evaluate(&mut env, task, Some(&mut trained))?;
+    println!(
+        "random policy success: {:.1}%   trained policy (mean action) success: {:.1}%   \
+         ({} updates, {:.0} s)",
+        100.0 * random,
+        100.0 * learned,
+        core.learner().updates(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

@@ -2,7 +2,7 @@
 //! twin 29 → 256 → 256 → 1 critics) at batch 512 and 256, for
 //!
 //! * `tch (this learner)`: [`crate::learner::Sac`] — flat parameter buffers, twin critics as
-//!   one batched network, no critic gradients in the actor step, one actor forward per batch
+//!   one flat buffer, no critic gradients in the actor step, one actor forward per batch
 //!   half, Adam / soft update as a few operations on one buffer per network;
 //! * `tch bf16`: the same with bf16 matrix products (fp32 master weights), if asked;
 //! * `tch straight port`: the idiomatic port ([`StraightSac`]: `nn::Linear`, two critic

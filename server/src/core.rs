@@ -126,6 +126,23 @@ impl LearnerCore {
         Ok(())
     }
 
+    /// Stores one transition given by its parts (in-process loops, tests).
+    pub fn insert_parts(
+        &mut self,
+        obs: &[f32; shared::OBS_DIM],
+        action: &[f32; shared::ACT_DIM],
+        reward: f32,
+        next_obs: &[f32; shared::OBS_DIM],
+        terminated: bool,
+        policy_version: u64,
+    ) -> Result<(), CoreError> {
+        self.replay
+            .push(obs, action, reward, next_obs, terminated, policy_version)?;
+        self.limiter.on_insert(1);
+        self.progress.env_steps += 1;
+        Ok(())
+    }
+
     /// Whether actors should still act uniformly at random.
     pub fn in_warmup(&self) -> bool {
         self.limiter.in_warmup() || self.replay.len() < self.cfg.batch_size

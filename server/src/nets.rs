@@ -10,8 +10,7 @@
 //!   `head.weight [14, U]`, `head.bias` in `nn.Linear`'s `[out, in]` layout and in that order,
 //!   so `flat` *is* the plain parameter layout of `proto::ActorWeights` and of the onboard
 //!   safetensors file (`onboard::policy::TENSOR_NAMES`).
-//! * Twin critics `Q_φ1, Q_φ2: 29 → U → U → 1` evaluated as **one batched network**: weights
-//!   stacked as `[2, in, out]`, input broadcast to `[2, B, in]`, one `baddbmm` per layer.
+//! * Twin critics `Q_φ1, Q_φ2: 29 → U → U → 1` in one flat buffer (weights `[in, out]`).
 
 use std::f64::consts::LN_2;
 
@@ -118,7 +117,9 @@ fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool, bf16: bool) -> Tensor 
         if relu { y.relu() } else { y }
     } else if relu {
         // (`_addmm_activation` would fuse the ReLU but has no autograd formula.)
-        b.addmm(x, &w.tr()).relu()
+        let mut y = b.addmm(x, &w.tr());
+        let _ = y.relu_();
+        y
     } else {
         b.addmm(x, &w.tr())
     }
@@ -223,10 +224,14 @@ pub fn squash(mean: &Tensor, log_std: &Tensor, eps: &Tensor) -> ActorSample {
     ActorSample { action, log_prob }
 }
 
-/// Twin critics `Q_φ1, Q_φ2 : (s, a) ↦ ℝ` as one batched network (leading dimension 2).
+/// Twin critics `Q_φ1, Q_φ2 : (s, a) ↦ ℝ`, both in one flat buffer (one Adam step, one
+/// soft update for the pair).
+///
+/// Each critic is evaluated with its own `addmm`s: on the CPU two `[B, in] × [in, out]`
+/// products measured faster than one batched `baddbmm` over `[2, B, in]` (see BENCHMARKS.md).
 #[derive(Debug)]
 pub struct TwinCritic {
-    /// Parameters `l{1,2,3}.{weight,bias}`, weights `[2, in, out]`, biases `[2, 1, out]`.
+    /// Parameters `q{1,2}.l{1,2,3}.{weight,bias}`, weights `[in, out]`, biases `[out]`.
     pub p: FlatParams,
     bf16: bool,
 }
@@ -237,18 +242,20 @@ impl TwinCritic {
     pub fn new(device: Device, hidden: i64, bf16: bool, trainable: bool, rng: &mut Rng) -> Self {
         let sizes = [OBS_DIM + ACT_DIM, hidden, hidden, 1];
         let mut specs = Vec::new();
-        for (i, pair) in sizes.windows(2).enumerate() {
-            let bound = 1.0 / (pair[0] as f32).sqrt();
-            specs.push(ParamSpec {
-                name: format!("l{}.weight", i + 1),
-                shape: vec![2, pair[0], pair[1]],
-                bound,
-            });
-            specs.push(ParamSpec {
-                name: format!("l{}.bias", i + 1),
-                shape: vec![2, 1, pair[1]],
-                bound,
-            });
+        for c in 1..=2 {
+            for (i, pair) in sizes.windows(2).enumerate() {
+                let bound = 1.0 / (pair[0] as f32).sqrt();
+                specs.push(ParamSpec {
+                    name: format!("q{c}.l{}.weight", i + 1),
+                    shape: vec![pair[0], pair[1]],
+                    bound,
+                });
+                specs.push(ParamSpec {
+                    name: format!("q{c}.l{}.bias", i + 1),
+                    shape: vec![pair[1]],
+                    bound,
+                });
+            }
         }
         Self {
             p: FlatParams::new(&specs, device, trainable, rng),
@@ -256,28 +263,27 @@ impl TwinCritic {
         }
     }
 
-    /// `[Q1(s,a), Q2(s,a)]` as `[2, B, 1]`, for `sa = [s, a]` of shape `[B, 29]`.
-    pub fn forward(&self, sa: &Tensor) -> Tensor {
-        let w = &self.p.params;
-        let b = sa.size()[0];
-        let x = sa.unsqueeze(0).expand([2, b, OBS_DIM + ACT_DIM], false);
+    fn one(&self, sa: &Tensor, c: usize) -> Tensor {
+        let w = &self.p.params[6 * c..6 * c + 6];
         let layer = |x: &Tensor, wi: &Tensor, bi: &Tensor| {
             if self.bf16 {
                 bi.to_kind(Kind::BFloat16)
-                    .baddbmm(
-                        &x.to_kind(Kind::BFloat16),
-                        &wi.to_kind(Kind::BFloat16),
-                        1.0,
-                        1.0,
-                    )
+                    .addmm(&x.to_kind(Kind::BFloat16), &wi.to_kind(Kind::BFloat16))
                     .to_kind(Kind::Float)
             } else {
-                bi.baddbmm(x, wi, 1.0, 1.0)
+                bi.addmm(x, wi)
             }
         };
-        let h = layer(&x, &w[0], &w[1]).relu();
-        let h = layer(&h, &w[2], &w[3]).relu();
+        let mut h = layer(sa, &w[0], &w[1]);
+        let _ = h.relu_();
+        let mut h = layer(&h, &w[2], &w[3]);
+        let _ = h.relu_();
         layer(&h, &w[4], &w[5])
+    }
+
+    /// `[Q1(s,a), Q2(s,a)]`, each `[B, 1]`, for `sa = [s, a]` of shape `[B, 29]`.
+    pub fn forward(&self, sa: &Tensor) -> [Tensor; 2] {
+        [self.one(sa, 0), self.one(sa, 1)]
     }
 
     /// Soft update `φ̂ ← τ φ + (1 − τ) φ̂` of `self` (the target) towards `src`: one `lerp_`.
@@ -356,20 +362,20 @@ mod tests {
     }
 
     #[test]
-    fn twin_critic_batched_equals_two_separate_mlps() {
+    fn twin_critic_outputs_both_mlps() {
         let mut rng = Rng::new(9);
         let q = TwinCritic::new(Device::Cpu, 8, false, true, &mut rng);
         let mut x = vec![0.0f32; 4 * 29];
         rng.fill_normal(&mut x);
         let x = t(&x, &[4, 29]);
         let out = q.forward(&x);
-        assert_eq!(out.size(), [2, 4, 1]);
-        let w = &q.p.params;
+        assert_eq!(out[1].size(), [4, 1]);
         for c in 0..2 {
-            let h = (x.mm(&w[0].get(c)) + w[1].get(c)).relu();
-            let h = (h.mm(&w[2].get(c)) + w[3].get(c)).relu();
-            let y = h.mm(&w[4].get(c)) + w[5].get(c);
-            let diff = (y - out.get(c)).abs().max().double_value(&[]);
+            let w = &q.p.params[6 * c..];
+            let h = (x.mm(&w[0]) + &w[1]).relu();
+            let h = (h.mm(&w[2]) + &w[3]).relu();
+            let y = h.mm(&w[4]) + &w[5];
+            let diff = (y - &out[c]).abs().max().double_value(&[]);
             assert!(diff < 1e-5, "{diff}");
         }
     }

@@ -43,17 +43,15 @@ pub fn td_target(
     reward + (1.0 - done) * v * gamma
 }
 
-/// `[J_Q(φ1), J_Q(φ2)]` = `½ mean((Q_c − y)²)` for twin outputs `q [2, B, 1]`, `y [B, 1]`.
-pub fn critic_losses(q: &Tensor, y: &Tensor) -> Tensor {
-    (q - y.unsqueeze(0))
-        .square()
-        .mean_dim([1i64, 2].as_slice(), false, Kind::Float)
-        * 0.5
+/// `[J_Q(φ1), J_Q(φ2)]` = `½ mean((Q_c − y)²)` for twin outputs `q_c [B, 1]`, `y [B, 1]`.
+pub fn critic_losses(q: &[Tensor; 2], y: &Tensor) -> [Tensor; 2] {
+    let l = |qc: &Tensor| (qc - y).square().mean(Kind::Float) * 0.5;
+    [l(&q[0]), l(&q[1])]
 }
 
-/// `J_π = mean(α log π − min_c Q_c)` for `log_prob [B, 1]`, twin `q [2, B, 1]`.
-pub fn actor_loss(log_prob: &Tensor, q_twin: &Tensor, alpha: f64) -> Tensor {
-    (log_prob * alpha - q_twin.amin([0i64].as_slice(), false)).mean(Kind::Float)
+/// `J_π = mean(α log π − min_c Q_c)` for `log_prob [B, 1]`, twin `q_c [B, 1]`.
+pub fn actor_loss(log_prob: &Tensor, q: &[Tensor; 2], alpha: f64) -> Tensor {
+    (log_prob * alpha - q[0].minimum(&q[1])).mean(Kind::Float)
 }
 
 /// `(J(α), ∂J/∂log α)` for `J(α) = −log α · (mean log π + H̄)`.
@@ -176,7 +174,7 @@ impl Learner for Sac {
             td_target(
                 &batch.reward(),
                 &batch.done(),
-                &q_next.amin([0i64].as_slice(), false),
+                &q_next[0].minimum(&q_next[1]),
                 &next.log_prob,
                 alpha,
                 self.gamma,
@@ -187,7 +185,7 @@ impl Learner for Sac {
         let q = self.critic.forward(&batch.obs_action());
         let qf_losses = critic_losses(&q, &y);
         let grads = Tensor::f_run_backward(
-            &[qf_losses.sum(Kind::Float)],
+            &[&qf_losses[0] + &qf_losses[1]],
             &self.critic.p.params,
             false,
             false,
@@ -207,12 +205,12 @@ impl Learner for Sac {
         let scalars = tch::no_grad(|| {
             Tensor::stack(
                 &[
-                    qf_losses.get(0),
-                    qf_losses.get(1),
+                    qf_losses[0].shallow_clone(),
+                    qf_losses[1].shallow_clone(),
                     pi_loss.shallow_clone(),
                     pi.log_prob.mean(Kind::Float),
-                    q.get(0).mean(Kind::Float),
-                    q.get(1).mean(Kind::Float),
+                    q[0].mean(Kind::Float),
+                    q[1].mean(Kind::Float),
                 ],
                 0,
             )
@@ -409,8 +407,11 @@ mod tests {
     #[test]
     fn critic_losses_by_hand() {
         // y = [1, 2]; Q1 = [2, 2] → ½·mean(1, 0) = 0.25; Q2 = [0, 5] → ½·mean(1, 9) = 2.5.
-        let q = t(&[2.0, 2.0, 0.0, 5.0], &[2, 2, 1]);
-        let l = vals(&critic_losses(&q, &t(&[1.0, 2.0], &[2, 1])));
+        let q = [t(&[2.0, 2.0], &[2, 1]), t(&[0.0, 5.0], &[2, 1])];
+        let l: Vec<f32> = critic_losses(&q, &t(&[1.0, 2.0], &[2, 1]))
+            .iter()
+            .map(|x| x.double_value(&[]) as f32)
+            .collect();
         assert!((l[0] - 0.25).abs() < 1e-6 && (l[1] - 2.5).abs() < 1e-6, "{l:?}");
     }
 
@@ -420,7 +421,7 @@ mod tests {
         // J = mean(−0.2 − 2, 0.6 − 1) = mean(−2.2, −0.4) = −1.3.
         let l = actor_loss(
             &t(&[-1.0, 3.0], &[2, 1]),
-            &t(&[4.0, 1.0, 2.0, 6.0], &[2, 2, 1]),
+            &[t(&[4.0, 1.0], &[2, 1]), t(&[2.0, 6.0], &[2, 1])],
             0.2,
         );
         assert!((l.double_value(&[]) + 1.3).abs() < 1e-6);
