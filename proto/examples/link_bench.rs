@@ -65,6 +65,10 @@ fn main() {
     // 3. weights
     let (w, w_bytes) = weights(&format!("bench-w-{pid}"));
 
+    // the process-wide iceoryx2 management segment of each fleet outlives the links
+    for f in ["bench-lat", "bench-lats", "bench-tp", "bench-w"] {
+        remove_fleet_files(&Fleet::new(format!("{f}-{pid}")).unwrap());
+    }
     let lost = lost_a + lost_b + lost_c + lost_d;
     println!();
     println!("| measurement | p50 | p99 | p99.9 | max | unit |");
@@ -188,7 +192,11 @@ fn throughput(fleet: &str) -> (f64, u64, f64, u64) {
     for batch in [32usize, 1] {
         let peer = PeerProc::spawn(if batch == 32 { "tp" } else { "tp1" }, fleet, 20);
         peer.wait_line("READY", Duration::from_secs(10));
-        let mut link = OnboardLink::open(&cfg(fleet, 20)).expect("onboard link");
+        // the sender waits for room (up to 100 ms) instead of dropping: this measures what a
+        // draining server sustains, not how much a faster sender can overrun it
+        let mut c = cfg(fleet, 20);
+        c.send_timeout = Duration::from_millis(100);
+        let mut link = OnboardLink::open(&c).expect("onboard link");
         let end = Instant::now() + Duration::from_secs(5);
         while !link.server_alive() && Instant::now() < end {
             std::thread::sleep(Duration::from_millis(5));

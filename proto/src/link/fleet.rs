@@ -2,6 +2,8 @@
 
 use std::path::Path;
 
+use iceoryx2::prelude::SemanticString;
+
 use super::LinkError;
 
 /// A fleet: every service name and iceoryx2 file of a deployment or test carries it, so
@@ -80,12 +82,15 @@ impl FleetArgs {
 }
 
 /// Removes every file this fleet's iceoryx2 resources left in `/dev/shm` and under the
-/// iceoryx2 root in the temp folder. Only for teardown when no process of the fleet runs
+/// iceoryx2 root folder (`/tmp/iceoryx2/`). Only for teardown when no process of the fleet runs
 /// any more (tests, a crashed deployment). Returns the number of files removed.
 pub fn remove_fleet_files(fleet: &Fleet) -> usize {
     let prefix = fleet.file_prefix();
     let mut n = remove_matching(Path::new("/dev/shm"), &prefix, false);
-    n += remove_matching(&std::env::temp_dir().join("iceoryx2"), &prefix, true);
+    // iceoryx2's root folder (`/tmp/iceoryx2/` on Linux), where service and node files live
+    let cfg = iceoryx2::config::Config::default();
+    let root = String::from_utf8_lossy(cfg.global.root_path().as_bytes()).into_owned();
+    n += remove_matching(Path::new(&root), &prefix, true);
     n
 }
 
