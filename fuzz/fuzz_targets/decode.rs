@@ -12,10 +12,14 @@ fn round_trip(frame: &[u8]) {
         if let wire::AnyMessage::Weights(w) = &m {
             let _ = w.verify();
         }
-        let again = wire::encode_any(&m, h.sequence, h.stream_id).expect("a decoded message encodes");
+        let again =
+            wire::encode_any(&m, h.sequence, h.stream_id).expect("a decoded message encodes");
         let (_, m2) = wire::decode_any(&again).expect("a re-encoded frame decodes");
         // compare bytes, not values: NaN floats are unequal to themselves
-        assert_eq!(wire::encode_any(&m2, h.sequence, h.stream_id).unwrap(), again);
+        assert_eq!(
+            wire::encode_any(&m2, h.sequence, h.stream_id).unwrap(),
+            again
+        );
     }
 }
 

@@ -16,11 +16,16 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use proto::link::{Fleet, LinkConfig, OnboardLink, ServerLink, remove_fleet_files, spawn_weights_receiver};
+use proto::link::{
+    Fleet, LinkConfig, OnboardLink, ServerLink, remove_fleet_files, spawn_weights_receiver,
+};
 use proto::samples;
 
 fn mono_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes one timespec into the valid pointer we pass.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -45,15 +50,24 @@ const W_N: u64 = 200;
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.len() >= 4 && args[1] == "--peer" {
-        peer(&args[2], &args[3], args.get(4).map(|s| s.parse().unwrap()).unwrap_or(20));
+        peer(
+            &args[2],
+            &args[3],
+            args.get(4).map(|s| s.parse().unwrap()).unwrap_or(20),
+        );
         return;
     }
     let pid = std::process::id();
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     println!(
         "edge link benchmark (iceoryx2 0.10, {} cores, load average at start: {})",
-        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        load.split_whitespace().take(3).collect::<Vec<_>>().join(" ")
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1),
+        load.split_whitespace()
+            .take(3)
+            .collect::<Vec<_>>()
+            .join(" ")
     );
 
     // 1. latency, default spin (20 µs)
@@ -73,8 +87,20 @@ fn main() {
     println!();
     println!("| measurement | p50 | p99 | p99.9 | max | unit |");
     println!("|---|---|---|---|---|---|");
-    for (name, h) in [("transition one-way, woken by doorbell (spin 20 µs, a frame every ~150 µs)", &lat_default), ("transition one-way, spin 200 µs then block", &lat_spin)] {
-        println!("| {name} | {:.1} | {:.1} | {:.1} | {:.1} | µs |", pct(h, 0.5), pct(h, 0.99), pct(h, 0.999), h.max() as f64 / 1000.0);
+    for (name, h) in [
+        (
+            "transition one-way, woken by doorbell (spin 20 µs, a frame every ~150 µs)",
+            &lat_default,
+        ),
+        ("transition one-way, spin 200 µs then block", &lat_spin),
+    ] {
+        println!(
+            "| {name} | {:.1} | {:.1} | {:.1} | {:.1} | µs |",
+            pct(h, 0.5),
+            pct(h, 0.99),
+            pct(h, 0.999),
+            h.max() as f64 / 1000.0
+        );
     }
     println!(
         "| ActorWeights {} KB publish → received → decoded → verified | {:.0} | {:.0} | {:.0} | {:.0} | µs |",
@@ -87,8 +113,14 @@ fn main() {
     println!();
     println!("| throughput | value |");
     println!("|---|---|");
-    println!("| transitions/s, frames of 32, server draining | {:.2} M |", tp_batched / 1e6);
-    println!("| transitions/s, one per frame, server draining | {:.2} M |", tp_single / 1e6);
+    println!(
+        "| transitions/s, frames of 32, server draining | {:.2} M |",
+        tp_batched / 1e6
+    );
+    println!(
+        "| transitions/s, one per frame, server draining | {:.2} M |",
+        tp_single / 1e6
+    );
     println!("| transitions lost or dropped in all runs | {lost} |");
     println!();
     println!(
@@ -124,7 +156,13 @@ impl PeerProc {
     fn wait_line(&self, prefix: &str, timeout: Duration) -> String {
         let end = Instant::now() + timeout;
         loop {
-            if let Some(l) = self.lines.lock().unwrap().iter().find(|l| l.starts_with(prefix)) {
+            if let Some(l) = self
+                .lines
+                .lock()
+                .unwrap()
+                .iter()
+                .find(|l| l.starts_with(prefix))
+            {
                 return l.clone();
             }
             assert!(Instant::now() < end, "peer never printed {prefix}");
@@ -137,7 +175,11 @@ impl PeerProc {
 }
 
 fn field(l: &str, k: &str) -> f64 {
-    l.split_whitespace().find_map(|w| w.strip_prefix(&format!("{k}="))).unwrap().parse().unwrap()
+    l.split_whitespace()
+        .find_map(|w| w.strip_prefix(&format!("{k}=")))
+        .unwrap()
+        .parse()
+        .unwrap()
 }
 
 fn hist_from(line: &str) -> Histogram<u64> {
@@ -201,7 +243,9 @@ fn throughput(fleet: &str) -> (f64, u64, f64, u64) {
         while !link.server_alive() && Instant::now() < end {
             std::thread::sleep(Duration::from_millis(5));
         }
-        let ts: Vec<_> = (0..batch as u32).map(|i| samples::transition(1, 0, i)).collect();
+        let ts: Vec<_> = (0..batch as u32)
+            .map(|i| samples::transition(1, 0, i))
+            .collect();
         let t0 = Instant::now();
         let secs = if batch == 32 { TP_SECS } else { TP_SECS / 2.0 };
         let mut dropped = 0;
@@ -218,8 +262,14 @@ fn throughput(fleet: &str) -> (f64, u64, f64, u64) {
             std::thread::sleep(Duration::from_millis(1));
         }
         let l = peer.wait_line("TP", Duration::from_secs(10));
-        let (rate, received, lost) = (field(&l, "rate"), field(&l, "received") as u64, field(&l, "lost") as u64);
-        eprintln!("  batch {batch}: sent {sent}, received {received}, dropped {dropped}, gaps {lost}");
+        let (rate, received, lost) = (
+            field(&l, "rate"),
+            field(&l, "received") as u64,
+            field(&l, "lost") as u64,
+        );
+        eprintln!(
+            "  batch {batch}: sent {sent}, received {received}, dropped {dropped}, gaps {lost}"
+        );
         drop(link);
         peer.finish();
         // gaps are the sender's drops seen from the receiver; count each loss once
@@ -259,7 +309,11 @@ fn weights(fleet: &str) -> (Histogram<u64>, usize) {
 fn print_hist(h: &Histogram<u64>) {
     let mut s = String::from("HIST");
     for v in h.iter_recorded() {
-        s.push_str(&format!(" {}:{}", v.value_iterated_to(), v.count_at_value()));
+        s.push_str(&format!(
+            " {}:{}",
+            v.value_iterated_to(),
+            v.count_at_value()
+        ));
     }
     println!("{s}");
 }
@@ -312,11 +366,20 @@ fn peer(mode: &str, fleet: &str, spin_us: u64) {
                     }
                 }
             }
-            let secs = first.map(|f| (last - f).as_secs_f64()).unwrap_or(1.0).max(1e-9);
-            println!("TP rate={:.0} received={received} lost={}", received as f64 / secs, link.counters().transitions_lost);
+            let secs = first
+                .map(|f| (last - f).as_secs_f64())
+                .unwrap_or(1.0)
+                .max(1e-9);
+            println!(
+                "TP rate={:.0} received={received} lost={}",
+                received as f64 / secs,
+                link.counters().transitions_lost
+            );
         }
         "weights" => {
-            let h = Arc::new(Mutex::new(Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).unwrap()));
+            let h = Arc::new(Mutex::new(
+                Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).unwrap(),
+            ));
             let h2 = h.clone();
             let count = Arc::new(Mutex::new(0u64));
             let c2 = count.clone();
@@ -328,7 +391,10 @@ fn peer(mode: &str, fleet: &str, spin_us: u64) {
                     println!("FIRST");
                     let _ = std::io::stdout().flush();
                 } else {
-                    h2.lock().unwrap().record(now.saturating_sub(w.learner_step).max(1)).unwrap();
+                    h2.lock()
+                        .unwrap()
+                        .record(now.saturating_sub(w.learner_step).max(1))
+                        .unwrap();
                 }
             })
             .expect("weights receiver");

@@ -87,12 +87,35 @@ fn main() {
     cfg.peer_deadline = Duration::from_millis(args.deadline_ms);
     cfg.weights_refresh = Duration::from_millis(args.hb_ms);
     let r = match args.role {
-        Role::Server { weights_every_ms, weights_version, exit_after_done, run_ms, print_batches } => {
-            server(&cfg, args.stats_ms, weights_every_ms, weights_version, exit_after_done, run_ms, print_batches)
-        }
-        Role::Onboard { actor, count, rate_hz, batch, linger_ms } => {
-            onboard(&cfg.with_actor(actor), args.stats_ms, count, rate_hz, batch, linger_ms)
-        }
+        Role::Server {
+            weights_every_ms,
+            weights_version,
+            exit_after_done,
+            run_ms,
+            print_batches,
+        } => server(
+            &cfg,
+            args.stats_ms,
+            weights_every_ms,
+            weights_version,
+            exit_after_done,
+            run_ms,
+            print_batches,
+        ),
+        Role::Onboard {
+            actor,
+            count,
+            rate_hz,
+            batch,
+            linger_ms,
+        } => onboard(
+            &cfg.with_actor(actor),
+            args.stats_ms,
+            count,
+            rate_hz,
+            batch,
+            linger_ms,
+        ),
         Role::Inject => inject(&cfg),
     };
     if let Err(e) = r {
@@ -114,7 +137,10 @@ fn server(
     say!("READY role=server");
     let mut version = weights_version;
     link.publish_weights(samples::weights_paper(version));
-    let task = TaskConfig { task_id: 1, ..samples::task() };
+    let task = TaskConfig {
+        task_id: 1,
+        ..samples::task()
+    };
     link.publish_task(task);
     let mut known: Vec<(Option<u32>, u64)> = Vec::new();
     let start = Instant::now();
@@ -131,7 +157,12 @@ fn server(
                 Ok(n) => {
                     if print_batches && n > 0 {
                         for st in link.streams() {
-                            say!("GOT stream={:x} next={} received={}", st.stream_id, st.next_index, st.received);
+                            say!(
+                                "GOT stream={:x} next={} received={}",
+                                st.stream_id,
+                                st.next_index,
+                                st.received
+                            );
                         }
                     }
                     break;
@@ -151,8 +182,12 @@ fn server(
                     if s.episode_id == DONE_MARK {
                         done += 1;
                         say!("DONE_FROM actor={} sent={}", s.actor_id, s.steps);
-                        link.send_command(&Control::Stop { actor: Some(s.actor_id) })?;
-                        link.send_command(&Control::Shutdown { actor: Some(s.actor_id) })?;
+                        link.send_command(&Control::Stop {
+                            actor: Some(s.actor_id),
+                        })?;
+                        link.send_command(&Control::Shutdown {
+                            actor: Some(s.actor_id),
+                        })?;
                     }
                 }
                 Ok(None) => break,
@@ -179,7 +214,8 @@ fn server(
                 say!("PEER_UP actor={:?} start={d:?}", p.actor_id);
             }
         }
-        if weights_every_ms > 0 && last_weights.elapsed() >= Duration::from_millis(weights_every_ms) {
+        if weights_every_ms > 0 && last_weights.elapsed() >= Duration::from_millis(weights_every_ms)
+        {
             version += 1;
             link.publish_weights(samples::weights_paper(version));
             last_weights = Instant::now();
@@ -202,7 +238,12 @@ fn server_stats(link: &ServerLink, key: &str, summaries: u64, telemetry: u64) {
     let streams: Vec<String> = link
         .streams()
         .iter()
-        .map(|s| format!("{:x}:{}:{}:{}:{}:{}", s.stream_id, s.actor_id, s.first_index, s.next_index, s.received, s.lost))
+        .map(|s| {
+            format!(
+                "{:x}:{}:{}:{}:{}:{}",
+                s.stream_id, s.actor_id, s.first_index, s.next_index, s.received, s.lost
+            )
+        })
         .collect();
     say!(
         "{key} received={} lost={} rejected={} summaries={summaries} telemetry={telemetry} alive={} losses={} restarts={} streams={}",
@@ -216,7 +257,14 @@ fn server_stats(link: &ServerLink, key: &str, summaries: u64, telemetry: u64) {
     );
 }
 
-fn onboard(cfg: &LinkConfig, stats_ms: u64, count: u64, rate_hz: u64, batch: usize, linger_ms: u64) -> Result<(), LinkError> {
+fn onboard(
+    cfg: &LinkConfig,
+    stats_ms: u64,
+    count: u64,
+    rate_hz: u64,
+    batch: usize,
+    linger_ms: u64,
+) -> Result<(), LinkError> {
     let mut link = OnboardLink::open(cfg)?;
     let _weights = spawn_weights_receiver(cfg, |w| {
         say!("WEIGHTS v={} params={}", w.version, w.params.len());
@@ -278,19 +326,33 @@ fn onboard(cfg: &LinkConfig, stats_ms: u64, count: u64, rate_hz: u64, batch: usi
             link.send_transitions(&buf)?;
             sent += n;
             if sent % 100 < n {
-                let s = EpisodeSummary { episode_id: sent / 100, actor_id: actor, outcome: Outcome::Timeout, ..samples::summary() };
+                let s = EpisodeSummary {
+                    episode_id: sent / 100,
+                    actor_id: actor,
+                    outcome: Outcome::Timeout,
+                    ..samples::summary()
+                };
                 link.send_summary(&s)?;
             }
             next += period;
             if sent == count {
-                let s = EpisodeSummary { episode_id: DONE_MARK, actor_id: actor, steps: sent as u32, ..samples::summary() };
+                let s = EpisodeSummary {
+                    episode_id: DONE_MARK,
+                    actor_id: actor,
+                    steps: sent as u32,
+                    ..samples::summary()
+                };
                 let d = link.send_summary(&s)?;
                 say!("SENT_ALL sent={sent} done_mark={d:?}");
                 done_at = Some(Instant::now());
             }
         }
         if last_telemetry.elapsed() >= Duration::from_millis(200) {
-            let t = proto::Telemetry { actor_id: actor, link: link.counters(), ..samples::telemetry() };
+            let t = proto::Telemetry {
+                actor_id: actor,
+                link: link.counters(),
+                ..samples::telemetry()
+            };
             link.send_telemetry(&t)?;
             last_telemetry = Instant::now();
         }

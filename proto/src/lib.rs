@@ -74,4 +74,6 @@ pub mod weights;
 pub mod wire;
 
 pub use messages::*;
-pub use wire::{DecodeError, EncodeError, HEADER_LEN, MAGIC, Message, MessageKind, SCHEMA_VERSION, WireHeader};
+pub use wire::{
+    DecodeError, EncodeError, HEADER_LEN, MAGIC, Message, MessageKind, SCHEMA_VERSION, WireHeader,
+};

@@ -108,8 +108,12 @@ pub struct Curriculum {
 
 impl Curriculum {
     /// Final values (c = 1): 25 Mbps, 1e10, 60 m, 5.0.
-    pub const FINAL: Curriculum =
-        Curriculum { r_min_bps: 25.0e6, gamma_sens: 1.0e10, d_th_m: 60.0, w_pen: 5.0 };
+    pub const FINAL: Curriculum = Curriculum {
+        r_min_bps: 25.0e6,
+        gamma_sens: 1.0e10,
+        d_th_m: 60.0,
+        w_pen: 5.0,
+    };
 }
 
 /// Reward parts of one step (spec §3.8), each before weighting, plus the weighted total.

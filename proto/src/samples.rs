@@ -47,7 +47,10 @@ pub fn transition_batch() -> TransitionBatch {
     last.terminated = true;
     last.outcome = Outcome::Success;
     last.log_prob = None;
-    TransitionBatch { first_index: 40, items: vec![transition(1, 9, 0), last] }
+    TransitionBatch {
+        first_index: 40,
+        items: vec![transition(1, 9, 0), last],
+    }
 }
 
 /// A task with the final curriculum values.
@@ -84,7 +87,9 @@ pub fn weights_paper(version: u64) -> ActorWeights {
     let arch = ActorArch::paper();
     let n = arch.param_count().expect("paper");
     let v = version as f32;
-    let params = (0..n).map(|i| ((i % 1000) as f32 - 500.0) * 1e-3 + v * 1e-6).collect();
+    let params = (0..n)
+        .map(|i| ((i % 1000) as f32 - 500.0) * 1e-3 + v * 1e-6)
+        .collect();
     ActorWeights::new(version, version * 100, arch, params)
 }
 
@@ -106,8 +111,18 @@ pub fn summary() -> EpisodeSummary {
         episode_return: 512.25,
         speeds_mps: vec![20.0, 24.5, 23.0],
         arrivals: vec![
-            Arrival { node: 0, value: Some(3.0e7), met: true, step: 1 },
-            Arrival { node: 4, value: None, met: false, step: 2 },
+            Arrival {
+                node: 0,
+                value: Some(3.0e7),
+                met: true,
+                step: 1,
+            },
+            Arrival {
+                node: 4,
+                value: None,
+                met: false,
+                step: 2,
+            },
         ],
         curriculum: Curriculum::FINAL,
     }
@@ -119,7 +134,12 @@ pub fn telemetry() -> Telemetry {
         actor_id: 1,
         uptime_ms: 60_000,
         weights_version: 3,
-        inference_us: LatencyUs { p50: 40.0, p99: 55.5, p999: 80.0, max: 120.0 },
+        inference_us: LatencyUs {
+            p50: 40.0,
+            p99: 55.5,
+            p999: 80.0,
+            max: 120.0,
+        },
         deadline_misses: 0,
         weight_swaps: 2,
         last_swap_us: 250.0,
@@ -145,7 +165,10 @@ pub fn heartbeat() -> Control {
         actor_id: None,
         incarnation: 0x0123_4567_89AB_CDEF,
         uptime_ms: 1500,
-        acks: vec![StreamAck { stream_id: 77, next_index: 42 }],
+        acks: vec![StreamAck {
+            stream_id: 77,
+            next_index: 42,
+        }],
     })
 }
 

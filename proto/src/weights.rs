@@ -68,7 +68,12 @@ impl ActorArch {
     /// The paper's actor: 2 hidden layers of 256, ReLU, squashed Gaussian head.
     pub fn paper() -> Self {
         ActorArch {
-            layer_sizes: vec![OBS_DIM as u32, 256, 256, HeadKind::SquashedGaussian.output_width()],
+            layer_sizes: vec![
+                OBS_DIM as u32,
+                256,
+                256,
+                HeadKind::SquashedGaussian.output_width(),
+            ],
             activation: Activation::Relu,
             head: HeadKind::SquashedGaussian,
         }
@@ -91,7 +96,12 @@ impl ActorArch {
             .windows(2)
             .map(|w| {
                 let (i, o) = (w[0] as usize, w[1] as usize);
-                let s = LayerSlice { inputs: i, outputs: o, weight_offset: off, bias_offset: off + i * o };
+                let s = LayerSlice {
+                    inputs: i,
+                    outputs: o,
+                    weight_offset: off,
+                    bias_offset: off + i * o,
+                };
                 off += i * o + o;
                 s
             })
@@ -109,7 +119,10 @@ impl ActorArch {
             return Err(WeightsError::EmptyLayer { layer });
         }
         if sizes[0] != OBS_DIM as u32 {
-            return Err(WeightsError::InputWidth { expected: OBS_DIM as u32, got: sizes[0] });
+            return Err(WeightsError::InputWidth {
+                expected: OBS_DIM as u32,
+                got: sizes[0],
+            });
         }
         let last = *sizes.last().expect("len >= 2");
         if last != self.head.output_width() {
@@ -127,7 +140,9 @@ impl ActorArch {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum WeightsError {
     /// CRC32 over the parameters differs from the one sent.
-    #[error("weights checksum mismatch: message says {expected:#010x}, parameters give {computed:#010x}")]
+    #[error(
+        "weights checksum mismatch: message says {expected:#010x}, parameters give {computed:#010x}"
+    )]
     ChecksumMismatch {
         /// Checksum carried in the message.
         expected: u32,
@@ -173,7 +188,9 @@ pub enum WeightsError {
         got: u32,
     },
     /// Last width does not fit the head.
-    #[error("actor head {head:?} needs an output width of {expected}, the architecture ends with {got}")]
+    #[error(
+        "actor head {head:?} needs an output width of {expected}, the architecture ends with {got}"
+    )]
     OutputWidth {
         /// Head kind.
         head: HeadKind,
@@ -207,7 +224,13 @@ impl ActorWeights {
     /// Builds the message and fills in the checksum.
     pub fn new(version: u64, learner_step: u64, arch: ActorArch, params: Vec<f32>) -> Self {
         let checksum = Self::compute_checksum(&params);
-        ActorWeights { version, learner_step, arch, params, checksum }
+        ActorWeights {
+            version,
+            learner_step,
+            arch,
+            params,
+            checksum,
+        }
     }
 
     /// CRC32 (crc32fast) over the little-endian bytes of `params`.
@@ -234,10 +257,16 @@ impl ActorWeights {
         }
         let computed = Self::compute_checksum(&self.params);
         if computed != self.checksum {
-            return Err(WeightsError::ChecksumMismatch { expected: self.checksum, computed });
+            return Err(WeightsError::ChecksumMismatch {
+                expected: self.checksum,
+                computed,
+            });
         }
         if let Some(index) = self.params.iter().position(|p| !p.is_finite()) {
-            return Err(WeightsError::NonFinite { index, value: self.params[index] });
+            return Err(WeightsError::NonFinite {
+                index,
+                value: self.params[index],
+            });
         }
         Ok(())
     }
@@ -269,7 +298,9 @@ pub(crate) mod f32_le_bytes {
     }
 
     fn from_le(b: &[u8]) -> Vec<f32> {
-        b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect()
+        b.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
     }
 
     struct V;
@@ -313,7 +344,10 @@ mod tests {
 
     #[test]
     fn paper_arch_has_75k_params() {
-        assert_eq!(ActorArch::paper().check(), Ok(22 * 256 + 256 + 256 * 256 + 256 + 256 * 14 + 14));
+        assert_eq!(
+            ActorArch::paper().check(),
+            Ok(22 * 256 + 256 + 256 * 256 + 256 + 256 * 14 + 14)
+        );
         assert_eq!(ActorArch::paper().param_count(), Some(75_278));
     }
 
@@ -321,7 +355,15 @@ mod tests {
     fn layer_offsets_follow_layout() {
         let l = ActorArch::paper().layers();
         assert_eq!(l.len(), 3);
-        assert_eq!(l[0], LayerSlice { inputs: 22, outputs: 256, weight_offset: 0, bias_offset: 5632 });
+        assert_eq!(
+            l[0],
+            LayerSlice {
+                inputs: 22,
+                outputs: 256,
+                weight_offset: 0,
+                bias_offset: 5632
+            }
+        );
         assert_eq!(l[1].weight_offset, 5632 + 256);
         assert_eq!(l[2].bias_offset + l[2].outputs, 75_278);
     }
@@ -334,12 +376,19 @@ mod tests {
 
         let mut bad = good.clone();
         bad.params[5] += 1.0;
-        assert!(matches!(bad.verify(), Err(WeightsError::ChecksumMismatch { .. })));
+        assert!(matches!(
+            bad.verify(),
+            Err(WeightsError::ChecksumMismatch { .. })
+        ));
 
         let short = small(vec![0.0; n - 1]);
         assert_eq!(
             short.verify(),
-            Err(WeightsError::ParamCount { layer_sizes: vec![22, 2, 7], expected: n, got: n - 1 })
+            Err(WeightsError::ParamCount {
+                layer_sizes: vec![22, 2, 7],
+                expected: n,
+                got: n - 1
+            })
         );
 
         let mut p = vec![0.0; n];
@@ -351,7 +400,14 @@ mod tests {
 
         let mut wrong_head = good.clone();
         wrong_head.arch.head = HeadKind::SquashedGaussian;
-        assert!(matches!(wrong_head.verify(), Err(WeightsError::OutputWidth { expected: 14, got: 7, .. })));
+        assert!(matches!(
+            wrong_head.verify(),
+            Err(WeightsError::OutputWidth {
+                expected: 14,
+                got: 7,
+                ..
+            })
+        ));
         let mut huge = good;
         huge.arch.layer_sizes = vec![22, u32::MAX, u32::MAX, u32::MAX, 7];
         assert!(huge.verify().is_err());

@@ -21,7 +21,9 @@
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use crate::messages::{ActorWeights, Control, EpisodeSummary, TaskConfig, Telemetry, TransitionBatch};
+use crate::messages::{
+    ActorWeights, Control, EpisodeSummary, TaskConfig, Telemetry, TransitionBatch,
+};
 
 /// Version of the wire schema (header layout and every message type). Bump it with every
 /// change of the bytes; the golden-bytes tests make such a change visible.
@@ -259,11 +261,16 @@ pub(crate) fn encode_raw<T: Serialize + ?Sized>(
     out.clear();
     out.resize(HEADER_LEN, 0);
     let taken = std::mem::take(out);
-    *out = postcard::to_io(msg, taken)
-        .map_err(|e| EncodeError::Postcard { kind, reason: e.to_string() })?;
+    *out = postcard::to_io(msg, taken).map_err(|e| EncodeError::Postcard {
+        kind,
+        reason: e.to_string(),
+    })?;
     let payload_len = out.len() - HEADER_LEN;
-    let len32 = u32::try_from(payload_len)
-        .map_err(|_| EncodeError::TooLarge { kind, len: out.len(), max: u32::MAX as usize })?;
+    let len32 = u32::try_from(payload_len).map_err(|_| EncodeError::TooLarge {
+        kind,
+        len: out.len(),
+        max: u32::MAX as usize,
+    })?;
     let crc = crc32fast::hash(&out[HEADER_LEN..]);
     let h = &mut out[..HEADER_LEN];
     h[0..4].copy_from_slice(&MAGIC);
@@ -280,11 +287,17 @@ pub(crate) fn encode_raw<T: Serialize + ?Sized>(
 /// Checks the header (and the payload CRC) of a frame without decoding the payload.
 pub fn decode_header(frame: &[u8]) -> Result<WireHeader, DecodeError> {
     if frame.len() < 6 {
-        return Err(DecodeError::TooShort { len: frame.len(), needed: 6 });
+        return Err(DecodeError::TooShort {
+            len: frame.len(),
+            needed: 6,
+        });
     }
     let magic = [frame[0], frame[1], frame[2], frame[3]];
     if magic != MAGIC {
-        return Err(DecodeError::BadMagic { expected: MAGIC, found: magic });
+        return Err(DecodeError::BadMagic {
+            expected: MAGIC,
+            found: magic,
+        });
     }
     let theirs = u16::from_le_bytes([frame[4], frame[5]]);
     let ours = sent_schema_version();
@@ -292,7 +305,10 @@ pub fn decode_header(frame: &[u8]) -> Result<WireHeader, DecodeError> {
         return Err(DecodeError::SchemaMismatch { ours, theirs });
     }
     if frame.len() < HEADER_LEN {
-        return Err(DecodeError::TooShort { len: frame.len(), needed: HEADER_LEN });
+        return Err(DecodeError::TooShort {
+            len: frame.len(),
+            needed: HEADER_LEN,
+        });
     }
     let kind = MessageKind::from_u8(frame[6]).ok_or(DecodeError::UnknownKind { kind: frame[6] })?;
     if frame[7] != 0 {
@@ -310,11 +326,17 @@ pub fn decode_header(frame: &[u8]) -> Result<WireHeader, DecodeError> {
     };
     let available = frame.len() - HEADER_LEN;
     if header.payload_len as usize != available {
-        return Err(DecodeError::LengthMismatch { announced: header.payload_len, available });
+        return Err(DecodeError::LengthMismatch {
+            announced: header.payload_len,
+            available,
+        });
     }
     let computed = crc32fast::hash(&frame[HEADER_LEN..]);
     if computed != header.payload_crc {
-        return Err(DecodeError::Crc { expected: header.payload_crc, computed });
+        return Err(DecodeError::Crc {
+            expected: header.payload_crc,
+            computed,
+        });
     }
     Ok(header)
 }
@@ -323,16 +345,28 @@ pub fn decode_header(frame: &[u8]) -> Result<WireHeader, DecodeError> {
 pub fn decode<M: Message>(frame: &[u8]) -> Result<(WireHeader, M), DecodeError> {
     let header = decode_header(frame)?;
     if header.kind != M::KIND {
-        return Err(DecodeError::WrongKind { expected: M::KIND, found: header.kind });
+        return Err(DecodeError::WrongKind {
+            expected: M::KIND,
+            found: header.kind,
+        });
     }
     Ok((header, decode_payload::<M>(M::KIND, &frame[HEADER_LEN..])?))
 }
 
-fn decode_payload<M: DeserializeOwned>(kind: MessageKind, payload: &[u8]) -> Result<M, DecodeError> {
-    let (msg, rest) = postcard::take_from_bytes::<M>(payload)
-        .map_err(|e| DecodeError::Payload { kind, reason: e.to_string() })?;
+fn decode_payload<M: DeserializeOwned>(
+    kind: MessageKind,
+    payload: &[u8],
+) -> Result<M, DecodeError> {
+    let (msg, rest) =
+        postcard::take_from_bytes::<M>(payload).map_err(|e| DecodeError::Payload {
+            kind,
+            reason: e.to_string(),
+        })?;
     if !rest.is_empty() {
-        return Err(DecodeError::TrailingBytes { kind, extra: rest.len() });
+        return Err(DecodeError::TrailingBytes {
+            kind,
+            extra: rest.len(),
+        });
     }
     Ok(msg)
 }

@@ -8,7 +8,10 @@ use proto::samples;
 use proto::wire::{self, MessageKind};
 
 fn cases() -> u32 {
-    std::env::var("PROTO_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(4096)
+    std::env::var("PROTO_FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(4096)
 }
 
 fn round_trip(frame: &[u8]) {
@@ -18,7 +21,10 @@ fn round_trip(frame: &[u8]) {
         }
         let again = wire::encode_any(&m, h.sequence, h.stream_id).expect("decoded message encodes");
         let (_, m2) = wire::decode_any(&again).expect("re-encoded frame decodes");
-        assert_eq!(wire::encode_any(&m2, h.sequence, h.stream_id).unwrap(), again);
+        assert_eq!(
+            wire::encode_any(&m2, h.sequence, h.stream_id).unwrap(),
+            again
+        );
     }
 }
 

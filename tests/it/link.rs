@@ -48,8 +48,14 @@ struct Peer {
 impl Peer {
     fn spawn(name: &'static str, fleet: &TestFleet, args: &[&str]) -> Peer {
         let mut cmd = Command::new(peer_bin());
-        cmd.arg("--fleet").arg(fleet.name()).args(args).stdout(Stdio::piped()).stderr(Stdio::inherit());
-        let mut child = cmd.spawn().unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        cmd.arg("--fleet")
+            .arg(fleet.name())
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        let mut child = cmd
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
         let out = child.stdout.take().expect("stdout");
         let lines = Arc::new(Mutex::new(Vec::new()));
         let l2 = lines.clone();
@@ -68,7 +74,12 @@ impl Peer {
     fn dump(&self) -> String {
         let l = self.lines();
         let skip = l.len().saturating_sub(40);
-        format!("--- {} ({} lines, last 40) ---\n{}", self.name, l.len(), l[skip..].join("\n"))
+        format!(
+            "--- {} ({} lines, last 40) ---\n{}",
+            self.name,
+            l.len(),
+            l[skip..].join("\n")
+        )
     }
 
     /// Waits for a line that satisfies `pred`; panics with the output at the deadline.
@@ -78,7 +89,12 @@ impl Peer {
             if let Some(l) = self.lines().into_iter().find(|l| pred(l)) {
                 return l;
             }
-            assert!(Instant::now() < end, "{}: no {what} within {timeout:?}\n{}", self.name, self.dump());
+            assert!(
+                Instant::now() < end,
+                "{}: no {what} within {timeout:?}\n{}",
+                self.name,
+                self.dump()
+            );
             std::thread::sleep(Duration::from_millis(10));
         }
     }
@@ -89,10 +105,20 @@ impl Peer {
         loop {
             if let Some(st) = self.child.try_wait().expect("try_wait") {
                 std::thread::sleep(Duration::from_millis(50)); // let the reader drain
-                assert!(st.success(), "{} exited with {st}\n{}", self.name, self.dump());
+                assert!(
+                    st.success(),
+                    "{} exited with {st}\n{}",
+                    self.name,
+                    self.dump()
+                );
                 return;
             }
-            assert!(Instant::now() < end, "{} still running after {timeout:?}\n{}", self.name, self.dump());
+            assert!(
+                Instant::now() < end,
+                "{} still running after {timeout:?}\n{}",
+                self.name,
+                self.dump()
+            );
             std::thread::sleep(Duration::from_millis(10));
         }
     }
@@ -127,7 +153,9 @@ fn field<'a>(line: &'a str, key: &str) -> &'a str {
 }
 
 fn num(line: &str, key: &str) -> u64 {
-    field(line, key).parse().unwrap_or_else(|_| panic!("{key} is not a number in {line:?}"))
+    field(line, key)
+        .parse()
+        .unwrap_or_else(|_| panic!("{key} is not a number in {line:?}"))
 }
 
 /// (first, next, received, lost) of stream `id` in a server STATS/FINAL line.
@@ -146,20 +174,73 @@ const T: Duration = Duration::from_secs(20);
 #[test]
 fn every_message_kind_crosses_between_processes() {
     let fleet = TestFleet::new("kinds");
-    let mut s = Peer::spawn("server", &fleet, &["server", "--exit-after-done", "1", "--weights-every-ms", "300", "--run-ms", "20000"]);
+    let mut s = Peer::spawn(
+        "server",
+        &fleet,
+        &[
+            "server",
+            "--exit-after-done",
+            "1",
+            "--weights-every-ms",
+            "300",
+            "--run-ms",
+            "20000",
+        ],
+    );
     s.wait_for("READY", T, |l| l.starts_with("READY"));
-    let mut o = Peer::spawn("onboard", &fleet, &["onboard", "--actor", "4", "--count", "3000", "--rate-hz", "10000", "--linger-ms", "3000"]);
+    let mut o = Peer::spawn(
+        "onboard",
+        &fleet,
+        &[
+            "onboard",
+            "--actor",
+            "4",
+            "--count",
+            "3000",
+            "--rate-hz",
+            "10000",
+            "--linger-ms",
+            "3000",
+        ],
+    );
     o.wait_success(T);
     s.wait_success(T);
     let ol = o.lines();
-    for want in ["TASK id=1", "WEIGHTS v=1 params=75278", "CMD Start { actor: Some(4) }", "CMD Stop { actor: Some(4) }", "CMD Shutdown { actor: Some(4) }"] {
-        assert!(ol.iter().any(|l| l == want), "onboard never printed {want:?}\n{}", o.dump());
+    for want in [
+        "TASK id=1",
+        "WEIGHTS v=1 params=75278",
+        "CMD Start { actor: Some(4) }",
+        "CMD Stop { actor: Some(4) }",
+        "CMD Shutdown { actor: Some(4) }",
+    ] {
+        assert!(
+            ol.iter().any(|l| l == want),
+            "onboard never printed {want:?}\n{}",
+            o.dump()
+        );
     }
-    assert!(ol.iter().any(|l| l.starts_with("WEIGHTS v=2")), "weights updates did not arrive\n{}", o.dump());
+    assert!(
+        ol.iter().any(|l| l.starts_with("WEIGHTS v=2")),
+        "weights updates did not arrive\n{}",
+        o.dump()
+    );
     let of = o.last("FINAL").unwrap();
-    assert_eq!((num(&of, "sent"), num(&of, "dropped"), num(&of, "unacked_lost"), num(&of, "rejected")), (3000, 0, 0, 0), "{of}");
+    assert_eq!(
+        (
+            num(&of, "sent"),
+            num(&of, "dropped"),
+            num(&of, "unacked_lost"),
+            num(&of, "rejected")
+        ),
+        (3000, 0, 0, 0),
+        "{of}"
+    );
     let sf = s.last("FINAL").unwrap();
-    assert_eq!((num(&sf, "received"), num(&sf, "lost"), num(&sf, "rejected")), (3000, 0, 0), "{sf}");
+    assert_eq!(
+        (num(&sf, "received"), num(&sf, "lost"), num(&sf, "rejected")),
+        (3000, 0, 0),
+        "{sf}"
+    );
     assert!(num(&sf, "summaries") >= 31, "{sf}");
     assert!(num(&sf, "telemetry") >= 1, "{sf}");
 }
@@ -167,28 +248,75 @@ fn every_message_kind_crosses_between_processes() {
 #[test]
 fn server_killed_mid_stream_restarts_and_every_transition_is_accounted_for() {
     let fleet = TestFleet::new("killsrv");
-    let mut s1 = Peer::spawn("server-1", &fleet, &["server", "--run-ms", "20000", "--print-batches"]);
+    let mut s1 = Peer::spawn(
+        "server-1",
+        &fleet,
+        &["server", "--run-ms", "20000", "--print-batches"],
+    );
     s1.wait_for("READY", T, |l| l.starts_with("READY"));
     let count = 30_000u64;
-    let mut o = Peer::spawn("onboard", &fleet, &["onboard", "--count", "30000", "--rate-hz", "10000", "--linger-ms", "2500"]);
-    let stream_id = field(&o.wait_for("READY", T, |l| l.starts_with("READY")), "stream").to_string();
-    o.wait_for("8000 sent", T, |l| l.starts_with("STATS") && num(l, "sent") >= 8000);
+    let mut o = Peer::spawn(
+        "onboard",
+        &fleet,
+        &[
+            "onboard",
+            "--count",
+            "30000",
+            "--rate-hz",
+            "10000",
+            "--linger-ms",
+            "2500",
+        ],
+    );
+    let stream_id = field(
+        &o.wait_for("READY", T, |l| l.starts_with("READY")),
+        "stream",
+    )
+    .to_string();
+    o.wait_for("8000 sent", T, |l| {
+        l.starts_with("STATS") && num(l, "sent") >= 8000
+    });
     s1.kill9();
     let killed_at = Instant::now();
-    o.wait_for("server declared dead", Duration::from_secs(5), |l| l.starts_with("STATS") && field(l, "server_alive") == "false");
+    o.wait_for("server declared dead", Duration::from_secs(5), |l| {
+        l.starts_with("STATS") && field(l, "server_alive") == "false"
+    });
     let detect = killed_at.elapsed();
-    let mut s2 = Peer::spawn("server-2", &fleet, &["server", "--exit-after-done", "1", "--weights-version", "100", "--run-ms", "20000"]);
+    let mut s2 = Peer::spawn(
+        "server-2",
+        &fleet,
+        &[
+            "server",
+            "--exit-after-done",
+            "1",
+            "--weights-version",
+            "100",
+            "--run-ms",
+            "20000",
+        ],
+    );
     let s2_start = Instant::now();
-    o.wait_for("current weights from the new server", Duration::from_secs(5), |l| l == "WEIGHTS v=100 params=75278");
+    o.wait_for(
+        "current weights from the new server",
+        Duration::from_secs(5),
+        |l| l == "WEIGHTS v=100 params=75278",
+    );
     let weights_after = s2_start.elapsed();
     o.wait_success(T);
     s2.wait_success(T);
 
     let of = o.last("FINAL").unwrap();
-    let (sent, dropped, unacked_lost) = (num(&of, "sent"), num(&of, "dropped"), num(&of, "unacked_lost"));
+    let (sent, dropped, unacked_lost) = (
+        num(&of, "sent"),
+        num(&of, "dropped"),
+        num(&of, "unacked_lost"),
+    );
     assert_eq!(sent, count, "{of}");
     assert_eq!(num(&of, "peer_losses"), 1, "{of}");
-    assert!(dropped > 0, "the onboard sent while no server ran; those must be counted\n{of}");
+    assert!(
+        dropped > 0,
+        "the onboard sent while no server ran; those must be counted\n{of}"
+    );
     let s1_last = s1.last("STATS").expect("server-1 stats");
     let (f1, _, _, l1) = stream(&s1_last, &stream_id).expect("stream at server-1");
     // what server-1 consumed before it died, from its line after every drain
@@ -201,12 +329,19 @@ fn server_killed_mid_stream_restarts_and_every_transition_is_accounted_for() {
         .expect("server-1 received transitions");
     let s2f = s2.last("FINAL").unwrap();
     let (_, n2, r2, _) = stream(&s2f, &stream_id).expect("stream at server-2");
-    assert_eq!((f1, l1), (0, 0), "server-1 saw the stream from its start, without gaps: {s1_last}");
+    assert_eq!(
+        (f1, l1),
+        (0, 0),
+        "server-1 saw the stream from its start, without gaps: {s1_last}"
+    );
     assert_eq!(n2, count, "server-2 saw the stream to its end: {s2f}");
     // every transition was received by a server, counted as dropped, or counted as
     // unacknowledged when server-1 died
     let accounted = r1 + r2 + dropped + unacked_lost;
-    assert!(accounted >= sent, "unaccounted transitions: r1={r1} r2={r2} dropped={dropped} unacked_lost={unacked_lost} sent={sent}");
+    assert!(
+        accounted >= sent,
+        "unaccounted transitions: r1={r1} r2={r2} dropped={dropped} unacked_lost={unacked_lost} sent={sent}"
+    );
     // counted at most once, but for drops interleaved with deliveries to the dead server
     assert!(
         accounted <= sent + 1000,
@@ -214,36 +349,104 @@ fn server_killed_mid_stream_restarts_and_every_transition_is_accounted_for() {
         o.dump(),
         s2.dump()
     );
-    assert!(detect < Duration::from_secs(3), "death noticed after {detect:?}");
-    assert!(weights_after < Duration::from_secs(3), "weights after {weights_after:?}");
+    assert!(
+        detect < Duration::from_secs(3),
+        "death noticed after {detect:?}"
+    );
+    assert!(
+        weights_after < Duration::from_secs(3),
+        "weights after {weights_after:?}"
+    );
 }
 
 #[test]
 fn onboard_killed_mid_stream_is_cleaned_up_and_its_successor_flies() {
     let fleet = TestFleet::new("killob");
-    let mut s = Peer::spawn("server", &fleet, &["server", "--exit-after-done", "1", "--run-ms", "20000"]);
+    let mut s = Peer::spawn(
+        "server",
+        &fleet,
+        &["server", "--exit-after-done", "1", "--run-ms", "20000"],
+    );
     s.wait_for("READY", T, |l| l.starts_with("READY"));
-    let mut o1 = Peer::spawn("onboard-1", &fleet, &["onboard", "--actor", "2", "--count", "1000000", "--rate-hz", "10000"]);
-    let id1 = field(&o1.wait_for("READY", T, |l| l.starts_with("READY")), "stream").to_string();
-    o1.wait_for("5000 sent", T, |l| l.starts_with("STATS") && num(l, "sent") >= 5000);
+    let mut o1 = Peer::spawn(
+        "onboard-1",
+        &fleet,
+        &[
+            "onboard",
+            "--actor",
+            "2",
+            "--count",
+            "1000000",
+            "--rate-hz",
+            "10000",
+        ],
+    );
+    let id1 = field(
+        &o1.wait_for("READY", T, |l| l.starts_with("READY")),
+        "stream",
+    )
+    .to_string();
+    o1.wait_for("5000 sent", T, |l| {
+        l.starts_with("STATS") && num(l, "sent") >= 5000
+    });
     o1.kill9();
     let sent1 = num(&o1.last("STATS").unwrap(), "sent");
-    s.wait_for("onboard declared dead", Duration::from_secs(5), |l| l.starts_with("STATS") && num(l, "losses") == 1);
-    assert!(s.is_running(), "the server must survive the onboard's death");
-    let mut o2 = Peer::spawn("onboard-2", &fleet, &["onboard", "--actor", "2", "--count", "5000", "--rate-hz", "20000", "--linger-ms", "3000"]);
-    let id2 = field(&o2.wait_for("READY", T, |l| l.starts_with("READY")), "stream").to_string();
-    o2.wait_for("current weights", Duration::from_secs(3), |l| l == "WEIGHTS v=1 params=75278");
+    s.wait_for("onboard declared dead", Duration::from_secs(5), |l| {
+        l.starts_with("STATS") && num(l, "losses") == 1
+    });
+    assert!(
+        s.is_running(),
+        "the server must survive the onboard's death"
+    );
+    let mut o2 = Peer::spawn(
+        "onboard-2",
+        &fleet,
+        &[
+            "onboard",
+            "--actor",
+            "2",
+            "--count",
+            "5000",
+            "--rate-hz",
+            "20000",
+            "--linger-ms",
+            "3000",
+        ],
+    );
+    let id2 = field(
+        &o2.wait_for("READY", T, |l| l.starts_with("READY")),
+        "stream",
+    )
+    .to_string();
+    o2.wait_for("current weights", Duration::from_secs(3), |l| {
+        l == "WEIGHTS v=1 params=75278"
+    });
     o2.wait_for("task", Duration::from_secs(3), |l| l == "TASK id=1");
     o2.wait_success(T);
     s.wait_success(T);
     let sf = s.last("FINAL").unwrap();
     let (f1, _, r1, l1) = stream(&sf, &id1).expect("first stream");
     assert_eq!((f1, l1), (0, 0), "{sf}");
-    assert!(r1 >= sent1, "server got {r1} of the {sent1} the killed onboard reported sent: {sf}");
+    assert!(
+        r1 >= sent1,
+        "server got {r1} of the {sent1} the killed onboard reported sent: {sf}"
+    );
     assert_eq!(stream(&sf, &id2), Some((0, 5000, 5000, 0)), "{sf}");
-    assert_eq!((num(&sf, "losses"), num(&sf, "restarts"), num(&sf, "rejected")), (1, 1, 0), "{sf}");
+    assert_eq!(
+        (
+            num(&sf, "losses"),
+            num(&sf, "restarts"),
+            num(&sf, "rejected")
+        ),
+        (1, 1, 0),
+        "{sf}"
+    );
     let of = o2.last("FINAL").unwrap();
-    assert_eq!((num(&of, "dropped"), num(&of, "unacked_lost")), (0, 0), "{of}");
+    assert_eq!(
+        (num(&of, "dropped"), num(&of, "unacked_lost")),
+        (0, 0),
+        "{of}"
+    );
 }
 
 #[test]
@@ -251,17 +454,47 @@ fn a_peer_with_another_schema_gets_an_error_naming_both_versions() {
     let fleet = TestFleet::new("schema");
     let mut s = Peer::spawn("server", &fleet, &["server", "--run-ms", "2500"]);
     s.wait_for("READY", T, |l| l.starts_with("READY"));
-    let mut o = Peer::spawn("onboard-v2", &fleet, &["--schema", "2", "onboard", "--count", "200", "--rate-hz", "2000", "--linger-ms", "500"]);
-    let want_s = format!("the peer sends schema version 2, this build speaks version {}", proto::SCHEMA_VERSION);
-    s.wait_for("schema error", T, |l| (l.starts_with("REJECT") || l.starts_with("PROBLEM")) && l.contains(&want_s));
-    let want_o = format!("the peer sends schema version {}, this build speaks version 2", proto::SCHEMA_VERSION);
-    o.wait_for("schema error", T, |l| (l.starts_with("REJECT") || l.starts_with("PROBLEM")) && l.contains(&want_o));
+    let mut o = Peer::spawn(
+        "onboard-v2",
+        &fleet,
+        &[
+            "--schema",
+            "2",
+            "onboard",
+            "--count",
+            "200",
+            "--rate-hz",
+            "2000",
+            "--linger-ms",
+            "500",
+        ],
+    );
+    let want_s = format!(
+        "the peer sends schema version 2, this build speaks version {}",
+        proto::SCHEMA_VERSION
+    );
+    s.wait_for("schema error", T, |l| {
+        (l.starts_with("REJECT") || l.starts_with("PROBLEM")) && l.contains(&want_s)
+    });
+    let want_o = format!(
+        "the peer sends schema version {}, this build speaks version 2",
+        proto::SCHEMA_VERSION
+    );
+    o.wait_for("schema error", T, |l| {
+        (l.starts_with("REJECT") || l.starts_with("PROBLEM")) && l.contains(&want_o)
+    });
     o.wait_success(T);
     s.wait_success(T);
     let sf = s.last("FINAL").unwrap();
     assert_eq!(num(&sf, "received"), 0, "{sf}");
     assert!(num(&sf, "rejected") > 0, "{sf}");
-    assert!(o.lines().iter().all(|l| !l.starts_with("WEIGHTS") && !l.starts_with("TASK")), "{}", o.dump());
+    assert!(
+        o.lines()
+            .iter()
+            .all(|l| !l.starts_with("WEIGHTS") && !l.starts_with("TASK")),
+        "{}",
+        o.dump()
+    );
 }
 
 #[test]
@@ -275,8 +508,16 @@ fn corrupted_frames_are_refused_without_a_panic() {
     inj.wait_success(T);
     s.wait_success(T);
     let sf = s.last("FINAL").unwrap();
-    assert_eq!((num(&sf, "rejected"), num(&sf, "received"), num(&sf, "lost")), (bad, 4, 0), "{sf}");
-    assert!(s.lines().iter().filter(|l| l.starts_with("REJECT")).count() >= 5, "{}", s.dump());
+    assert_eq!(
+        (num(&sf, "rejected"), num(&sf, "received"), num(&sf, "lost")),
+        (bad, 4, 0),
+        "{sf}"
+    );
+    assert!(
+        s.lines().iter().filter(|l| l.starts_with("REJECT")).count() >= 5,
+        "{}",
+        s.dump()
+    );
 }
 
 #[test]
@@ -284,16 +525,46 @@ fn stale_resources_of_a_killed_run_never_block_a_new_start() {
     let fleet = TestFleet::new("stale");
     let mut s = Peer::spawn("server-1", &fleet, &["server", "--run-ms", "20000"]);
     s.wait_for("READY", T, |l| l.starts_with("READY"));
-    let mut o = Peer::spawn("onboard-1", &fleet, &["onboard", "--count", "1000000", "--rate-hz", "10000"]);
-    o.wait_for("1000 sent", T, |l| l.starts_with("STATS") && num(l, "sent") >= 1000);
+    let mut o = Peer::spawn(
+        "onboard-1",
+        &fleet,
+        &["onboard", "--count", "1000000", "--rate-hz", "10000"],
+    );
+    o.wait_for("1000 sent", T, |l| {
+        l.starts_with("STATS") && num(l, "sent") >= 1000
+    });
     o.kill9();
     s.kill9();
-    let mut s2 = Peer::spawn("server-2", &fleet, &["server", "--exit-after-done", "1", "--run-ms", "20000"]);
+    let mut s2 = Peer::spawn(
+        "server-2",
+        &fleet,
+        &["server", "--exit-after-done", "1", "--run-ms", "20000"],
+    );
     s2.wait_for("READY", T, |l| l.starts_with("READY"));
-    let mut o2 = Peer::spawn("onboard-2", &fleet, &["onboard", "--count", "2000", "--rate-hz", "20000", "--linger-ms", "3000"]);
+    let mut o2 = Peer::spawn(
+        "onboard-2",
+        &fleet,
+        &[
+            "onboard",
+            "--count",
+            "2000",
+            "--rate-hz",
+            "20000",
+            "--linger-ms",
+            "3000",
+        ],
+    );
     o2.wait_success(T);
     s2.wait_success(T);
     let of = o2.last("FINAL").unwrap();
-    assert_eq!((num(&of, "sent"), num(&of, "dropped"), num(&of, "unacked_lost")), (2000, 0, 0), "{of}");
+    assert_eq!(
+        (
+            num(&of, "sent"),
+            num(&of, "dropped"),
+            num(&of, "unacked_lost")
+        ),
+        (2000, 0, 0),
+        "{of}"
+    );
     assert_eq!(num(&s2.last("FINAL").unwrap(), "received"), 2000);
 }

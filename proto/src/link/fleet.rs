@@ -20,14 +20,22 @@ impl Fleet {
     /// Checks and wraps a fleet name.
     pub fn new(name: impl Into<String>) -> Result<Self, LinkError> {
         let name = name.into();
-        let bad = |reason| Err(LinkError::BadFleet { name: name.clone(), reason });
+        let bad = |reason| {
+            Err(LinkError::BadFleet {
+                name: name.clone(),
+                reason,
+            })
+        };
         if name.is_empty() {
             return bad("it is empty");
         }
         if name.len() > 40 {
             return bad("it is longer than 40 characters");
         }
-        if !name.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-') {
+        if !name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+        {
             return bad("only ASCII letters, digits, '_' and '-' are allowed");
         }
         Ok(Fleet(name))
@@ -95,7 +103,9 @@ pub fn remove_fleet_files(fleet: &Fleet) -> usize {
 }
 
 fn remove_matching(dir: &Path, prefix: &str, recurse: bool) -> usize {
-    let Ok(rd) = std::fs::read_dir(dir) else { return 0 };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return 0;
+    };
     let mut n = 0;
     for e in rd.flatten() {
         let p = e.path();
@@ -104,7 +114,9 @@ fn remove_matching(dir: &Path, prefix: &str, recurse: bool) -> usize {
             if recurse {
                 n += remove_matching(&p, prefix, true);
             }
-        } else if e.file_name().to_string_lossy().starts_with(prefix) && std::fs::remove_file(&p).is_ok() {
+        } else if e.file_name().to_string_lossy().starts_with(prefix)
+            && std::fs::remove_file(&p).is_ok()
+        {
             n += 1;
         }
     }
@@ -118,7 +130,10 @@ mod tests {
     #[test]
     fn names() {
         let f = Fleet::new("test-1_a").unwrap();
-        assert_eq!(f.service_name("transitions"), "uav-isac/test-1_a/transitions");
+        assert_eq!(
+            f.service_name("transitions"),
+            "uav-isac/test-1_a/transitions"
+        );
         assert_eq!(f.file_prefix(), "uavisac_test-1_a_");
         assert!(Fleet::new("").is_err());
         assert!(Fleet::new("a/b").is_err());

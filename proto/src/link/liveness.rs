@@ -115,7 +115,11 @@ impl Shared {
     }
 
     pub fn any_alive(&self) -> bool {
-        self.peers.lock().expect("peer table").values().any(|p| p.alive)
+        self.peers
+            .lock()
+            .expect("peer table")
+            .values()
+            .any(|p| p.alive)
     }
 
     fn stopping(&self) -> bool {
@@ -140,7 +144,8 @@ impl Shared {
             let delivered = self.delivered_end.load(Ordering::Acquire);
             let accounted = self.accounted_end.swap(delivered, Ordering::AcqRel);
             if delivered > accounted {
-                self.unacked_lost.fetch_add(delivered - accounted, Ordering::Relaxed);
+                self.unacked_lost
+                    .fetch_add(delivered - accounted, Ordering::Relaxed);
                 tracing::warn!(
                     transitions = delivered - accounted,
                     "server died before acknowledging these transitions; counted as unacked_at_peer_loss"
@@ -199,9 +204,15 @@ pub(crate) fn spawn(cfg: &LinkConfig, shared: Arc<Shared>) -> Result<Liveness, L
                 }
             }
         })
-        .map_err(|source| LinkError::Thread { what: "liveness", source })?;
+        .map_err(|source| LinkError::Thread {
+            what: "liveness",
+            source,
+        })?;
     match rx.recv() {
-        Ok(Ok(())) => Ok(Liveness { shared, handle: Some(handle) }),
+        Ok(Ok(())) => Ok(Liveness {
+            shared,
+            handle: Some(handle),
+        }),
         Ok(Err(e)) => {
             let _ = handle.join();
             Err(e)
@@ -269,7 +280,10 @@ fn run(
             if !lost.is_empty() {
                 sh.account_peer_loss();
             } else if st.cleanups > 0 {
-                tracing::info!(cleaned_nodes = st.cleanups, "routine sweep removed dead nodes");
+                tracing::info!(
+                    cleaned_nodes = st.cleanups,
+                    "routine sweep removed dead nodes"
+                );
             }
         }
         // 5. sleep to the next period (drop unparks us)
@@ -296,7 +310,10 @@ fn send_heartbeat(sh: &Shared, publ: &mut Publisher<Control>) {
             .lock()
             .expect("acks")
             .iter()
-            .map(|(s, (n, _))| StreamAck { stream_id: *s, next_index: *n })
+            .map(|(s, (n, _))| StreamAck {
+                stream_id: *s,
+                next_index: *n,
+            })
             .collect()
     } else {
         Vec::new()
@@ -322,7 +339,11 @@ fn on_heartbeat(sh: &Shared, h: Heartbeat) {
     {
         sh.accounted_end.fetch_max(a.next_index, Ordering::AcqRel);
     }
-    let key = if sh.role == Role::Server { h.actor_id } else { None };
+    let key = if sh.role == Role::Server {
+        h.actor_id
+    } else {
+        None
+    };
     let now = Instant::now();
     let mut peers = sh.peers.lock().expect("peer table");
     match peers.get_mut(&key) {

@@ -87,12 +87,17 @@ impl OnboardLink {
 
     fn send_chunk(&mut self, chunk: &[Transition]) -> Result<Delivery, LinkError> {
         let first = self.next_index;
-        let d = self.transitions.send_raw(&TransitionBatchRef { first_index: first, items: chunk })?;
+        let d = self.transitions.send_raw(&TransitionBatchRef {
+            first_index: first,
+            items: chunk,
+        })?;
         let n = chunk.len() as u64;
         self.next_index += n;
         self.transitions_sent += n;
         if d.is_delivered() {
-            self.shared.delivered_end.store(self.next_index, Ordering::Release);
+            self.shared
+                .delivered_end
+                .store(self.next_index, Ordering::Release);
         } else {
             let before = self.transitions_dropped;
             self.transitions_dropped += n;
@@ -154,7 +159,11 @@ impl OnboardLink {
 
     /// Last refused heartbeat frame, e.g. a server speaking another schema.
     pub fn peer_problem(&self) -> Option<DecodeError> {
-        self.shared.heartbeat_rejection.lock().expect("rejection").clone()
+        self.shared
+            .heartbeat_rejection
+            .lock()
+            .expect("rejection")
+            .clone()
     }
 
     /// Id of this link; transitions carry it as their stream id.
@@ -169,7 +178,9 @@ impl OnboardLink {
             transitions_sent: self.transitions_sent,
             transitions_dropped: self.transitions_dropped,
             transitions_unacked_at_peer_loss: self.shared.unacked_lost.load(Ordering::Relaxed),
-            frames_sent: self.transitions.frames_sent + self.summaries.frames_sent + self.telemetry.frames_sent,
+            frames_sent: self.transitions.frames_sent
+                + self.summaries.frames_sent
+                + self.telemetry.frames_sent,
             frames_dropped,
             frames_received: self.task.frames_received + self.commands.frames_received,
             frames_rejected: self.task.frames_rejected + self.commands.frames_rejected,
@@ -186,7 +197,12 @@ impl OnboardLink {
 }
 
 /// Spin on `ready` for `spin`, then block on the doorbell until `timeout`.
-pub(crate) fn wait_on(bell: &Doorbell, spin: Duration, timeout: Duration, mut ready: impl FnMut() -> bool) -> bool {
+pub(crate) fn wait_on(
+    bell: &Doorbell,
+    spin: Duration,
+    timeout: Duration,
+    mut ready: impl FnMut() -> bool,
+) -> bool {
     if ready() {
         return true;
     }

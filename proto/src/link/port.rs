@@ -151,14 +151,15 @@ pub(crate) const HEARTBEAT_TO_ONBOARD: Topic = Topic {
 /// The iceoryx2 config of a fleet: defaults, with the fleet's file prefix.
 pub(crate) fn iox_config(fleet: &Fleet) -> Result<Config, LinkError> {
     let mut c = Config::default();
-    c.global.prefix = FileName::new(fleet.file_prefix().as_bytes()).map_err(|e| LinkError::BadFleet {
-        name: fleet.to_string(),
-        reason: if matches!(e, SemanticStringError::ExceedsMaximumLength) {
-            "too long for an iceoryx2 file prefix"
-        } else {
-            "not a valid iceoryx2 file prefix"
-        },
-    })?;
+    c.global.prefix =
+        FileName::new(fleet.file_prefix().as_bytes()).map_err(|e| LinkError::BadFleet {
+            name: fleet.to_string(),
+            reason: if matches!(e, SemanticStringError::ExceedsMaximumLength) {
+                "too long for an iceoryx2 file prefix"
+            } else {
+                "not a valid iceoryx2 file prefix"
+            },
+        })?;
     Ok(c)
 }
 
@@ -167,7 +168,11 @@ pub(crate) fn iox_config(fleet: &Fleet) -> Result<Config, LinkError> {
 /// of dead nodes of the fleet.
 pub(crate) fn create_node(fleet: &Fleet, name: &str) -> Result<IoxNode, LinkError> {
     let config = iox_config(fleet)?;
-    let err = |reason: String| LinkError::Node { node: name.to_string(), fleet: fleet.to_string(), reason };
+    let err = |reason: String| LinkError::Node {
+        node: name.to_string(),
+        fleet: fleet.to_string(),
+        reason,
+    };
     let node_name = NodeName::new(name).map_err(|e| err(format!("{e:?}")))?;
     NodeBuilder::new()
         .name(&node_name)
@@ -269,7 +274,17 @@ pub(crate) fn open_topic(
     }
 }
 
-fn open_event(node: &IoxNode, fleet: &Fleet, topic: &str) -> Result<(String, iceoryx2::service::port_factory::event::PortFactory<Ipc>), LinkError> {
+fn open_event(
+    node: &IoxNode,
+    fleet: &Fleet,
+    topic: &str,
+) -> Result<
+    (
+        String,
+        iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    ),
+    LinkError,
+> {
     let full = fleet.service_name(topic);
     let name = ServiceName::new(&full).map_err(|e| LinkError::Service {
         service: full.clone(),
@@ -313,18 +328,28 @@ pub(crate) struct Ringer {
 }
 
 impl Ringer {
-    pub fn open(node: &IoxNode, fleet: &Fleet, bell: Bell) -> Result<Option<Rc<Ringer>>, LinkError> {
-        let Some(topic) = bell.topic() else { return Ok(None) };
+    pub fn open(
+        node: &IoxNode,
+        fleet: &Fleet,
+        bell: Bell,
+    ) -> Result<Option<Rc<Ringer>>, LinkError> {
+        let Some(topic) = bell.topic() else {
+            return Ok(None);
+        };
         let (full, f) = open_event(node, fleet, topic)?;
-        let notifier = f
-            .notifier_builder()
-            .create()
-            .map_err(|e| LinkError::Port { service: full, port: "notifier", detail: format!("{e:?}") })?;
+        let notifier = f.notifier_builder().create().map_err(|e| LinkError::Port {
+            service: full,
+            port: "notifier",
+            detail: format!("{e:?}"),
+        })?;
         Ok(Some(Rc::new(Ringer { notifier })))
     }
 
     pub fn ring(&self, kind: MessageKind) {
-        if let Err(e) = self.notifier.notify_with_custom_event_id(EventId::new(kind as usize)) {
+        if let Err(e) = self
+            .notifier
+            .notify_with_custom_event_id(EventId::new(kind as usize))
+        {
             tracing::debug!(error = ?e, "doorbell notify failed");
         }
     }
@@ -340,10 +365,11 @@ impl Doorbell {
     pub fn open(node: &IoxNode, fleet: &Fleet, bell: Bell) -> Result<Doorbell, LinkError> {
         let topic = bell.topic().expect("a doorbell for a real side");
         let (full, f) = open_event(node, fleet, topic)?;
-        let listener = f
-            .listener_builder()
-            .create()
-            .map_err(|e| LinkError::Port { service: full, port: "listener", detail: format!("{e:?}") })?;
+        let listener = f.listener_builder().create().map_err(|e| LinkError::Port {
+            service: full,
+            port: "listener",
+            detail: format!("{e:?}"),
+        })?;
         Ok(Doorbell { listener })
     }
 
@@ -417,7 +443,10 @@ pub(crate) struct Publisher<M> {
 
 impl<M> std::fmt::Debug for Publisher<M> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Publisher").field("service", &self.service).field("sequence", &self.sequence).finish()
+        f.debug_struct("Publisher")
+            .field("service", &self.service)
+            .field("sequence", &self.sequence)
+            .finish()
     }
 }
 
@@ -430,7 +459,11 @@ impl<M: Message> Publisher<M> {
         ringer: Option<Rc<Ringer>>,
     ) -> Result<Self, LinkError> {
         let (service, factory) = open_topic(node, &cfg.fleet, t)?;
-        let max_frame = if t.kind == MessageKind::Weights { cfg.max_weights_bytes } else { t.max_frame };
+        let max_frame = if t.kind == MessageKind::Weights {
+            cfg.max_weights_bytes
+        } else {
+            t.max_frame
+        };
         let congested = Arc::new(AtomicBool::new(false));
         let c2 = congested.clone();
         let timeout = cfg.send_timeout;
@@ -440,20 +473,22 @@ impl<M: Message> Publisher<M> {
             .allocation_strategy(AllocationStrategy::Static)
             .max_loaned_samples(2);
         if t.reliable {
-            b = b.backpressure_strategy(BackpressureStrategy::DiscardData).set_backpressure_handler(
-                move |info: &BackpressureInfo| {
+            b = b
+                .backpressure_strategy(BackpressureStrategy::DiscardData)
+                .set_backpressure_handler(move |info: &BackpressureInfo| {
                     if c2.load(Ordering::Relaxed) || info.elapsed_time >= timeout {
                         c2.store(true, Ordering::Relaxed);
                         BackpressureAction::DiscardDataAndFail
                     } else {
                         BackpressureAction::Retry
                     }
-                },
-            );
+                });
         }
-        let port = b
-            .create()
-            .map_err(|e| LinkError::Port { service: service.clone(), port: "publisher", detail: format!("{e:?}") })?;
+        let port = b.create().map_err(|e| LinkError::Port {
+            service: service.clone(),
+            port: "publisher",
+            detail: format!("{e:?}"),
+        })?;
         Ok(Publisher {
             service,
             port,
@@ -481,20 +516,39 @@ impl<M: Message> Publisher<M> {
     }
 
     /// Sends anything that encodes with this topic's kind (borrowed batch forms).
-    pub(crate) fn send_raw<T: Serialize + ?Sized>(&mut self, msg: &T) -> Result<Delivery, LinkError> {
-        wire::encode_raw(self.kind, msg, self.sequence, self.stream_id, &mut self.scratch)
-            .map_err(|source| LinkError::Encode { service: self.service.clone(), source })?;
+    pub(crate) fn send_raw<T: Serialize + ?Sized>(
+        &mut self,
+        msg: &T,
+    ) -> Result<Delivery, LinkError> {
+        wire::encode_raw(
+            self.kind,
+            msg,
+            self.sequence,
+            self.stream_id,
+            &mut self.scratch,
+        )
+        .map_err(|source| LinkError::Encode {
+            service: self.service.clone(),
+            source,
+        })?;
         if self.scratch.len() > self.max_frame {
             return Err(LinkError::Encode {
                 service: self.service.clone(),
-                source: crate::EncodeError::TooLarge { kind: self.kind, len: self.scratch.len(), max: self.max_frame },
+                source: crate::EncodeError::TooLarge {
+                    kind: self.kind,
+                    len: self.scratch.len(),
+                    max: self.max_frame,
+                },
             });
         }
-        let sample = self.port.loan_slice_uninit(self.scratch.len()).map_err(|e| LinkError::Transport {
-            service: self.service.clone(),
-            op: "loan",
-            detail: format!("{e:?}"),
-        })?;
+        let sample = self
+            .port
+            .loan_slice_uninit(self.scratch.len())
+            .map_err(|e| LinkError::Transport {
+                service: self.service.clone(),
+                op: "loan",
+                detail: format!("{e:?}"),
+            })?;
         let sample = sample.write_from_slice(&self.scratch);
         self.sequence += 1;
         self.frames_sent += 1;
@@ -506,7 +560,11 @@ impl<M: Message> Publisher<M> {
             }
             Err(iceoryx2::port::SendError::UnableToDeliver) => Delivery::Backpressure,
             Err(e) => {
-                return Err(LinkError::Transport { service: self.service.clone(), op: "send", detail: format!("{e:?}") });
+                return Err(LinkError::Transport {
+                    service: self.service.clone(),
+                    op: "send",
+                    detail: format!("{e:?}"),
+                });
             }
         };
         if d != Delivery::Delivered {
@@ -551,7 +609,9 @@ pub(crate) struct Subscriber<M> {
 
 impl<M> std::fmt::Debug for Subscriber<M> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Subscriber").field("service", &self.service).finish()
+        f.debug_struct("Subscriber")
+            .field("service", &self.service)
+            .finish()
     }
 }
 
@@ -564,9 +624,11 @@ impl<M: Message> Subscriber<M> {
         if t.history > 0 {
             b = b.history_request(t.history);
         }
-        let port = b
-            .create()
-            .map_err(|e| LinkError::Port { service: service.clone(), port: "subscriber", detail: format!("{e:?}") })?;
+        let port = b.create().map_err(|e| LinkError::Port {
+            service: service.clone(),
+            port: "subscriber",
+            detail: format!("{e:?}"),
+        })?;
         Ok(Subscriber {
             service,
             port,
@@ -592,7 +654,11 @@ impl<M: Message> Subscriber<M> {
             Ok(Some(s)) => s,
             Ok(None) => return Ok(None),
             Err(e) => {
-                return Err(LinkError::Transport { service: self.service.clone(), op: "receive", detail: format!("{e:?}") });
+                return Err(LinkError::Transport {
+                    service: self.service.clone(),
+                    op: "receive",
+                    detail: format!("{e:?}"),
+                });
             }
         };
         match wire::decode::<M>(sample.payload()) {
@@ -609,7 +675,10 @@ impl<M: Message> Subscriber<M> {
                     tracing::warn!(service = %self.service, error = %source, "refused frame");
                 }
                 self.last_rejection = Some(source.clone());
-                Err(LinkError::Rejected { service: self.service.clone(), source })
+                Err(LinkError::Rejected {
+                    service: self.service.clone(),
+                    source,
+                })
             }
         }
     }
@@ -618,11 +687,18 @@ impl<M: Message> Subscriber<M> {
         let now = Instant::now();
         if self.streams.len() >= MAX_TRACKED_STREAMS
             && !self.streams.contains_key(&h.stream_id)
-            && let Some(oldest) = self.streams.iter().min_by_key(|(_, s)| s.last_seen).map(|(k, _)| *k)
+            && let Some(oldest) = self
+                .streams
+                .iter()
+                .min_by_key(|(_, s)| s.last_seen)
+                .map(|(k, _)| *k)
         {
             self.streams.remove(&oldest);
         }
-        let s = self.streams.entry(h.stream_id).or_insert(StreamSeq { next_seq: h.sequence, last_seen: now });
+        let s = self.streams.entry(h.stream_id).or_insert(StreamSeq {
+            next_seq: h.sequence,
+            last_seen: now,
+        });
         if h.sequence > s.next_seq {
             self.frames_lost += h.sequence - s.next_seq;
         }
@@ -636,7 +712,12 @@ pub(crate) fn random_id() -> u64 {
     use std::hash::{BuildHasher, Hasher};
     let mut h = std::collections::hash_map::RandomState::new().build_hasher();
     h.write_u32(std::process::id());
-    h.write_u128(std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0));
+    h.write_u128(
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos())
+            .unwrap_or(0),
+    );
     h.finish() | 1
 }
 
@@ -654,36 +735,71 @@ impl RawInjector {
     /// Opens a publisher on `topic` (`"transitions"`, `"weights"`, …) of the fleet.
     pub fn open(cfg: &LinkConfig, topic: &str) -> Result<Self, LinkError> {
         let all = [
-            &TRANSITIONS, &SUMMARIES, &TELEMETRY, &TASK, &COMMANDS, &WEIGHTS, &HEARTBEAT_TO_SERVER, &HEARTBEAT_TO_ONBOARD,
+            &TRANSITIONS,
+            &SUMMARIES,
+            &TELEMETRY,
+            &TASK,
+            &COMMANDS,
+            &WEIGHTS,
+            &HEARTBEAT_TO_SERVER,
+            &HEARTBEAT_TO_ONBOARD,
         ];
-        let t = all.into_iter().find(|t| t.name == topic).ok_or_else(|| LinkError::Service {
-            service: topic.to_string(),
-            pattern: "publish-subscribe",
-            reason: "no such topic".into(),
-            detail: String::new(),
-        })?;
+        let t = all
+            .into_iter()
+            .find(|t| t.name == topic)
+            .ok_or_else(|| LinkError::Service {
+                service: topic.to_string(),
+                pattern: "publish-subscribe",
+                reason: "no such topic".into(),
+                detail: String::new(),
+            })?;
         let node = create_node(&cfg.fleet, "uav-isac-injector")?;
         let (service, factory) = open_topic(&node, &cfg.fleet, t)?;
         let bell = match t.kind {
-            MessageKind::Transitions | MessageKind::Summary | MessageKind::Telemetry => Bell::Server,
+            MessageKind::Transitions | MessageKind::Summary | MessageKind::Telemetry => {
+                Bell::Server
+            }
             MessageKind::Weights => Bell::Weights,
             _ => Bell::Onboard,
         };
         let ringer = Ringer::open(&node, &cfg.fleet, bell)?;
-        let max = if t.kind == MessageKind::Weights { cfg.max_weights_bytes } else { t.max_frame };
+        let max = if t.kind == MessageKind::Weights {
+            cfg.max_weights_bytes
+        } else {
+            t.max_frame
+        };
         let port = factory
             .publisher_builder()
             .initial_max_slice_len(max)
             .create()
-            .map_err(|e| LinkError::Port { service, port: "publisher", detail: format!("{e:?}") })?;
-        Ok(RawInjector { port, _factory: factory, ringer, _node: node })
+            .map_err(|e| LinkError::Port {
+                service,
+                port: "publisher",
+                detail: format!("{e:?}"),
+            })?;
+        Ok(RawInjector {
+            port,
+            _factory: factory,
+            ringer,
+            _node: node,
+        })
     }
 
     /// Sends raw bytes as one frame; returns the number of receivers.
     pub fn send(&mut self, bytes: &[u8]) -> Result<usize, LinkError> {
-        let err = |op, e: String| LinkError::Transport { service: "raw".into(), op, detail: e };
-        let s = self.port.loan_slice_uninit(bytes.len()).map_err(|e| err("loan", format!("{e:?}")))?;
-        let n = s.write_from_slice(bytes).send().map_err(|e| err("send", format!("{e:?}")))?;
+        let err = |op, e: String| LinkError::Transport {
+            service: "raw".into(),
+            op,
+            detail: e,
+        };
+        let s = self
+            .port
+            .loan_slice_uninit(bytes.len())
+            .map_err(|e| err("loan", format!("{e:?}")))?;
+        let n = s
+            .write_from_slice(bytes)
+            .send()
+            .map_err(|e| err("send", format!("{e:?}")))?;
         if let Some(r) = &self.ringer {
             r.ring(MessageKind::Transitions);
         }

@@ -115,7 +115,9 @@ impl ServerLink {
     /// Next transition frame, if any. Lost transitions (index gaps) are counted; the batch
     /// is acknowledged to its sender with the next heartbeat.
     pub fn try_recv_transitions(&mut self) -> Result<Option<TransitionBatch>, LinkError> {
-        let Some((h, b)) = self.transitions.try_recv()? else { return Ok(None) };
+        let Some((h, b)) = self.transitions.try_recv()? else {
+            return Ok(None);
+        };
         let n = b.items.len() as u64;
         let s = self.streams.entry(h.stream_id).or_insert(StreamStats {
             stream_id: h.stream_id,
@@ -130,8 +132,12 @@ impl ServerLink {
             let gap = b.first_index - s.next_index;
             s.lost += gap;
             self.transitions_lost += gap;
-            tracing::warn!(stream = format_args!("{:#x}", h.stream_id), lost = gap, lost_total = self.transitions_lost,
-                "transition stream has a gap (sender dropped frames)");
+            tracing::warn!(
+                stream = format_args!("{:#x}", h.stream_id),
+                lost = gap,
+                lost_total = self.transitions_lost,
+                "transition stream has a gap (sender dropped frames)"
+            );
         }
         s.next_index = s.next_index.max(b.first_index + n);
         self.transitions_received += n;
@@ -167,8 +173,9 @@ impl ServerLink {
     /// Blocks until a transition, summary or telemetry frame may be waiting, or `timeout`
     /// passes (spins for [`LinkConfig::spin`] first). Returns whether something is waiting.
     pub fn wait(&mut self, timeout: Duration) -> bool {
-        let ready =
-            |s: &Self| s.transitions.has_frames() || s.summaries.has_frames() || s.telemetry.has_frames();
+        let ready = |s: &Self| {
+            s.transitions.has_frames() || s.summaries.has_frames() || s.telemetry.has_frames()
+        };
         wait_on(&self.doorbell, self.cfg.spin, timeout, || ready(self))
     }
 
@@ -190,7 +197,6 @@ impl ServerLink {
         self.weights.publish(w);
     }
 
-
     /// What this side knows about every onboard it has heard from.
     pub fn peers(&self) -> Vec<PeerStatus> {
         self.shared.peers()
@@ -203,7 +209,11 @@ impl ServerLink {
 
     /// Last refused heartbeat frame, e.g. an onboard speaking another schema.
     pub fn peer_problem(&self) -> Option<DecodeError> {
-        self.shared.heartbeat_rejection.lock().expect("rejection").clone()
+        self.shared
+            .heartbeat_rejection
+            .lock()
+            .expect("rejection")
+            .clone()
     }
 
     /// Every transition stream seen, by actor id.

@@ -5,8 +5,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::*;
-use crate::samples;
 use crate::Control;
+use crate::samples;
 
 fn cfg(name: &str) -> LinkConfig {
     let fleet = Fleet::new(format!("ut-{name}-{}", std::process::id())).unwrap();
@@ -45,11 +45,18 @@ fn in_process_round_trip_of_every_kind() {
     let g2 = got.clone();
     let wt = spawn_weights_receiver(&c, move |w| g2.lock().unwrap().push(w.version)).unwrap();
 
-    assert!(until(Duration::from_secs(2), || server.any_onboard_alive() && onboard.server_alive()));
+    assert!(until(Duration::from_secs(2), || server.any_onboard_alive()
+        && onboard.server_alive()));
 
     let ts: Vec<_> = (0..100).map(|i| samples::transition(1, 0, i)).collect();
     let rep = onboard.send_transitions(&ts).unwrap();
-    assert_eq!(rep, SendReport { delivered: 100, dropped: 0 });
+    assert_eq!(
+        rep,
+        SendReport {
+            delivered: 100,
+            dropped: 0
+        }
+    );
     assert!(server.wait(Duration::from_secs(1)));
     let mut out = Vec::new();
     assert!(until(Duration::from_secs(1), || {
@@ -58,29 +65,62 @@ fn in_process_round_trip_of_every_kind() {
     }));
     assert_eq!(out, ts);
 
-    assert_eq!(onboard.send_summary(&samples::summary()).unwrap(), Delivery::Delivered);
-    assert_eq!(onboard.send_telemetry(&samples::telemetry()).unwrap(), Delivery::Delivered);
+    assert_eq!(
+        onboard.send_summary(&samples::summary()).unwrap(),
+        Delivery::Delivered
+    );
+    assert_eq!(
+        onboard.send_telemetry(&samples::telemetry()).unwrap(),
+        Delivery::Delivered
+    );
     assert_eq!(server.try_recv_summary().unwrap(), Some(samples::summary()));
-    assert_eq!(server.try_recv_telemetry().unwrap(), Some(samples::telemetry()));
+    assert_eq!(
+        server.try_recv_telemetry().unwrap(),
+        Some(samples::telemetry())
+    );
 
     server.publish_task(samples::task());
     assert!(onboard.wait(Duration::from_secs(1)));
     assert_eq!(onboard.try_recv_task().unwrap(), Some(samples::task()));
-    server.send_command(&Control::Start { actor: Some(1) }).unwrap();
-    server.send_command(&Control::Stop { actor: Some(2) }).unwrap();
-    server.send_command(&Control::Shutdown { actor: None }).unwrap();
+    server
+        .send_command(&Control::Start { actor: Some(1) })
+        .unwrap();
+    server
+        .send_command(&Control::Stop { actor: Some(2) })
+        .unwrap();
+    server
+        .send_command(&Control::Shutdown { actor: None })
+        .unwrap();
     assert!(onboard.wait(Duration::from_secs(1)));
-    assert_eq!(onboard.try_recv_command().unwrap(), Some(Control::Start { actor: Some(1) }));
-    assert_eq!(onboard.try_recv_command().unwrap(), Some(Control::Shutdown { actor: None }));
+    assert_eq!(
+        onboard.try_recv_command().unwrap(),
+        Some(Control::Start { actor: Some(1) })
+    );
+    assert_eq!(
+        onboard.try_recv_command().unwrap(),
+        Some(Control::Shutdown { actor: None })
+    );
 
     server.publish_weights(samples::weights_paper(11));
-    assert!(until(Duration::from_secs(2), || got.lock().unwrap().contains(&11)));
+    assert!(until(Duration::from_secs(2), || got
+        .lock()
+        .unwrap()
+        .contains(&11)));
     assert_eq!(wt.rejected(), 0);
 
     // acks reach the onboard
-    assert!(until(Duration::from_secs(2), || onboard.transitions_unacked() == 0));
+    assert!(until(Duration::from_secs(2), || onboard
+        .transitions_unacked()
+        == 0));
     let sc = server.counters();
-    assert_eq!((sc.transitions_received, sc.transitions_lost, sc.frames_rejected), (100, 0, 0));
+    assert_eq!(
+        (
+            sc.transitions_received,
+            sc.transitions_lost,
+            sc.frames_rejected
+        ),
+        (100, 0, 0)
+    );
     let oc = onboard.counters();
     assert_eq!((oc.transitions_sent, oc.transitions_dropped), (100, 0));
 }
@@ -94,9 +134,16 @@ fn late_joining_weights_receiver_gets_current_weights() {
     std::thread::sleep(Duration::from_millis(50));
     let t0 = Instant::now();
     let mut rx = WeightsReceiver::open(&c).unwrap();
-    let w = rx.recv_timeout(Duration::from_secs(2)).unwrap().expect("weights within the refresh period");
+    let w = rx
+        .recv_timeout(Duration::from_secs(2))
+        .unwrap()
+        .expect("weights within the refresh period");
     assert_eq!(w.version, 5);
-    assert!(t0.elapsed() < Duration::from_millis(500), "{:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t0.elapsed()
+    );
 }
 
 #[test]
@@ -117,7 +164,11 @@ fn full_transition_buffer_drops_and_counts_within_the_timeout() {
     // the buffer holds 256 frames; the rest are dropped, one timeout at most in total
     assert_eq!(rep.delivered, 256 * 32);
     assert_eq!(rep.dropped, 44 * 32);
-    assert!(t0.elapsed() < Duration::from_millis(500), "{:?}", t0.elapsed());
+    assert!(
+        t0.elapsed() < Duration::from_millis(500),
+        "{:?}",
+        t0.elapsed()
+    );
     assert_eq!(onboard.counters().transitions_dropped, 44 * 32);
     // the server sees every delivered frame; once it drains, new frames go through and the
     // gap is counted as lost on its side too
@@ -143,9 +194,22 @@ fn foreign_schema_and_garbage_are_refused_with_named_errors() {
     inj.send(&f).unwrap();
     inj.send(b"not a frame at all").unwrap();
     let e = server.try_recv_transitions().unwrap_err();
-    assert!(e.to_string().contains("peer sends schema version 9, this build speaks version 1"), "{e}");
+    assert!(
+        e.to_string()
+            .contains("peer sends schema version 9, this build speaks version 1"),
+        "{e}"
+    );
     let e = server.try_recv_transitions().unwrap_err();
-    assert!(matches!(e, LinkError::Rejected { source: crate::DecodeError::BadMagic { .. }, .. }), "{e}");
+    assert!(
+        matches!(
+            e,
+            LinkError::Rejected {
+                source: crate::DecodeError::BadMagic { .. },
+                ..
+            }
+        ),
+        "{e}"
+    );
     assert_eq!(server.try_recv_transitions().unwrap(), None);
     assert_eq!(server.counters().frames_rejected, 2);
 }
@@ -158,7 +222,10 @@ fn fleets_are_isolated() {
     let _tb = Teardown(b.fleet.clone());
     let mut sa = ServerLink::open(&a).unwrap();
     let mut ob = OnboardLink::open(&b).unwrap();
-    assert_eq!(ob.send_transition(&samples::transition(1, 0, 0)).unwrap(), Delivery::NoReceiver);
+    assert_eq!(
+        ob.send_transition(&samples::transition(1, 0, 0)).unwrap(),
+        Delivery::NoReceiver
+    );
     assert_eq!(sa.try_recv_transitions().unwrap(), None);
     assert_eq!(ob.counters().transitions_dropped, 1);
 }

@@ -102,7 +102,10 @@ impl WeightsPublisher {
             })
             .map_err(|source| LinkError::Thread { what: "weights publisher", source })?;
         match rx.recv() {
-            Ok(Ok(())) => Ok(WeightsPublisher { inner, handle: Some(handle) }),
+            Ok(Ok(())) => Ok(WeightsPublisher {
+                inner,
+                handle: Some(handle),
+            }),
             Ok(Err(e)) => {
                 let _ = handle.join();
                 Err(e)
@@ -157,10 +160,20 @@ pub struct WeightsReceiver {
 impl WeightsReceiver {
     /// Opens the weights topic of the fleet.
     pub fn open(cfg: &LinkConfig) -> Result<Self, LinkError> {
-        let node = port::create_node(&cfg.fleet, &format!("uav-isac-onboard-{}-weights", cfg.actor_id))?;
+        let node = port::create_node(
+            &cfg.fleet,
+            &format!("uav-isac-onboard-{}-weights", cfg.actor_id),
+        )?;
         let sub = Subscriber::open(&node, cfg, &port::WEIGHTS)?;
         let bell = Doorbell::open(&node, &cfg.fleet, Bell::Weights)?;
-        Ok(WeightsReceiver { sub, bell, last: None, received: 0, rejected: 0, _node: node })
+        Ok(WeightsReceiver {
+            sub,
+            bell,
+            last: None,
+            received: 0,
+            rejected: 0,
+            _node: node,
+        })
     }
 
     /// The newest verified weights waiting, if any. A repeat of the last returned weights
@@ -184,7 +197,11 @@ impl WeightsReceiver {
         }
         if let Err(source) = w.verify() {
             self.rejected += 1;
-            return Err(LinkError::BadWeights { service: self.sub.service.clone(), version: w.version, source });
+            return Err(LinkError::BadWeights {
+                service: self.sub.service.clone(),
+                version: w.version,
+                source,
+            });
         }
         self.last = Some((w.version, w.checksum));
         self.received += 1;
@@ -259,7 +276,10 @@ impl Drop for WeightsThread {
 /// Starts a thread that waits for weights, decodes and verifies them there, and calls
 /// `on_weights` with each new verified [`ActorWeights`] (build the actor inside the
 /// callback and hand it to the control loop). Refusals are logged and counted.
-pub fn spawn_weights_receiver<F>(cfg: &LinkConfig, mut on_weights: F) -> Result<WeightsThread, LinkError>
+pub fn spawn_weights_receiver<F>(
+    cfg: &LinkConfig,
+    mut on_weights: F,
+) -> Result<WeightsThread, LinkError>
 where
     F: FnMut(ActorWeights) + Send + 'static,
 {
@@ -303,7 +323,10 @@ where
         })
         .map_err(|source| LinkError::Thread { what: "weights receiver", source })?;
     match rx.recv() {
-        Ok(Ok(())) => Ok(WeightsThread { stats, handle: Some(handle) }),
+        Ok(Ok(())) => Ok(WeightsThread {
+            stats,
+            handle: Some(handle),
+        }),
         Ok(Err(e)) => {
             let _ = handle.join();
             Err(e)

@@ -54,7 +54,10 @@ fn hex(b: &[u8]) -> String {
 }
 
 fn unhex(s: &str) -> Vec<u8> {
-    (0..s.len()).step_by(2).map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap()).collect()
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(&s[i..i + 2], 16).unwrap())
+        .collect()
 }
 
 fn check_golden<M: Message + PartialEq + std::fmt::Debug>(msg: &M, golden: &str) {
@@ -62,7 +65,10 @@ fn check_golden<M: Message + PartialEq + std::fmt::Debug>(msg: &M, golden: &str)
     assert_eq!(hex(&frame), golden, "wire bytes of {:?} changed", M::KIND);
     let (h, back) = decode::<M>(&unhex(golden)).unwrap();
     assert_eq!(&back, msg);
-    assert_eq!((h.kind, h.sequence, h.stream_id, h.schema_version), (M::KIND, SEQ, STREAM, SCHEMA_VERSION));
+    assert_eq!(
+        (h.kind, h.sequence, h.stream_id, h.schema_version),
+        (M::KIND, SEQ, STREAM, SCHEMA_VERSION)
+    );
 }
 
 #[test]
@@ -94,12 +100,24 @@ fn golden_control() {
 #[ignore = "prints the golden frames for re-pinning"]
 fn print_golden() {
     for (name, frame) in [
-        ("transitions", encode(&samples::transition_batch(), SEQ, STREAM).unwrap()),
+        (
+            "transitions",
+            encode(&samples::transition_batch(), SEQ, STREAM).unwrap(),
+        ),
         ("task", encode(&samples::task(), SEQ, STREAM).unwrap()),
-        ("weights", encode(&samples::weights_small(), SEQ, STREAM).unwrap()),
+        (
+            "weights",
+            encode(&samples::weights_small(), SEQ, STREAM).unwrap(),
+        ),
         ("summary", encode(&samples::summary(), SEQ, STREAM).unwrap()),
-        ("telemetry", encode(&samples::telemetry(), SEQ, STREAM).unwrap()),
-        ("control", encode(&samples::heartbeat(), SEQ, STREAM).unwrap()),
+        (
+            "telemetry",
+            encode(&samples::telemetry(), SEQ, STREAM).unwrap(),
+        ),
+        (
+            "control",
+            encode(&samples::heartbeat(), SEQ, STREAM).unwrap(),
+        ),
     ] {
         println!("{name} {}", hex(&frame));
     }
@@ -114,8 +132,14 @@ fn header_layout_is_fixed() {
     assert_eq!(f[7], 0);
     assert_eq!(u64::from_le_bytes(f[8..16].try_into().unwrap()), SEQ);
     assert_eq!(u64::from_le_bytes(f[16..24].try_into().unwrap()), STREAM);
-    assert_eq!(u32::from_le_bytes(f[24..28].try_into().unwrap()) as usize, f.len() - HEADER_LEN);
-    assert_eq!(u32::from_le_bytes(f[28..32].try_into().unwrap()), crc32fast::hash(&f[32..]));
+    assert_eq!(
+        u32::from_le_bytes(f[24..28].try_into().unwrap()) as usize,
+        f.len() - HEADER_LEN
+    );
+    assert_eq!(
+        u32::from_le_bytes(f[28..32].try_into().unwrap()),
+        crc32fast::hash(&f[32..])
+    );
 }
 
 #[test]
@@ -130,7 +154,10 @@ fn every_message_round_trips() {
     let mut t = samples::task();
     for e in [ExplorationMode::Stochastic, ExplorationMode::Mean] {
         t.exploration = e;
-        assert_eq!(decode::<TaskConfig>(&encode(&t, 1, 2).unwrap()).unwrap().1, t);
+        assert_eq!(
+            decode::<TaskConfig>(&encode(&t, 1, 2).unwrap()).unwrap().1,
+            t
+        );
     }
 }
 
@@ -139,9 +166,19 @@ fn other_schema_is_refused_naming_both_versions() {
     let mut f = encode(&samples::task(), 0, 0).unwrap();
     f[4..6].copy_from_slice(&(SCHEMA_VERSION + 1).to_le_bytes());
     let e = decode::<TaskConfig>(&f).unwrap_err();
-    assert_eq!(e, DecodeError::SchemaMismatch { ours: SCHEMA_VERSION, theirs: SCHEMA_VERSION + 1 });
+    assert_eq!(
+        e,
+        DecodeError::SchemaMismatch {
+            ours: SCHEMA_VERSION,
+            theirs: SCHEMA_VERSION + 1
+        }
+    );
     let s = e.to_string();
-    assert!(s.contains(&format!("version {}", SCHEMA_VERSION + 1)) && s.contains(&format!("version {SCHEMA_VERSION}")), "{s}");
+    assert!(
+        s.contains(&format!("version {}", SCHEMA_VERSION + 1))
+            && s.contains(&format!("version {SCHEMA_VERSION}")),
+        "{s}"
+    );
 }
 
 #[test]
@@ -149,7 +186,10 @@ fn corrupted_frames_are_refused_without_panic() {
     let good = encode(&samples::summary(), 3, 4).unwrap();
     // every truncation
     for n in 0..good.len() {
-        assert!(decode::<EpisodeSummary>(&good[..n]).is_err(), "truncated to {n}");
+        assert!(
+            decode::<EpisodeSummary>(&good[..n]).is_err(),
+            "truncated to {n}"
+        );
     }
     // every single-bit flip is caught (header fields or CRC)
     for i in 0..good.len() {
@@ -165,10 +205,16 @@ fn corrupted_frames_are_refused_without_panic() {
             }
         }
     }
-    assert!(matches!(decode::<TaskConfig>(&good), Err(DecodeError::WrongKind { .. })));
+    assert!(matches!(
+        decode::<TaskConfig>(&good),
+        Err(DecodeError::WrongKind { .. })
+    ));
     let mut extra = good.clone();
     extra.push(0);
-    assert!(matches!(decode::<EpisodeSummary>(&extra), Err(DecodeError::LengthMismatch { .. })));
+    assert!(matches!(
+        decode::<EpisodeSummary>(&extra),
+        Err(DecodeError::LengthMismatch { .. })
+    ));
 }
 
 #[test]
@@ -180,7 +226,10 @@ fn payload_with_valid_crc_but_garbage_is_a_decode_error() {
     f[24..28].copy_from_slice(&len.to_le_bytes());
     let crc = crc32fast::hash(&f[HEADER_LEN..]);
     f[28..32].copy_from_slice(&crc.to_le_bytes());
-    assert!(matches!(decode::<TaskConfig>(&f), Err(DecodeError::Payload { .. })));
+    assert!(matches!(
+        decode::<TaskConfig>(&f),
+        Err(DecodeError::Payload { .. })
+    ));
 }
 
 #[test]
@@ -193,7 +242,10 @@ fn trailing_payload_bytes_are_refused() {
     f[28..32].copy_from_slice(&crc.to_le_bytes());
     assert_eq!(
         decode::<Telemetry>(&f),
-        Err(DecodeError::TrailingBytes { kind: MessageKind::Telemetry, extra: 1 })
+        Err(DecodeError::TrailingBytes {
+            kind: MessageKind::Telemetry,
+            extra: 1
+        })
     );
 }
 
@@ -201,6 +253,16 @@ fn trailing_payload_bytes_are_refused() {
 fn borrowed_batch_encodes_like_owned() {
     let b = samples::transition_batch();
     let mut a = Vec::new();
-    encode_raw(MessageKind::Transitions, &TransitionBatchRef { first_index: b.first_index, items: &b.items }, SEQ, STREAM, &mut a).unwrap();
+    encode_raw(
+        MessageKind::Transitions,
+        &TransitionBatchRef {
+            first_index: b.first_index,
+            items: &b.items,
+        },
+        SEQ,
+        STREAM,
+        &mut a,
+    )
+    .unwrap();
     assert_eq!(a, encode(&b, SEQ, STREAM).unwrap());
 }
