@@ -208,6 +208,8 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
     let mut current = LatencyRecorder::new();
     let mut per_version: Vec<VersionLatency> = Vec::with_capacity(1024);
     let mut task: Option<proto::TaskConfig> = None;
+    // A task received while held inside an episode, applied at the next episode start.
+    let mut pending_task: Option<proto::TaskConfig> = None;
     let mut episodes_on_task = 0u64;
     let mut paused = false;
     let mut shutdown = false;
@@ -252,13 +254,17 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 proto::Control::Heartbeat(_) => {}
             }
         }
+        let mut newest = pending_task.take();
         while let Some(t) = link.try_recv_task()? {
-            if t.actor.is_none_or(|a| a == actor_id)
-                && task.as_ref().is_none_or(|old| old.task_id != t.task_id)
-            {
-                task = Some(t);
-                episodes_on_task = 0;
+            if t.actor.is_none_or(|a| a == actor_id) {
+                newest = Some(t);
             }
+        }
+        if let Some(t) = newest
+            && task.as_ref().is_none_or(|old| old.task_id != t.task_id)
+        {
+            task = Some(t);
+            episodes_on_task = 0;
         }
         if shutdown {
             break;
@@ -339,6 +345,13 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 }
                 if !paused || shutdown || stop.load(Ordering::Relaxed) {
                     break;
+                }
+                // Keep the task subscriber drained too, or its pending frame would end every
+                // wait at once (the next episode takes the newest task).
+                while let Some(t) = link.try_recv_task()? {
+                    if t.actor.is_none_or(|a| a == actor_id) {
+                        pending_task = Some(t);
+                    }
                 }
                 link.wait(Duration::from_millis(5));
                 // Time spent held is not a missed deadline.

@@ -79,6 +79,11 @@ struct TrainArgs {
     /// Seed of the exploration noise.
     #[arg(long, default_value_t = 0x5EED)]
     seed: u64,
+    /// Longest a transition frame waits for room in the server's buffer before it is dropped
+    /// and counted, ms. Default: 250 when free-running (the learner's pace throttles the
+    /// actor), 1 with --realtime (a control step never waits on the link).
+    #[arg(long)]
+    send_timeout_ms: Option<u64>,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -218,7 +223,13 @@ fn run(cli: Cli) -> Result<()> {
             if !(a.speedup.is_finite() && a.speedup > 0.0) {
                 anyhow::bail!("--speedup must be a positive number, got {}", a.speedup);
             }
-            let link = proto::link::LinkConfig::new(a.fleet.fleet()?).with_actor(a.actor_id);
+            let mut link = proto::link::LinkConfig::new(a.fleet.fleet()?).with_actor(a.actor_id);
+            link.send_timeout =
+                std::time::Duration::from_millis(a.send_timeout_ms.unwrap_or(if a.realtime {
+                    1
+                } else {
+                    250
+                }));
             let mut opts = TrainOptions::new(link);
             let dt = shared::WorldConfig::default().kinematics.dt_s;
             opts.pacing = if a.realtime {
