@@ -70,7 +70,7 @@ class Sac:
         self.q_optimizer = torch.optim.Adam(
             list(self.qf1.parameters()) + list(self.qf2.parameters()), lr=lr)
         self.actor_optimizer = torch.optim.Adam(self.actor.parameters(), lr=lr)
-        self.log_alpha = torch.zeros(1, requires_grad=True)
+        self.log_alpha = torch.full((1,), math.log(0.2), requires_grad=True)
         self.a_optimizer = torch.optim.Adam([self.log_alpha], lr=lr)
         self.target_entropy = -float(ACT)
         self.gamma, self.tau, self.log_alpha_min = gamma, tau, math.log(alpha_min)

@@ -10,7 +10,8 @@
 //! limiter decides the updates, the published `ActorWeights` are loaded into the onboard
 //! `ActorPolicy`, which acts (sampled actions while training, `tanh(mean)` when evaluated).
 //!
-//! `cargo run --release -p server --example learn_one_node` (≈ 3 min on 2 cores).
+//! `cargo run --release -p server --example learn_one_node` (≈ 3–5 min on one core;
+//! `LEARN_THREADS=2` for two libtorch threads on an idle machine).
 
 use std::time::Instant;
 
@@ -24,6 +25,12 @@ const MAX_STEPS: u32 = 60;
 const GOAL: [f64; 2] = [700.0, 600.0];
 const BONUS: f32 = 5.0;
 const TRAIN_STEPS: u64 = 15_000;
+fn train_steps() -> u64 {
+    std::env::var("LEARN_STEPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(TRAIN_STEPS)
+}
 const EVAL_EPISODES: usize = 200;
 
 fn scenario(rng: &mut Rng) -> Scenario {
@@ -120,14 +127,26 @@ fn main() -> anyhow::Result<()> {
         rate_tolerance_updates: 10.0,
         use_alpha_floor: false,
         device: DeviceSpec::Cpu,
-        threads: 2,
+        // One intra-op thread: on a 2-core machine shared with other work, two OpenMP threads
+        // spend most of their time spinning at barriers (`server bench` measures 2 threads).
+        threads: std::env::var("LEARN_THREADS")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1),
         seed: 7,
         ..LearnerConfig::default()
     };
     println!(
         "learn_one_node: SAC (hidden {}, batch {}, lr {}, γ {}, τ {}), {} env steps, \
          {} libtorch threads, d_th = {} m",
-        cfg.hidden, cfg.batch_size, cfg.lr, cfg.gamma, cfg.tau, TRAIN_STEPS, cfg.threads, task.d_th_m
+        cfg.hidden,
+        cfg.batch_size,
+        cfg.lr,
+        cfg.gamma,
+        cfg.tau,
+        train_steps(),
+        cfg.threads,
+        task.d_th_m
     );
     let random = evaluate(&mut env, task, None)?;
     println!("random policy success: {:.1}%", 100.0 * random);
@@ -138,7 +157,8 @@ fn main() -> anyhow::Result<()> {
     let mut policy: Option<ActorPolicy> = None;
     let t0 = Instant::now();
     let (mut episodes, mut recent) = (0u64, Vec::new());
-    while core.progress().env_steps < TRAIN_STEPS {
+    let mut last_stats = server::learner::UpdateStats::default();
+    while core.progress().env_steps < train_steps() {
         let scen = scenario(&mut rng);
         let version = core.weights_version();
         let mut pending = Vec::new();
@@ -152,7 +172,9 @@ fn main() -> anyhow::Result<()> {
         })?;
         for (o, a, r, o2, d) in pending {
             core.insert_parts(&o, &a, r, &o2, d, version)?;
-            while let Some(_stats) = core.update()? {}
+            while let Some(stats) = core.update()? {
+                last_stats = stats;
+            }
             if core.weights_due() {
                 let w = core.publish_weights()?;
                 policy = Some(ActorPolicy::from_parts(
@@ -165,22 +187,30 @@ fn main() -> anyhow::Result<()> {
         }
         episodes += 1;
         recent.push(won);
-        if episodes % 50 == 0 {
-            let n = recent.len().min(50);
+        if episodes % 25 == 0 {
+            let n = recent.len().min(25);
             let rate = recent[recent.len() - n..].iter().filter(|&&w| w).count() as f64 / n as f64;
             println!(
-                "  episode {episodes:5}  steps {:6}  updates {:6}  α {:.3}  train success (last 50) {:5.1}%  {:.0} s",
+                "  episode {episodes:5}  steps {:6}  updates {:6}  α {:.3}  Q {:7.2}  loss_q {:.3}  \
+                 entropy {:6.2}  train success (last 25) {:5.1}%  {:.0} s",
                 core.progress().env_steps,
                 core.learner().updates(),
                 core.learner().alpha().unwrap_or(0.0),
+                last_stats.qf1_mean,
+                last_stats.qf1_loss,
+                last_stats.entropy,
                 100.0 * rate,
                 t0.elapsed().as_secs_f64()
             );
         }
     }
     let w = core.publish_weights()?;
-    let mut trained =
-        ActorPolicy::from_parts(&w.arch.layer_sizes, HeadKind::SquashedGaussian, &w.params, w.version)?;
+    let mut trained = ActorPolicy::from_parts(
+        &w.arch.layer_sizes,
+        HeadKind::SquashedGaussian,
+        &w.params,
+        w.version,
+    )?;
     let learned = evaluate(&mut env, task, Some(&mut trained))?;
     println!(
         "random policy success: {:.1}%   trained policy (mean action) success: {:.1}%   \

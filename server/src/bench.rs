@@ -153,7 +153,12 @@ pub struct StraightSac {
 
 fn q_net(p: nn::Path, h: i64) -> nn::Sequential {
     nn::seq()
-        .add(nn::linear(&p / "0", OBS_DIM + ACT_DIM, h, Default::default()))
+        .add(nn::linear(
+            &p / "0",
+            OBS_DIM + ACT_DIM,
+            h,
+            Default::default(),
+        ))
         .add_fn(|x| x.relu())
         .add(nn::linear(&p / "2", h, h, Default::default()))
         .add_fn(|x| x.relu())
@@ -177,7 +182,9 @@ impl StraightSac {
         let t2 = q_net(vs_target.root() / "q2", h);
         vs_target.copy(&vs_q)?;
         let vs_alpha = nn::VarStore::new(device);
-        let log_alpha = vs_alpha.root().zeros("log_alpha", &[1]);
+        let log_alpha = vs_alpha
+            .root()
+            .var_copy("log_alpha", &Tensor::from_slice(&[0.2f32.ln()]));
         Ok(Self {
             actor_opt: nn::Adam::default().build(&vs_actor, lr)?,
             q_opt: nn::Adam::default().build(&vs_q, lr)?,

@@ -156,7 +156,12 @@ pub fn save(
         let path = dir.join(&name);
         let len = r.versions.len();
         let tensors = vec![
-            ("rows".to_owned(), Dtype::F32, vec![len, ROW], f32_bytes(&r.rows)),
+            (
+                "rows".to_owned(),
+                Dtype::F32,
+                vec![len, ROW],
+                f32_bytes(&r.rows),
+            ),
             (
                 "versions".to_owned(),
                 Dtype::U64,
@@ -273,7 +278,10 @@ pub fn load(
             .map(f32::from_le_bytes)
             .collect();
         let shape: Vec<i64> = view.shape().iter().map(|&d| d as i64).collect();
-        tensors.insert(short.to_owned(), Tensor::from_slice(&v).view(shape.as_slice()));
+        tensors.insert(
+            short.to_owned(),
+            Tensor::from_slice(&v).view(shape.as_slice()),
+        );
     }
     let learner = LearnerState {
         tensors,
@@ -314,7 +322,9 @@ fn load_replay(path: &Path) -> Result<ReplayState, CheckpointError> {
     }
     Ok(ReplayState {
         capacity: capacity as usize,
-        rows: le_chunks::<4>(rows.data()).map(f32::from_le_bytes).collect(),
+        rows: le_chunks::<4>(rows.data())
+            .map(f32::from_le_bytes)
+            .collect(),
         versions: le_chunks::<8>(versions.data())
             .map(u64::from_le_bytes)
             .collect(),
@@ -350,8 +360,10 @@ mod tests {
     fn round_trip_with_replay_and_stale_file_removal() {
         let dir = tempfile::tempdir().unwrap();
         let mut st = LearnerState::default();
-        st.tensors
-            .insert("w".into(), Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0]).view([2, 2]));
+        st.tensors.insert(
+            "w".into(),
+            Tensor::from_slice(&[1.0f32, 2.0, 3.0, 4.0]).view([2, 2]),
+        );
         st.meta = serde_json::json!({"log_alpha": -1.5});
         let mut replay = ReplayState {
             capacity: 4,
@@ -375,9 +387,11 @@ mod tests {
         assert_eq!(l.tensors["w"].size(), [2, 2]);
         assert_eq!(r.unwrap(), replay);
         assert!(
-            fs::read_dir(dir.path())
+            fs::read_dir(dir.path()).unwrap().all(|e| !e
                 .unwrap()
-                .all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp"))
+                .file_name()
+                .to_string_lossy()
+                .ends_with(".tmp"))
         );
     }
 

@@ -105,9 +105,11 @@ pub struct LearnerConfig {
     pub batch_size: usize,
     /// Target entropy H̄ of the automatic temperature (−|A| = −7, Haarnoja et al. 2018).
     pub target_entropy: f64,
-    /// **[choice]** α at update 0: 1.0, as softlearning, SB3 and CleanRL (log α = 0); the
-    /// automatic tuning brings it down within a few thousand updates, and the floor keeps it
-    /// ≥ α_min(e) in CG-SAC.
+    /// **[choice]** α at update 0: 0.2, the temperature of Haarnoja et al.'s first SAC paper.
+    /// The paper's reward terms are normalised to [−1, 1]; with CleanRL's α = 1 the entropy
+    /// bonus drowns them for the first ~10⁴ updates (measured with `learn_one_node`: no
+    /// learning in 13 000 updates). The automatic tuning takes it from there, and the floor
+    /// keeps it ≥ α_min(e) in CG-SAC.
     pub initial_alpha: f64,
     /// Apply the curriculum-synchronised floor α ≥ α_min(e) (CG-SAC: true; vanilla SAC: false).
     pub use_alpha_floor: bool,
@@ -152,7 +154,7 @@ impl Default for LearnerConfig {
             tau: 0.005,
             batch_size: 512,
             target_entropy: -(shared::ACT_DIM as f64),
-            initial_alpha: 1.0,
+            initial_alpha: 0.2,
             use_alpha_floor: true,
             replay_capacity: 1_000_000,
             warmup_steps: 5_000,
@@ -195,7 +197,10 @@ impl LearnerConfig {
         }
         let positive = |x: f64| x.is_finite() && x > 0.0;
         if self.hidden == 0 || self.hidden > 65_536 {
-            return bad("hidden", format!("must be in 1..=65536, got {}", self.hidden));
+            return bad(
+                "hidden",
+                format!("must be in 1..=65536, got {}", self.hidden),
+            );
         }
         if !positive(self.lr) {
             return bad("lr", format!("must be finite and > 0, got {}", self.lr));
@@ -258,7 +263,10 @@ impl LearnerConfig {
             return bad("checkpoint_every_episodes", "must be at least 1");
         }
         if self.threads > 1024 {
-            return bad("threads", format!("must be at most 1024, got {}", self.threads));
+            return bad(
+                "threads",
+                format!("must be at most 1024, got {}", self.threads),
+            );
         }
         Ok(())
     }

@@ -157,6 +157,13 @@ impl LearnerCore {
         }
     }
 
+    /// Counts everything inserted so far as warm-up data: the update-to-data ratio starts
+    /// from here. The training loop calls it once, after it has held the actors and
+    /// drained the frames in flight at the end of the warm-up.
+    pub fn rebase_warmup(&mut self) {
+        self.limiter.rebase_warmup(self.limiter.counters().0);
+    }
+
     /// Whether the rate limiter allows one more update now.
     pub fn can_update(&self) -> bool {
         !self.in_warmup() && self.limiter.can_sample(self.cfg.batch_size as u64)

@@ -107,21 +107,32 @@ impl FlatParams {
     }
 }
 
-/// `y = x Wᵀ + b`, optionally followed by ReLU, in fp32 or with bf16 operands.
-fn linear(x: &Tensor, w: &Tensor, b: &Tensor, relu: bool, bf16: bool) -> Tensor {
-    if bf16 {
-        let y = b
-            .to_kind(Kind::BFloat16)
-            .addmm(&x.to_kind(Kind::BFloat16), &w.to_kind(Kind::BFloat16).tr())
-            .to_kind(Kind::Float);
-        if relu { y.relu() } else { y }
-    } else if relu {
-        // (`_addmm_activation` would fuse the ReLU but has no autograd formula.)
-        let mut y = b.addmm(x, &w.tr());
+/// One dense layer `y = b + x·w` (`w` already oriented `[in, out]`), then ReLU for hidden
+/// layers. With `bf16` the product runs on bf16 operands (oneDNN's AMX kernels on the CPU,
+/// tensor cores on a GPU): the fp32 master weights are cast inside the forward, hidden
+/// activations stay bf16 and the last layer's output returns to fp32, so autograd hands fp32
+/// gradients to the optimiser.
+fn dense(x: &Tensor, w: &Tensor, b: &Tensor, hidden: bool, bf16: bool) -> Tensor {
+    let mut y = if bf16 {
+        let xb = if x.kind() == Kind::BFloat16 {
+            x.shallow_clone()
+        } else {
+            x.to_kind(Kind::BFloat16)
+        };
+        b.to_kind(Kind::BFloat16)
+            .addmm(&xb, &w.to_kind(Kind::BFloat16))
+    } else {
+        b.addmm(x, w)
+    };
+    if hidden {
+        // In place: addmm's backward does not need its output. (`_addmm_activation` would
+        // fuse the ReLU but has no autograd formula.)
         let _ = y.relu_();
         y
+    } else if bf16 {
+        y.to_kind(Kind::Float)
     } else {
-        b.addmm(x, &w.tr())
+        y
     }
 }
 
@@ -178,11 +189,13 @@ impl Actor {
     /// [`LOG_STD_MIN`]`..=`[`LOG_STD_MAX`] `[B, 7]`.
     pub fn forward(&self, obs: &Tensor) -> (Tensor, Tensor) {
         let w = &self.p.params;
-        let h = linear(obs, &w[0], &w[1], true, self.bf16);
-        let h = linear(&h, &w[2], &w[3], true, self.bf16);
-        let out = linear(&h, &w[4], &w[5], false, self.bf16);
+        let h = dense(obs, &w[0].tr(), &w[1], true, self.bf16);
+        let h = dense(&h, &w[2].tr(), &w[3], true, self.bf16);
+        let out = dense(&h, &w[4].tr(), &w[5], false, self.bf16);
         let mean = out.narrow(1, 0, ACT_DIM);
-        let log_std = out.narrow(1, ACT_DIM, ACT_DIM).clamp(LOG_STD_MIN, LOG_STD_MAX);
+        let log_std = out
+            .narrow(1, ACT_DIM, ACT_DIM)
+            .clamp(LOG_STD_MIN, LOG_STD_MAX);
         (mean, log_std)
     }
 
@@ -265,20 +278,9 @@ impl TwinCritic {
 
     fn one(&self, sa: &Tensor, c: usize) -> Tensor {
         let w = &self.p.params[6 * c..6 * c + 6];
-        let layer = |x: &Tensor, wi: &Tensor, bi: &Tensor| {
-            if self.bf16 {
-                bi.to_kind(Kind::BFloat16)
-                    .addmm(&x.to_kind(Kind::BFloat16), &wi.to_kind(Kind::BFloat16))
-                    .to_kind(Kind::Float)
-            } else {
-                bi.addmm(x, wi)
-            }
-        };
-        let mut h = layer(sa, &w[0], &w[1]);
-        let _ = h.relu_();
-        let mut h = layer(&h, &w[2], &w[3]);
-        let _ = h.relu_();
-        layer(&h, &w[4], &w[5])
+        let h = dense(sa, &w[0], &w[1], true, self.bf16);
+        let h = dense(&h, &w[2], &w[3], true, self.bf16);
+        dense(&h, &w[4], &w[5], false, self.bf16)
     }
 
     /// `[Q1(s,a), Q2(s,a)]`, each `[B, 1]`, for `sa = [s, a]` of shape `[B, 29]`.
@@ -319,7 +321,10 @@ mod tests {
         let s = squash(&mean, &log_std, &eps);
         let a = vec(&s.action);
         let lp = vec(&s.log_prob);
-        assert!((a[0] - 0.0).abs() < 1e-7 && (a[1] - 0.964_028).abs() < 1e-6, "{a:?}");
+        assert!(
+            (a[0] - 0.0).abs() < 1e-7 && (a[1] - 0.964_028).abs() < 1e-6,
+            "{a:?}"
+        );
         assert!((lp[0] + 0.918_939).abs() < 1e-5, "{lp:?}");
         assert!((lp[1] - 0.424_214).abs() < 1e-5, "{lp:?}");
     }
@@ -327,7 +332,11 @@ mod tests {
     #[test]
     fn log_prob_is_stable_when_saturated() {
         // u = 30: 1 − tanh² underflows in f32, the exact form gives 2(ln2 − 30 − ~0) = −58.6137.
-        let s = squash(&t(&[30.0], &[1, 1]), &t(&[0.0], &[1, 1]), &t(&[0.0], &[1, 1]));
+        let s = squash(
+            &t(&[30.0], &[1, 1]),
+            &t(&[0.0], &[1, 1]),
+            &t(&[0.0], &[1, 1]),
+        );
         let lp = vec(&s.log_prob)[0];
         assert!((lp - (-0.918_939 + 58.613_706)).abs() < 1e-3, "{lp}");
     }
@@ -370,14 +379,37 @@ mod tests {
         let x = t(&x, &[4, 29]);
         let out = q.forward(&x);
         assert_eq!(out[1].size(), [4, 1]);
-        for c in 0..2 {
+        for (c, out_c) in out.iter().enumerate() {
             let w = &q.p.params[6 * c..];
             let h = (x.mm(&w[0]) + &w[1]).relu();
             let h = (h.mm(&w[2]) + &w[3]).relu();
             let y = h.mm(&w[4]) + &w[5];
-            let diff = (y - &out[c]).abs().max().double_value(&[]);
+            let diff = (y - out_c).abs().max().double_value(&[]);
             assert!(diff < 1e-5, "{diff}");
         }
+    }
+
+    #[test]
+    fn bf16_forward_is_close_to_fp32_and_gradients_are_fp32() {
+        let mut rng = Rng::new(4);
+        let a32 = Actor::new(Device::Cpu, 64, false, &mut rng);
+        let mut rng = Rng::new(4);
+        let a16 = Actor::new(Device::Cpu, 64, true, &mut rng);
+        let mut x = vec![0.0f32; 8 * 22];
+        rng.fill_normal(&mut x);
+        let x = t(&x, &[8, 22]);
+        let (m32, _) = a32.forward(&x);
+        let (m16, ls16) = a16.forward(&x);
+        assert_eq!(m16.kind(), Kind::Float);
+        let diff = (&m32 - &m16).abs().max().double_value(&[]);
+        assert!(diff < 0.05, "{diff}");
+        let g = Tensor::run_backward(
+            &[(m16.sum(Kind::Float) + ls16.sum(Kind::Float))],
+            &a16.p.params,
+            false,
+            false,
+        );
+        assert!(g.iter().all(|g| g.kind() == Kind::Float));
     }
 
     #[test]
@@ -389,11 +421,15 @@ mod tests {
         tch::no_grad(|| {
             let _ = src.p.flat.shallow_clone().fill_(3.0);
         });
-        dst.p.flat.shallow_clone().fill_(1.0);
+        let _ = dst.p.flat.shallow_clone().fill_(1.0);
         dst.soft_update_from(&src, 0.25);
         assert!(vec(&dst.p.flat).iter().all(|&v| (v - 1.5).abs() < 1e-7));
         // The named views see the new values.
-        assert!(vec(&dst.p.params[2]).iter().all(|&v| (v - 1.5).abs() < 1e-7));
+        assert!(
+            vec(&dst.p.params[2])
+                .iter()
+                .all(|&v| (v - 1.5).abs() < 1e-7)
+        );
     }
 
     #[test]
@@ -408,6 +444,9 @@ mod tests {
         expected.sort();
         assert_eq!(names, expected);
         assert_eq!(actor.p.names, onboard::policy::TENSOR_NAMES);
-        assert_eq!(actor.p.numel(), 22 * 256 + 256 + 256 * 256 + 256 + 14 * 256 + 14);
+        assert_eq!(
+            actor.p.numel(),
+            22 * 256 + 256 + 256 * 256 + 256 + 14 * 256 + 14
+        );
     }
 }

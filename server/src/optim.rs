@@ -105,7 +105,10 @@ mod tests {
         let mut opt = Adam::new(&p, 0.1);
         opt.step(&mut p, &g);
         let v = Vec::<f32>::try_from(&p).unwrap();
-        assert!((v[0] - 0.9).abs() < 1e-6 && (v[1] + 1.9).abs() < 1e-6, "{v:?}");
+        assert!(
+            (v[0] - 0.9).abs() < 1e-6 && (v[1] + 1.9).abs() < 1e-6,
+            "{v:?}"
+        );
         let mut s = ScalarAdam::new(0.1);
         assert!((s.step(1.0, 0.5) - 0.9).abs() < 1e-7);
     }

@@ -49,7 +49,9 @@ impl Batch {
     pub fn from_rows(rows: &[f32], device: Device) -> Self {
         let b = (rows.len() / ROW) as i64;
         Self {
-            data: Tensor::from_slice(rows).view([b, ROW as i64]).to_device(device),
+            data: Tensor::from_slice(rows)
+                .view([b, ROW as i64])
+                .to_device(device),
             versions: (0, 0),
         }
     }
@@ -318,6 +320,13 @@ impl RateLimiter {
             || (after - self.min_size) as f64 * self.samples_per_insert - self.samples as f64
                 <= self.error_buffer
     }
+    /// Ends the warm-up at `inserts` transitions: the ratio counts only data inserted from
+    /// now on. A free-running actor overshoots the warm-up size while the first update
+    /// runs; without this the overshoot would be a debt of updates that holds the actors
+    /// back for minutes.
+    pub fn rebase_warmup(&mut self, inserts: u64) {
+        self.min_size = self.min_size.max(inserts);
+    }
     /// Whether the minimum size has not been reached yet (actors act uniformly at random).
     pub fn in_warmup(&self) -> bool {
         self.inserts < self.min_size
@@ -370,7 +379,10 @@ mod tests {
         for row in a.chunks(ROW) {
             counts[row[0] as usize] += 1;
         }
-        assert!(counts.iter().all(|&c| (1800..2200).contains(&c)), "{counts:?}");
+        assert!(
+            counts.iter().all(|&c| (1800..2200).contains(&c)),
+            "{counts:?}"
+        );
     }
 
     #[test]
@@ -393,7 +405,10 @@ mod tests {
     fn non_finite_transitions_are_refused() {
         let mut r = Replay::new(2);
         let err = r.push(&[0.0; OBS], &[0.0; ACT], f32::NAN, &[0.0; OBS], false, 0);
-        assert!(matches!(err, Err(ReplayError::NonFinite { column: COL_REWARD })));
+        assert!(matches!(
+            err,
+            Err(ReplayError::NonFinite { column: COL_REWARD })
+        ));
         assert_eq!(r.len(), 0);
     }
 

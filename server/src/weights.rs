@@ -46,7 +46,10 @@ pub fn actor_params_from_varstore(
     let mut params = Vec::new();
     for (i, pair) in layer_sizes.windows(2).enumerate() {
         let (inp, out) = (pair[0] as i64, pair[1] as i64);
-        for (name, shape) in [(&names[2 * i], vec![out, inp]), (&names[2 * i + 1], vec![out])] {
+        for (name, shape) in [
+            (&names[2 * i], vec![out, inp]),
+            (&names[2 * i + 1], vec![out]),
+        ] {
             let t = vars
                 .get(name.as_str())
                 .ok_or_else(|| WeightsError::MissingTensor(name.clone()))?;
@@ -69,7 +72,11 @@ pub fn actor_params_from_varstore(
 }
 
 /// The wire message for publishing `p` as weights `version` after `learner_step` updates.
-pub fn to_actor_weights(p: &ActorParams, version: u64, learner_step: u64) -> proto::weights::ActorWeights {
+pub fn to_actor_weights(
+    p: &ActorParams,
+    version: u64,
+    learner_step: u64,
+) -> proto::weights::ActorWeights {
     let head = match p.head {
         onboard::policy::HeadKind::SquashedGaussian => proto::weights::HeadKind::SquashedGaussian,
         onboard::policy::HeadKind::Deterministic => proto::weights::HeadKind::Deterministic,
@@ -127,7 +134,12 @@ mod tests {
             let got = policy.mean_action(o.try_into().unwrap());
             for j in 0..7 {
                 let d = (got[j] - want[i * 7 + j]).abs();
-                assert!(d < 1e-5, "obs {i} dim {j}: {} vs {}", got[j], want[i * 7 + j]);
+                assert!(
+                    d < 1e-5,
+                    "obs {i} dim {j}: {} vs {}",
+                    got[j],
+                    want[i * 7 + j]
+                );
             }
         }
     }

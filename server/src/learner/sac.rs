@@ -220,8 +220,7 @@ impl Learner for Sac {
         let s = Vec::<f64>::try_from(&scalars)?;
 
         // 4. Temperature, then the CG-SAC floor (projection onto α ≥ α_min).
-        let (alpha_loss, g_alpha) =
-            alpha_loss_and_grad(self.log_alpha, s[3], self.target_entropy);
+        let (alpha_loss, g_alpha) = alpha_loss_and_grad(self.log_alpha, s[3], self.target_entropy);
         self.log_alpha = self.alpha_opt.step(self.log_alpha, g_alpha);
         self.apply_floor();
 
@@ -401,7 +400,10 @@ mod tests {
             0.9,
         );
         let y = vals(&y);
-        assert!((y[0] - 10.9).abs() < 1e-5 && (y[1] + 3.0).abs() < 1e-6, "{y:?}");
+        assert!(
+            (y[0] - 10.9).abs() < 1e-5 && (y[1] + 3.0).abs() < 1e-6,
+            "{y:?}"
+        );
     }
 
     #[test]
@@ -412,7 +414,10 @@ mod tests {
             .iter()
             .map(|x| x.double_value(&[]) as f32)
             .collect();
-        assert!((l[0] - 0.25).abs() < 1e-6 && (l[1] - 2.5).abs() < 1e-6, "{l:?}");
+        assert!(
+            (l[0] - 0.25).abs() < 1e-6 && (l[1] - 2.5).abs() < 1e-6,
+            "{l:?}"
+        );
     }
 
     #[test]
@@ -516,6 +521,40 @@ mod tests {
     }
 
     #[test]
+    fn learns_a_one_step_bandit() {
+        // One-step episodes (d = 1), r = −Σ_i (a_i − 0.5)²: Q learns r, the actor must move
+        // its mean action towards 0.5 in every dimension (from ≈ 0 at initialisation).
+        tch::set_num_threads(1);
+        let mut r = Replay::new(4096);
+        let mut rng = Rng::new(12);
+        for _ in 0..4096 {
+            let mut o = [0.0f32; 22];
+            rng.fill_normal(&mut o);
+            let mut a = [0.0f32; 7];
+            rng.fill_uniform(&mut a, -1.0, 1.0);
+            let rew: f32 = -a.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f32>();
+            r.push(&o, &a, rew, &o, true, 0).unwrap();
+        }
+        let cfg = LearnerConfig {
+            hidden: 64,
+            batch_size: 128,
+            lr: 1e-3,
+            ..small_cfg()
+        };
+        let mut sac = Sac::new(&cfg, Device::Cpu);
+        let mut buf = Vec::new();
+        for _ in 0..1500 {
+            let b = r.sample(&mut rng, 128, Device::Cpu, &mut buf);
+            sac.update(&b).unwrap();
+        }
+        let mut o = vec![0.0f32; 64 * 22];
+        rng.fill_normal(&mut o);
+        let a = sac.actor().mean_action(&t(&o, &[64, 22]));
+        let mean = a.mean(Kind::Float).double_value(&[]);
+        assert!((mean - 0.5).abs() < 0.15, "mean action {mean}");
+    }
+
+    #[test]
     fn state_round_trip_gives_identical_next_updates() {
         tch::set_num_threads(1);
         let replay = filled_replay(300, 5);
@@ -563,13 +602,7 @@ mod tests {
         let err = b.load_state(&st).unwrap_err().to_string();
         assert!(err.contains("adam_critic.v"), "{err}");
         let st = a.state().unwrap();
-        let mut c = Sac::new(
-            &LearnerConfig {
-                hidden: 16,
-                ..cfg
-            },
-            Device::Cpu,
-        );
+        let mut c = Sac::new(&LearnerConfig { hidden: 16, ..cfg }, Device::Cpu);
         let err = c.load_state(&st).unwrap_err().to_string();
         assert!(err.contains("hidden"), "{err}");
     }
