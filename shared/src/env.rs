@@ -360,12 +360,22 @@ impl UavIsacEnv {
         let comm_share = (a[3] + 1.0) * 0.5;
         let kb = self.cfg.power.beta_softmax_sharpness;
         let logits = [kb * a[4], kb * a[5], kb * a[6]];
-        let mx = logits[0].max(logits[1]).max(logits[2]);
-        let e = [
-            (logits[0] - mx).exp(),
-            (logits[1] - mx).exp(),
-            (logits[2] - mx).exp(),
-        ];
+        // Shift by the largest logit (exp cannot overflow for any configured sharpness);
+        // its own term is exp(0) = 1 exactly, so only the two others need an exp.
+        let imax = if logits[0] >= logits[1] && logits[0] >= logits[2] {
+            0
+        } else if logits[1] >= logits[2] {
+            1
+        } else {
+            2
+        };
+        let mx = logits[imax];
+        let mut e = [1.0; 3];
+        for (i, ei) in e.iter_mut().enumerate() {
+            if i != imax {
+                *ei = (logits[i] - mx).exp();
+            }
+        }
         let sum = e[0] + e[1] + e[2];
         let beta = [e[0] / sum, e[1] / sum, e[2] / sum];
         let p_comm = comm_share * self.cfg.power.p_max_w;
