@@ -22,6 +22,8 @@ pub struct BenchOptions {
     pub tick: Duration,
     /// Gap between two weight updates.
     pub update_every: Duration,
+    /// SCHED_FIFO priority of the control thread (`None`: default scheduling).
+    pub rt_priority: Option<i32>,
 }
 
 impl Default for BenchOptions {
@@ -31,6 +33,7 @@ impl Default for BenchOptions {
             swaps: 100,
             tick: Duration::from_millis(1),
             update_every: Duration::from_millis(30),
+            rt_priority: Some(10),
         }
     }
 }
@@ -121,6 +124,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchResult, crate::daemon::Daem
     let mut topts = TrainOptions::new(LinkConfig::new(fleet.clone()));
     topts.pacing = Pacing::RealTime { tick: opts.tick };
     topts.telemetry_period = Duration::from_millis(20);
+    topts.rt_priority = opts.rt_priority;
     let report = run_train(&topts, &stop);
     stop.store(true, Ordering::Relaxed);
     let server_result = server.join();
@@ -147,10 +151,14 @@ impl BenchResult {
     pub fn render(&self, opts: &BenchOptions) -> String {
         let r = &self.swap_run;
         format!(
-            "{}\nreal-time run: tick {:?}, {} weight updates published over the iceoryx2 link (one every {:?})\n\
+            "{}\nreal-time run ({}): tick {:?}, {} weight updates published over the iceoryx2 link (one every {:?})\n\
              steps {}  swaps {}  swap arrival→first step: last {:.1} us, max {:.1} us  deadline misses {}  \
              rejected {}\ncontrol-loop inference p50 {:.2} us  p99 {:.2} us  p99.9 {:.2} us  max {:.2} us\n{}\n",
             self.forward_table,
+            opts.rt_priority.map_or_else(
+                || "default scheduling".to_string(),
+                |p| format!("control thread SCHED_FIFO {p}")
+            ),
             opts.tick,
             self.updates_published,
             opts.update_every,

@@ -58,6 +58,10 @@ pub struct TrainOptions {
     pub max_episodes: Option<u64>,
     /// Seed of the exploration noise.
     pub noise_seed: u64,
+    /// Run the control thread under SCHED_FIFO at this priority (1–99), so that the link's
+    /// and the weights decoder's threads cannot preempt a control step. Needs root or
+    /// CAP_SYS_NICE; when refused, a warning is logged and the loop runs as before.
+    pub rt_priority: Option<i32>,
 }
 
 impl TrainOptions {
@@ -71,6 +75,7 @@ impl TrainOptions {
             initial_weights: None,
             max_episodes: None,
             noise_seed: 0x5EED,
+            rt_priority: None,
         }
     }
 }
@@ -168,6 +173,34 @@ fn note_swap(
     current.reset();
 }
 
+/// Put the calling thread under SCHED_FIFO at `priority`; `Err` with the OS error if refused.
+pub fn set_realtime_priority(priority: i32) -> Result<(), std::io::Error> {
+    let param = libc::sched_param {
+        sched_priority: priority,
+    };
+    // SAFETY: pthread_self() is the calling thread; `param` outlives the call.
+    let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::from_raw_os_error(rc))
+    }
+}
+
+/// Sleep until `deadline`: the OS sleep for all but the last [`SPIN_MARGIN`], then spin,
+/// because a plain sleep overshoots by tens of microseconds (and by far more when the
+/// scheduler is busy), which at a 1 ms tick is a large share of the step.
+fn sleep_until(deadline: Instant) {
+    const SPIN_MARGIN: Duration = Duration::from_micros(150);
+    let now = Instant::now();
+    if deadline > now + SPIN_MARGIN {
+        std::thread::sleep(deadline - now - SPIN_MARGIN);
+    }
+    while Instant::now() < deadline {
+        std::hint::spin_loop();
+    }
+}
+
 fn wire_latency(l: &LatencySummary) -> proto::LatencyUs {
     proto::LatencyUs {
         p50: l.p50_us as f32,
@@ -183,6 +216,14 @@ fn wire_latency(l: &LatencySummary) -> proto::LatencyUs {
 pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport, DaemonError> {
     let started = Instant::now();
     let actor_id = opts.link.actor_id;
+    if let Some(p) = opts.rt_priority {
+        match set_realtime_priority(p) {
+            Ok(()) => tracing::info!(priority = p, "control thread runs under SCHED_FIFO"),
+            Err(e) => {
+                tracing::warn!(priority = p, error = %e, "SCHED_FIFO refused; control thread keeps the default policy")
+            }
+        }
+    }
     let mut link = OnboardLink::open(&opts.link)?;
     let mut policy = match &opts.initial_weights {
         Some(p) => {
@@ -403,7 +444,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                     report.deadline_misses += 1;
                     next_deadline = now;
                 } else {
-                    std::thread::sleep(next_deadline - now);
+                    sleep_until(next_deadline);
                 }
             }
             if stopping {

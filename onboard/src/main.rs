@@ -46,6 +46,9 @@ struct BenchArgs {
     /// Gap between weight updates, milliseconds.
     #[arg(long, default_value_t = 30)]
     update_every_ms: u64,
+    /// SCHED_FIFO priority of the control thread during the real-time run (0: default scheduling).
+    #[arg(long, default_value_t = 10)]
+    rt_priority: i32,
 }
 
 #[derive(Debug, clap::Args)]
@@ -79,6 +82,9 @@ struct TrainArgs {
     /// Seed of the exploration noise.
     #[arg(long, default_value_t = 0x5EED)]
     seed: u64,
+    /// Run the control thread under SCHED_FIFO at this priority (1-99; needs root or CAP_SYS_NICE).
+    #[arg(long)]
+    rt_priority: Option<i32>,
     /// Longest a transition frame waits for room in the server's buffer before it is dropped
     /// and counted, ms. Default: 250 when free-running (the learner's pace throttles the
     /// actor), 1 with --realtime (a control step never waits on the link).
@@ -210,6 +216,7 @@ fn run(cli: Cli) -> Result<()> {
                 swaps: a.swaps,
                 tick: std::time::Duration::from_micros(a.tick_us),
                 update_every: std::time::Duration::from_millis(a.update_every_ms),
+                rt_priority: (a.rt_priority > 0).then_some(a.rt_priority),
             };
             let res = onboard::bench::run_bench(&opts)?;
             print!("{}", res.render(&opts));
@@ -248,6 +255,7 @@ fn run(cli: Cli) -> Result<()> {
             opts.max_episodes = a.max_episodes;
             opts.telemetry_period = std::time::Duration::from_millis(a.telemetry_ms.max(1));
             opts.noise_seed = a.seed;
+            opts.rt_priority = a.rt_priority;
             // SIGINT/SIGTERM: finish the current step, flush, print the table, exit 0.
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
