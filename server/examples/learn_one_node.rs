@@ -3,8 +3,9 @@
 //! The UAV starts at a random point of the central 200 m × 200 m square at 100 m altitude;
 //! communication user 0 sits at (700, 600) m, the other five nodes in the far corners. An
 //! episode succeeds when the UAV comes within d_th = 80 m (3-D) of user 0, and ends there;
-//! it is cut after 60 steps otherwise. Reward: the world model's navigation term R_nav
-//! (progress towards the nearest unserved node, in [−1, 1]) plus 5 on success.
+//! it is cut after 60 steps otherwise (not a terminal state: bootstrapped). Reward: the world
+//! model's navigation term R_nav (progress towards the nearest unserved node, in [−1, 1]),
+//! +5 on success, −5 when the world ends the episode otherwise (e.g. out of the area).
 //!
 //! The loop is the deployment path in miniature: transitions go into `LearnerCore`, the rate
 //! limiter decides the updates, the published `ActorWeights` are loaded into the onboard
@@ -80,9 +81,15 @@ fn episode(
         }
         let step = env.step(&a.map(f64::from))?;
         let success = goal_distance(step.position_m) <= d_th;
-        let reward = step.reward.nav as f32 + if success { BONUS } else { 0.0 };
-        // The world's own terminal outcomes (energy, ...) end the MDP too.
+        // The world's own terminal outcomes (leaving the area, ...) end the MDP too, with
+        // the negative of the success bonus (without it, leaving early is free).
         let terminated = success || step.terminated;
+        let end = match (success, terminated) {
+            (true, _) => BONUS,
+            (false, true) => -BONUS,
+            (false, false) => 0.0,
+        };
+        let reward = step.reward.nav as f32 + end;
         sink(&obs, &a, reward, &step.obs, terminated);
         obs = step.obs;
         if terminated {

@@ -53,6 +53,8 @@ pub struct BenchConfig {
     pub python: bool,
     /// Device for the tch variants.
     pub device: Device,
+    /// Rounds over all variants; each row reports its best round.
+    pub repeat: usize,
 }
 
 impl Default for BenchConfig {
@@ -66,6 +68,7 @@ impl Default for BenchConfig {
             straight: true,
             python: true,
             device: Device::Cpu,
+            repeat: 3,
         }
     }
 }
@@ -90,6 +93,8 @@ pub struct BenchReport {
     pub rows: Vec<BenchRow>,
     /// Thread setting used.
     pub threads: usize,
+    /// Rounds (best of).
+    pub repeat: usize,
     /// Headline batch.
     pub batch: usize,
 }
@@ -354,47 +359,68 @@ pub fn run(cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> BenchReport {
         Err("--no-python".to_owned())
     };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join(PY_SCRIPT);
-    for &batch in &cfg.batches {
-        let mut variants: Vec<(&str, bool)> = vec![("tch (this learner)", false)];
-        if cfg.bf16 {
-            variants.push(("tch bf16 matmul", true));
-        }
-        for (name, bf16) in variants {
-            let lc = LearnerConfig {
-                batch_size: batch,
-                bf16_matmul: bf16,
-                ..LearnerConfig::default()
-            };
-            let mut sac = Sac::new(&lc, cfg.device);
-            sac.set_alpha_floor(0.05);
-            let r = time_updates(&replay, batch, cfg.warmup, cfg.iters, cfg.device, |b| {
-                sac.update(b).map(|_| ()).map_err(|e| e.to_string())
-            });
-            log(&format!("{name} batch {batch}: {r:?}"));
-            rows.push(row(name, batch, r));
-        }
-        if cfg.straight {
-            let r = StraightSac::new(cfg.device, 3e-4)
-                .map_err(|e| e.to_string())
-                .and_then(|mut s| {
-                    time_updates(&replay, batch, cfg.warmup, cfg.iters, cfg.device, |b| {
-                        s.update(b);
-                        Ok(())
-                    })
+    // Rounds over all variants; each row keeps its best round (the machine is shared, so
+    // interference only ever slows a round down).
+    for round in 0..cfg.repeat.max(1) {
+        for &batch in &cfg.batches {
+            let mut variants: Vec<(&str, bool)> = vec![("tch (this learner)", false)];
+            if cfg.bf16 {
+                variants.push(("tch bf16 matmul", true));
+            }
+            let mut measured = Vec::new();
+            for (name, bf16) in variants {
+                let lc = LearnerConfig {
+                    batch_size: batch,
+                    bf16_matmul: bf16,
+                    ..LearnerConfig::default()
+                };
+                let mut sac = Sac::new(&lc, cfg.device);
+                sac.set_alpha_floor(0.05);
+                let r = time_updates(&replay, batch, cfg.warmup, cfg.iters, cfg.device, |b| {
+                    sac.update(b).map(|_| ()).map_err(|e| e.to_string())
                 });
-            log(&format!("tch straight port batch {batch}: {r:?}"));
-            rows.push(row("tch straight port", batch, r));
+                measured.push((name, r));
+            }
+            if cfg.straight {
+                let r = StraightSac::new(cfg.device, 3e-4)
+                    .map_err(|e| e.to_string())
+                    .and_then(|mut s| {
+                        time_updates(&replay, batch, cfg.warmup, cfg.iters, cfg.device, |b| {
+                            s.update(b);
+                            Ok(())
+                        })
+                    });
+                measured.push(("tch straight port", r));
+            }
+            let r = python
+                .clone()
+                .and_then(|py| python_updates_per_s(&py, &script, batch, cfg));
+            measured.push(("pytorch (python)", r));
+            for (name, r) in measured {
+                log(&format!("round {round} {name} batch {batch}: {r:?}"));
+                keep_best(&mut rows, row(name, batch, r));
+            }
         }
-        let r = python
-            .clone()
-            .and_then(|py| python_updates_per_s(&py, &script, batch, cfg));
-        log(&format!("pytorch (python) batch {batch}: {r:?}"));
-        rows.push(row("pytorch (python)", batch, r));
     }
     BenchReport {
         rows,
         threads: cfg.threads,
+        repeat: cfg.repeat.max(1),
         batch: cfg.batches.first().copied().unwrap_or(512),
+    }
+}
+
+fn keep_best(rows: &mut Vec<BenchRow>, new: BenchRow) {
+    match rows
+        .iter_mut()
+        .find(|r| r.variant == new.variant && r.batch == new.batch)
+    {
+        Some(old) => {
+            if new.updates_per_s.unwrap_or(0.0) > old.updates_per_s.unwrap_or(0.0) {
+                *old = new;
+            }
+        }
+        None => rows.push(new),
     }
 }
 
@@ -426,13 +452,14 @@ impl BenchReport {
         let _ = writeln!(
             s,
             "SAC learner update, actor 22-256-256-14, twin critics 29-256-256-1, \
-             libtorch threads = {} (interop default), device = {}",
+             libtorch threads = {} (interop default), device = {}, best of {} rounds",
             self.threads,
             if tch::Cuda::is_available() {
                 "cuda available"
             } else {
                 "cpu"
-            }
+            },
+            self.repeat
         );
         let _ = writeln!(
             s,
@@ -490,6 +517,7 @@ mod tests {
                 row("pytorch (python)", 512, Err("pip failed".into())),
             ],
             threads: 2,
+            repeat: 1,
             batch: 512,
         };
         let text = report.render();

@@ -93,6 +93,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 warmup: a.warmup,
                 iters: a.iters,
                 threads: a.threads,
+    /// Rounds over all variants; each row reports its best round (shared machines).
+    #[arg(long, default_value_t = 3)]
+    repeat: usize,
                 bf16: !a.no_bf16,
                 straight: !a.no_straight,
                 python: !a.no_python,
@@ -112,3 +115,4 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
     Ok(())
 }
+                repeat: a.repeat,

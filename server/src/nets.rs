@@ -89,6 +89,14 @@ impl FlatParams {
         }
     }
 
+    /// Switches autograd tracking of every parameter on or off (freezing a network while
+    /// another one is differentiated through it).
+    pub fn set_trainable(&self, on: bool) {
+        for p in &self.params {
+            let _ = p.set_requires_grad(on);
+        }
+    }
+
     /// Number of scalars.
     pub fn numel(&self) -> i64 {
         self.flat.size()[0]
@@ -240,12 +248,15 @@ pub fn squash(mean: &Tensor, log_std: &Tensor, eps: &Tensor) -> ActorSample {
 /// Twin critics `Q_φ1, Q_φ2 : (s, a) ↦ ℝ`, both in one flat buffer (one Adam step, one
 /// soft update for the pair).
 ///
-/// Each critic is evaluated with its own `addmm`s: on the CPU two `[B, in] × [in, out]`
-/// products measured faster than one batched `baddbmm` over `[2, B, in]` (see BENCHMARKS.md).
+/// The first layers of both critics are one product `[B, 29] × [29, 2U]` (they see the same
+/// input); the rest is evaluated per critic with `addmm`: on the CPU two `[B, U] × [U, U]`
+/// products measured faster than one batched `baddbmm` over `[2, B, U]` (see BENCHMARKS.md).
 #[derive(Debug)]
 pub struct TwinCritic {
-    /// Parameters `q{1,2}.l{1,2,3}.{weight,bias}`, weights `[in, out]`, biases `[out]`.
+    /// Parameters `l1.{weight,bias}` (both critics' first layers, `[29, 2U]`: columns `0..U`
+    /// are Q1's), then `q{1,2}.l{2,3}.{weight,bias}`; weights `[in, out]`, biases `[out]`.
     pub p: FlatParams,
+    hidden: i64,
     bf16: bool,
 }
 
@@ -253,39 +264,39 @@ impl TwinCritic {
     /// Fresh twin critics `29 → hidden → hidden → 1` (independent initialisations).
     /// A target network is built with `trainable = false` and then copied from the critics.
     pub fn new(device: Device, hidden: i64, bf16: bool, trainable: bool, rng: &mut Rng) -> Self {
-        let sizes = [OBS_DIM + ACT_DIM, hidden, hidden, 1];
-        let mut specs = Vec::new();
+        let inp = OBS_DIM + ACT_DIM;
+        let b_in = 1.0 / (inp as f32).sqrt();
+        let b_h = 1.0 / (hidden as f32).sqrt();
+        let spec = |name: String, shape: Vec<i64>, bound: f32| ParamSpec { name, shape, bound };
+        // First layers of both critics side by side: one [B, 29] × [29, 2U] product.
+        let mut specs = vec![
+            spec("l1.weight".into(), vec![inp, 2 * hidden], b_in),
+            spec("l1.bias".into(), vec![2 * hidden], b_in),
+        ];
         for c in 1..=2 {
-            for (i, pair) in sizes.windows(2).enumerate() {
-                let bound = 1.0 / (pair[0] as f32).sqrt();
-                specs.push(ParamSpec {
-                    name: format!("q{c}.l{}.weight", i + 1),
-                    shape: vec![pair[0], pair[1]],
-                    bound,
-                });
-                specs.push(ParamSpec {
-                    name: format!("q{c}.l{}.bias", i + 1),
-                    shape: vec![pair[1]],
-                    bound,
-                });
-            }
+            specs.push(spec(format!("q{c}.l2.weight"), vec![hidden, hidden], b_h));
+            specs.push(spec(format!("q{c}.l2.bias"), vec![hidden], b_h));
+            specs.push(spec(format!("q{c}.l3.weight"), vec![hidden, 1], b_h));
+            specs.push(spec(format!("q{c}.l3.bias"), vec![1], b_h));
         }
         Self {
             p: FlatParams::new(&specs, device, trainable, rng),
+            hidden,
             bf16,
         }
     }
 
-    fn one(&self, sa: &Tensor, c: usize) -> Tensor {
-        let w = &self.p.params[6 * c..6 * c + 6];
-        let h = dense(sa, &w[0], &w[1], true, self.bf16);
-        let h = dense(&h, &w[2], &w[3], true, self.bf16);
-        dense(&h, &w[4], &w[5], false, self.bf16)
-    }
-
     /// `[Q1(s,a), Q2(s,a)]`, each `[B, 1]`, for `sa = [s, a]` of shape `[B, 29]`.
     pub fn forward(&self, sa: &Tensor) -> [Tensor; 2] {
-        [self.one(sa, 0), self.one(sa, 1)]
+        let w = &self.p.params;
+        let h1 = dense(sa, &w[0], &w[1], true, self.bf16);
+        let halves = h1.split(self.hidden, 1);
+        let one = |c: usize| {
+            let w = &w[2 + 4 * c..6 + 4 * c];
+            let h = dense(&halves[c], &w[0], &w[1], true, self.bf16);
+            dense(&h, &w[2], &w[3], false, self.bf16)
+        };
+        [one(0), one(1)]
     }
 
     /// Soft update `φ̂ ← τ φ + (1 − τ) φ̂` of `self` (the target) towards `src`: one `lerp_`.
@@ -379,11 +390,14 @@ mod tests {
         let x = t(&x, &[4, 29]);
         let out = q.forward(&x);
         assert_eq!(out[1].size(), [4, 1]);
+        let w = &q.p.params;
         for (c, out_c) in out.iter().enumerate() {
-            let w = &q.p.params[6 * c..];
-            let h = (x.mm(&w[0]) + &w[1]).relu();
-            let h = (h.mm(&w[2]) + &w[3]).relu();
-            let y = h.mm(&w[4]) + &w[5];
+            let w1 = w[0].narrow(1, 8 * c as i64, 8);
+            let b1 = w[1].narrow(0, 8 * c as i64, 8);
+            let h = (x.mm(&w1) + b1).relu();
+            let w = &w[2 + 4 * c..];
+            let h = (h.mm(&w[0]) + &w[1]).relu();
+            let y = h.mm(&w[2]) + &w[3];
             let diff = (y - out_c).abs().max().double_value(&[]);
             assert!(diff < 1e-5, "{diff}");
         }

@@ -7,7 +7,8 @@
 //! 1. target `y = r + γ(1 − d)(min_c Q̂_c(s', ã') − α log π(ã'|s'))`, `ã' ~ π(·|s')`;
 //! 2. critics: minimise `J_Q(φ_c) = E[½ (Q_c(s, a) − y)²]` for c = 1, 2 (one Adam step on both);
 //! 3. actor: minimise `J_π(θ) = E[α log π(ã|s) − min_c Q_c(s, ã)]` with `ã = tanh(μ + σε)`
-//!    (reparameterised, the critics just updated; no gradients for critic parameters);
+//!    (reparameterised, through the critics just updated, frozen: no critic-parameter
+//!    gradients);
 //! 4. temperature: minimise `J(α) = E[−log α · (log π(ã|s) + H̄)]` (softlearning's and SB3's
 //!    log-α form) with the log π of step 3, then **the floor**: `log α ← max(log α, log α_min)`,
 //!    the projection of the Adam step onto the feasible set `α ≥ α_min(e)`. The Adam moments
@@ -193,12 +194,16 @@ impl Learner for Sac {
         let g = self.critic.p.flat_grad(&grads);
         self.critic_opt.step(&mut self.critic.p.flat, &g);
 
-        // 3. Actor through the updated critics; only actor gradients are computed.
+        // 3. Actor through the updated critics, which are frozen meanwhile: autograd records
+        //    no parameter-gradient work for them (asking `run_backward` for the actor's
+        //    gradients only is not enough: 107 → 120 updates/s at batch 512, BENCHMARKS.md).
+        self.critic.p.set_trainable(false);
         let pi = self.actor.sample(&obs, &noise.get(1));
         let q_pi = self.critic.forward(&Tensor::cat(&[&obs, &pi.action], 1));
         let pi_loss = actor_loss(&pi.log_prob, &q_pi, alpha);
-        let grads = Tensor::f_run_backward(&[&pi_loss], &self.actor.p.params, false, false)?;
-        let g = self.actor.p.flat_grad(&grads);
+        let grads = Tensor::f_run_backward(&[&pi_loss], &self.actor.p.params, false, false);
+        self.critic.p.set_trainable(true);
+        let g = self.actor.p.flat_grad(&grads?);
         self.actor_opt.step(&mut self.actor.p.flat, &g);
 
         // One device → host copy for every scalar of the update.
@@ -618,6 +623,8 @@ mod tests {
         sac.update(&b).unwrap();
         for p in sac.critic.p.params.iter().chain(&sac.actor.p.params) {
             assert!(!p.grad().defined());
+            // The freeze of the actor step is undone.
+            assert!(p.requires_grad());
         }
     }
 }
