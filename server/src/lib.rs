@@ -1,14 +1,15 @@
 //! Edge server library: the CG-SAC learner (paper §IV-B, Algorithm 1) on tch / libtorch.
 //!
 //! * [`config`]: [`config::LearnerConfig`], the paper's hyper-parameters;
-//! * [`nets`]: squashed-Gaussian actor and batched twin critics, flat parameter buffers;
+//! * [`nets`]: squashed-Gaussian actor and twin critics, flat parameter buffers;
 //! * [`optim`]: Adam on flat tensors (checkpointable moments);
 //! * [`replay`]: FIFO replay ring and Reverb-style rate limiter;
 //! * [`learner`]: the [`learner::Learner`] trait and [`learner::Sac`] (SAC / CG-SAC);
 //! * [`core`]: [`core::LearnerCore`], the loop the transport drives;
 //! * [`weights`]: actor → `proto::ActorWeights` and the onboard safetensors file;
 //! * [`checkpoint`]: atomic checkpoints and resume;
-//! * [`bench`]: `server bench`, learner updates/s against PyTorch from Python.
+//! * [`bench`]: `server bench`, learner updates/s against PyTorch from Python;
+//! * [`train`]: `server train`, CG-SAC through live onboard daemons over the edge link.
 
 pub mod bench;
 pub mod checkpoint;
@@ -20,4 +21,5 @@ pub mod nets;
 pub mod optim;
 pub mod replay;
 pub mod rng;
+pub mod train;
 pub mod weights;

@@ -1,0 +1,535 @@
+//! `server train`: CG-SAC (paper Algorithm 1) driven by live onboard daemons over the
+//! edge link. The server never steps the world: it owns the episode counter and the
+//! curriculum, sends each episode's task, learns from the transitions that come back,
+//! publishes weights every K updates, and writes metrics and checkpoints.
+
+use crate::config::{ConfigError, LearnerConfig};
+use crate::core::{CoreError, LearnerCore};
+use crate::learner::UpdateStats;
+use onboard::convert;
+use proto::link::{LinkConfig, LinkError, ServerLink};
+use serde::{Deserialize, Serialize};
+use shared::config::TaskDefaults;
+use shared::scenario::ScenarioSet;
+use shared::{CurriculumConfig, Preset};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    #[error("edge link")]
+    Link(#[from] LinkError),
+    #[error("learner")]
+    Core(#[from] CoreError),
+    #[error("profile")]
+    Config(#[from] ConfigError),
+    #[error("profile `{path}`")]
+    Profile {
+        path: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    #[error("cannot write `{path}`")]
+    Io {
+        path: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// Run-level settings of a training profile.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Training episodes E (paper: 5000).
+    pub episodes: u64,
+    /// Stop after this wall time even if episodes remain (0: no limit).
+    pub time_budget_s: u64,
+    /// World preset the onboard daemons simulate.
+    pub preset: String,
+    /// Reward ablation during training.
+    pub ablation: String,
+    /// Held-out test scenarios the main job flies after training.
+    pub eval_scenarios: usize,
+    /// Print an indicatif progress bar.
+    pub progress_bar: bool,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            episodes: 5000,
+            time_budget_s: 0,
+            preset: "paper".into(),
+            ablation: "none".into(),
+            eval_scenarios: 200,
+            progress_bar: true,
+        }
+    }
+}
+
+/// A training profile (`deploy/profiles/*.toml`): `[run]`, `[learner]`, `[curriculum]`, `[task]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainProfile {
+    pub run: RunConfig,
+    pub learner: LearnerConfig,
+    pub curriculum: CurriculumConfig,
+    pub task: TaskDefaults,
+}
+
+impl TrainProfile {
+    pub fn from_toml(text: &str) -> Result<Self, TrainError> {
+        let p: TrainProfile = toml::from_str(text).map_err(|e| TrainError::Profile {
+            path: "<text>".into(),
+            source: Box::new(e),
+        })?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    pub fn from_file(path: &Path) -> Result<Self, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Profile {
+            path: path.display().to_string(),
+            source: Box::new(e),
+        })?;
+        Self::from_toml(&text).map_err(|e| match e {
+            TrainError::Profile { source, .. } => TrainError::Profile {
+                path: path.display().to_string(),
+                source,
+            },
+            other => TrainError::Profile {
+                path: path.display().to_string(),
+                source: Box::new(other),
+            },
+        })
+    }
+
+    pub fn validate(&self) -> Result<(), TrainError> {
+        self.learner.validate()?;
+        let bad = |field: &'static str, reason: String| TrainError::Profile {
+            path: "<profile>".into(),
+            source: format!("`{field}`: {reason}").into(),
+        };
+        self.curriculum
+            .validate()
+            .map_err(|e| bad("curriculum", e.to_string()))?;
+        Preset::parse(&self.run.preset).map_err(|e| bad("run.preset", e.to_string()))?;
+        shared::Ablation::parse(&self.run.ablation)
+            .map_err(|e| bad("run.ablation", e.to_string()))?;
+        if self.run.episodes == 0 {
+            return Err(bad("run.episodes", "must be at least 1".into()));
+        }
+        let mut world = Preset::parse(&self.run.preset).expect("checked").world();
+        world.task = self.task.clone();
+        world.validate().map_err(|e| bad("task", e.to_string()))?;
+        Ok(())
+    }
+}
+
+/// Histogram of policy lag (learner version − version that chose the action).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LagHistogram {
+    /// Buckets: 0, 1, 2–3, 4–7, 8–15, 16–31, ≥ 32 versions behind.
+    pub buckets: [u64; 7],
+}
+
+impl LagHistogram {
+    pub fn record(&mut self, lag: u64) {
+        let i = match lag {
+            0 => 0,
+            1 => 1,
+            2..=3 => 2,
+            4..=7 => 3,
+            8..=15 => 4,
+            16..=31 => 5,
+            _ => 6,
+        };
+        self.buckets[i] += 1;
+    }
+
+    pub fn mean_bucket_label(&self) -> String {
+        const L: [&str; 7] = ["0", "1", "2-3", "4-7", "8-15", "16-31", ">=32"];
+        let total: u64 = self.buckets.iter().sum();
+        L.iter()
+            .zip(self.buckets)
+            .map(|(l, n)| {
+                format!(
+                    "{l}:{:.0}%",
+                    if total > 0 {
+                        100.0 * n as f64 / total as f64
+                    } else {
+                        0.0
+                    }
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+/// What a training run did.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainSummary {
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub weights_version: u64,
+    pub wall_s: f64,
+    pub completion_last_100: f64,
+    pub ee_last_100: f64,
+    pub transitions_lost: u64,
+    pub policy_lag: LagHistogram,
+    pub actor_path: PathBuf,
+    pub checkpoint_dir: PathBuf,
+}
+
+struct Window {
+    items: std::collections::VecDeque<(bool, f64, u32)>,
+}
+
+impl Window {
+    fn push(&mut self, success: bool, ee: f64, served: u32) {
+        if self.items.len() == 100 {
+            self.items.pop_front();
+        }
+        self.items.push_back((success, ee, served));
+    }
+    fn completion(&self) -> f64 {
+        if self.items.is_empty() {
+            0.0
+        } else {
+            self.items.iter().filter(|x| x.0).count() as f64 / self.items.len() as f64
+        }
+    }
+    fn ee(&self) -> f64 {
+        if self.items.is_empty() {
+            0.0
+        } else {
+            self.items.iter().map(|x| x.1).sum::<f64>() / self.items.len() as f64
+        }
+    }
+    fn served(&self) -> f64 {
+        if self.items.is_empty() {
+            0.0
+        } else {
+            self.items.iter().map(|x| f64::from(x.2)).sum::<f64>() / self.items.len() as f64
+        }
+    }
+}
+
+fn task_config(
+    profile: &TrainProfile,
+    episode: u64,
+    exploration: proto::ExplorationMode,
+) -> proto::TaskConfig {
+    let task = profile.curriculum.task(episode, &profile.task);
+    let preset = Preset::parse(&profile.run.preset).expect("validated");
+    let ablation = shared::Ablation::parse(&profile.run.ablation).expect("validated");
+    proto::TaskConfig {
+        task_id: episode + 1,
+        actor: None,
+        curriculum_episode: episode,
+        curriculum: convert::curriculum_to_wire(&task),
+        enforce_energy: task.enforce_energy,
+        e_max_j: task.e_max_j,
+        sensing_scale: task.sensing_scale,
+        preset: convert::preset_to_wire(preset),
+        ablation: convert::ablation_to_wire(ablation),
+        interference: convert::interference_to_wire(preset.world().channel.interference),
+        scenario_seed: ScenarioSet::Train.seed(episode),
+        exploration,
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Warmup {
+    Collecting,
+    Draining(Instant),
+    Done,
+}
+
+/// Options of one `server train` run.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    pub profile: TrainProfile,
+    pub link: LinkConfig,
+    /// Run folder: `metrics.jsonl`, `checkpoint/`, `actor.safetensors`.
+    pub out_dir: PathBuf,
+    /// Continue from this checkpoint folder.
+    pub resume: Option<PathBuf>,
+}
+
+/// Train until the episode budget, the time budget, or `stop`.
+pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, TrainError> {
+    let started = Instant::now();
+    let profile = &opts.profile;
+    let io = |path: &Path| {
+        let p = path.display().to_string();
+        move |source| TrainError::Io {
+            path: p.clone(),
+            source,
+        }
+    };
+    std::fs::create_dir_all(&opts.out_dir).map_err(io(&opts.out_dir))?;
+    let ckpt_dir = opts.out_dir.join("checkpoint");
+    let metrics_path = opts.out_dir.join("metrics.jsonl");
+    let actor_path = opts.out_dir.join("actor.safetensors");
+    let mut core = match &opts.resume {
+        Some(dir) => LearnerCore::resume_sac(dir, profile.learner.threads)?,
+        None => LearnerCore::sac(profile.learner.clone()),
+    };
+    let mut metrics = std::io::BufWriter::new(
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&metrics_path)
+            .map_err(io(&metrics_path))?,
+    );
+    let mut link = ServerLink::open(&opts.link)?;
+    let mut episode = core.progress().episodes;
+    core.begin_episode(episode, &profile.curriculum);
+    link.publish_weights(core.publish_weights()?);
+    let mut exploration = core.exploration();
+    link.publish_task(task_config(profile, episode, exploration));
+
+    let bar = if profile.run.progress_bar {
+        let b = indicatif::ProgressBar::new(profile.run.episodes);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] ep {pos}/{len} {msg}",
+            )
+            .expect("static template")
+            .progress_chars("=> "),
+        );
+        b.set_position(episode);
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut window = Window {
+        items: Default::default(),
+    };
+    let mut lag = LagHistogram::default();
+    let mut buf = Vec::with_capacity(4096);
+    let mut last_stats = UpdateStats::default();
+    let mut updates_at_last_ep = 0u64;
+    let mut time_at_last_ep = Instant::now();
+    let mut paused = false;
+    let mut warmup = if core.in_warmup() {
+        Warmup::Collecting
+    } else {
+        Warmup::Done
+    };
+    let budget =
+        (profile.run.time_budget_s > 0).then(|| Duration::from_secs(profile.run.time_budget_s));
+
+    while episode < profile.run.episodes
+        && !stop.load(Ordering::Relaxed)
+        && budget.is_none_or(|b| started.elapsed() < b)
+    {
+        if !(warmup == Warmup::Done && core.can_update()) {
+            link.wait(Duration::from_millis(2));
+        }
+        buf.clear();
+        link.drain_transitions(&mut buf)?;
+        let version = core.weights_version();
+        for t in &buf {
+            lag.record(version.saturating_sub(t.policy_version));
+            core.insert(t)?;
+        }
+        // End of warm-up: hold the actors, take in what is in flight, and start the ratio
+        // from there (a free-running actor overshoots the warm-up size by up to a receive
+        // buffer; counted against the ratio, that would stall it for thousands of updates).
+        match warmup {
+            Warmup::Collecting if !core.in_warmup() => {
+                if link
+                    .send_command(&proto::Control::Stop { actor: None })
+                    .is_ok_and(|d| d.is_delivered())
+                {
+                    paused = true;
+                }
+                warmup = Warmup::Draining(Instant::now());
+            }
+            Warmup::Draining(since) if since.elapsed() >= Duration::from_millis(100) => {
+                core.rebase_warmup();
+                warmup = Warmup::Done;
+            }
+            _ => {}
+        }
+        // One update per turn keeps the link drained between updates.
+        if warmup == Warmup::Done {
+            if let Some(s) = core.update()? {
+                last_stats = s;
+            }
+        }
+        if core.weights_due() {
+            link.publish_weights(core.publish_weights()?);
+        }
+        if core.exploration() != exploration {
+            exploration = core.exploration();
+            link.publish_task(task_config(profile, episode, exploration));
+        }
+        // Flow control: hold the actors back while the learner is behind the ratio.
+        let over = core.inserts_over_limit();
+        if warmup == Warmup::Done && over != paused {
+            let cmd = if over {
+                proto::Control::Stop { actor: None }
+            } else {
+                proto::Control::Start { actor: None }
+            };
+            match link.send_command(&cmd) {
+                Ok(d) if d.is_delivered() => {
+                    tracing::debug!(hold = over, "flow control");
+                    paused = over;
+                }
+                Ok(d) => tracing::warn!(
+                    ?d,
+                    hold = over,
+                    "flow-control command not delivered; retrying"
+                ),
+                Err(e) => tracing::warn!(error = %e, "flow-control command failed; retrying"),
+            }
+        }
+        while episode < profile.run.episodes {
+            let Some(s) = link.try_recv_summary()? else {
+                break;
+            };
+            episode += 1;
+            let success = s.outcome == proto::Outcome::Success;
+            window.push(success, s.ee_mbit_per_j, u32::from(s.served));
+            let updates = core.learner().updates();
+            let dt = time_at_last_ep.elapsed().as_secs_f64().max(1e-9);
+            let ups = (updates - updates_at_last_ep) as f64 / dt;
+            updates_at_last_ep = updates;
+            time_at_last_ep = Instant::now();
+            let cur = profile.curriculum.values(episode - 1);
+            let mut line = serde_json::json!({
+                "episode": episode - 1,
+                "actor": s.actor_id,
+                "outcome": format!("{:?}", s.outcome),
+                "served": s.served,
+                "steps": s.steps,
+                "ee_mbit_per_j": s.ee_mbit_per_j,
+                "mean_speed_mps": s.mean_speed_mps,
+                "return": s.episode_return,
+                "charts/completion_100": window.completion(),
+                "charts/ee_100": window.ee(),
+                "charts/served_100": window.served(),
+                "curriculum/progress": cur.curriculum_progress,
+                "curriculum/r_min_bps": cur.r_min_bps,
+                "curriculum/gamma_sens": cur.gamma_sens,
+                "curriculum/d_th_m": cur.d_th_m,
+                "curriculum/w_pen": cur.w_pen,
+                "curriculum/alpha_min": cur.alpha_min,
+                "policy/lag_min": version.saturating_sub(s.policy_versions.last),
+                "policy/lag_max": version.saturating_sub(s.policy_versions.first),
+                "learner/updates": updates,
+                "learner/updates_per_s": ups,
+                "learner/env_steps": core.progress().env_steps,
+                "learner/weights_version": core.weights_version(),
+                "wall_s": started.elapsed().as_secs_f64(),
+            });
+            for (k, v) in last_stats.named() {
+                line[k] = serde_json::json!(v);
+            }
+            line["alpha"] = serde_json::json!(last_stats.alpha_next);
+            writeln!(metrics, "{line}").map_err(io(&metrics_path))?;
+            bar.set_position(episode);
+            bar.set_message(format!(
+                "done(100) {:.0}%  served(100) {:.2}  EE(100) {:.3} Mbit/J  α {:.3}  {:.0} upd/s",
+                100.0 * window.completion(),
+                window.served(),
+                window.ee(),
+                last_stats.alpha_next,
+                ups
+            ));
+            if core.end_episode() {
+                metrics.flush().map_err(io(&metrics_path))?;
+                core.save_checkpoint(&ckpt_dir)?;
+            }
+            core.begin_episode(episode, &profile.curriculum);
+            link.publish_task(task_config(profile, episode, exploration));
+        }
+    }
+    bar.finish();
+    metrics.flush().map_err(io(&metrics_path))?;
+    core.save_checkpoint(&ckpt_dir)?;
+    let params = core.learner().actor_params().map_err(CoreError::from)?;
+    let version = core.weights_version() + 1;
+    crate::weights::export_safetensors(&actor_path, &params, version, core.learner().updates())
+        .map_err(|e| TrainError::Io {
+            path: actor_path.display().to_string(),
+            source: std::io::Error::other(e.to_string()),
+        })?;
+    let lost = link.counters();
+    Ok(TrainSummary {
+        episodes: episode,
+        env_steps: core.progress().env_steps,
+        updates: core.learner().updates(),
+        weights_version: core.weights_version(),
+        wall_s: started.elapsed().as_secs_f64(),
+        completion_last_100: window.completion(),
+        ee_last_100: window.ee(),
+        transitions_lost: lost.transitions_lost,
+        policy_lag: lag,
+        actor_path,
+        checkpoint_dir: ckpt_dir,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn profile_defaults_are_the_paper() {
+        let p = TrainProfile::default();
+        assert_eq!(p.run.episodes, 5000);
+        assert_eq!(p.curriculum.horizon_episodes, 3000);
+        assert_eq!(p.learner.batch_size, 512);
+        p.validate().unwrap();
+    }
+
+    #[test]
+    fn profile_errors_name_the_field() {
+        let e = TrainProfile::from_toml("[run]\nepisodes = 0\n").unwrap_err();
+        assert!(format!("{:#}", anyhow::Error::from(e)).contains("run.episodes"));
+        let e = TrainProfile::from_toml("[run]\npreset = \"nope\"\n").unwrap_err();
+        assert!(format!("{:#}", anyhow::Error::from(e)).contains("run.preset"));
+        let e = TrainProfile::from_toml("[runn]\n").unwrap_err();
+        assert!(format!("{:#}", anyhow::Error::from(e)).contains("runn"));
+    }
+
+    #[test]
+    fn lag_buckets() {
+        let mut h = LagHistogram::default();
+        for l in [0, 1, 2, 3, 4, 8, 16, 32, 1000] {
+            h.record(l);
+        }
+        assert_eq!(h.buckets, [1, 1, 2, 1, 1, 1, 2]);
+    }
+}
+
+#[cfg(test)]
+mod deploy_files {
+    use super::TrainProfile;
+
+    /// Every profile under deploy/profiles parses and validates, so they cannot drift.
+    #[test]
+    fn every_profile_under_deploy_validates() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/profiles");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                TrainProfile::from_file(&path)
+                    .unwrap_or_else(|e| panic!("{}: {:#}", path.display(), anyhow::Error::from(e)));
+                n += 1;
+            }
+        }
+        assert!(n >= 2, "expected the profiles in {}", dir.display());
+    }
+}
