@@ -288,6 +288,13 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             .open(&metrics_path)
             .map_err(io(&metrics_path))?,
     );
+    if opts.resume.is_none() {
+        // The untrained actor, so the main job can fly it beside the trained one.
+        let initial = opts.out_dir.join("actor-initial.safetensors");
+        let params = core.learner().actor_params().map_err(CoreError::from)?;
+        crate::weights::export_safetensors(&initial, &params, 1, 0)
+            .map_err(|e| TrainError::Io { path: initial.display().to_string(), source: std::io::Error::other(e.to_string()) })?;
+    }
     let mut link = ServerLink::open(&opts.link)?;
     let mut episode = core.progress().episodes;
     core.begin_episode(episode, &profile.curriculum);
