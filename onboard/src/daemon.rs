@@ -394,6 +394,16 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                         pending_task = Some(t);
                     }
                 }
+                // Weights that arrive while held are installed now; their swap time is
+                // arrival → install, since the hold (not the swap) delays the next step.
+                if let Some(rec) = slot.take_if_newer(&mut policy, first_step) {
+                    note_swap(&rec, &mut report, &mut swap_arrival, &mut current, &mut per_version);
+                    if swap_arrival.take().is_some() {
+                        let us = rec.arrival_to_take().as_secs_f64() * 1e6;
+                        report.swap_last_us = us;
+                        report.swap_max_us = report.swap_max_us.max(us);
+                    }
+                }
                 link.wait(Duration::from_millis(5));
                 // Time spent held is not a missed deadline.
                 next_deadline = Instant::now();
