@@ -2,7 +2,7 @@
 //!
 //! The UAV starts at a random point of the central 200 m × 200 m square at 100 m altitude;
 //! communication user 0 sits at (700, 600) m, the other five nodes in the far corners. An
-//! episode succeeds when the UAV comes within d_th = 80 m (3-D) of user 0, and ends there;
+//! episode succeeds when the UAV comes within d_th = 80 m (horizontally) of user 0, and ends there;
 //! it is cut after 60 steps otherwise (not a terminal state: bootstrapped). Reward: the world
 //! model's navigation term R_nav (progress towards the nearest unserved node, in [−1, 1]),
 //! +5 on success, −5 when the world ends the episode otherwise (e.g. out of the area).
@@ -47,8 +47,10 @@ fn scenario(rng: &mut Rng) -> Scenario {
     }
 }
 
+/// Horizontal distance to user 0 (the world's own service test is 3-D; horizontal keeps the
+/// check a pure navigation task).
 fn goal_distance(p: [f64; 3]) -> f64 {
-    ((p[0] - GOAL[0]).powi(2) + (p[1] - GOAL[1]).powi(2) + p[2].powi(2)).sqrt()
+    ((p[0] - GOAL[0]).powi(2) + (p[1] - GOAL[1]).powi(2)).sqrt()
 }
 
 /// How an episode's actions are chosen.
