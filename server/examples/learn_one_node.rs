@@ -11,8 +11,15 @@
 //! limiter decides the updates, the published `ActorWeights` are loaded into the onboard
 //! `ActorPolicy`, which acts (sampled actions while training, `tanh(mean)` when evaluated).
 //!
-//! `cargo run --release -p server --example learn_one_node` (≈ 3–5 min on one core;
-//! `LEARN_THREADS=2` for two libtorch threads on an idle machine).
+//! `cargo run --release -p server --example learn_one_node` (≈ 2–3 min on one core;
+//! `LEARN_THREADS=2` for two libtorch threads on an idle machine; `LEARN_STEPS`,
+//! `LEARN_GAMMA`, `LEARN_TAU` override the run).
+//!
+//! Measured (2026-12-14, 1 thread): random 13.5 %, trained (mean action) 97.0 % after
+//! 10 000 steps / 8 013 updates, 129 s. γ = 0.9 here, not the paper's 0.99: with 0.99 this
+//! 60-step truncated task reached 100 % training success after ~3 000 updates and then
+//! diverged (mean Q rising past any achievable return, 12 → 24, success back to 0 %); that
+//! is an open issue for the long runs, see the server report.
 
 use std::time::Instant;
 
@@ -25,7 +32,7 @@ use shared::{Ablation, CurriculumConfig, Scenario, UavIsacEnv, WorldConfig};
 const MAX_STEPS: u32 = 60;
 const GOAL: [f64; 2] = [700.0, 600.0];
 const BONUS: f32 = 5.0;
-const TRAIN_STEPS: u64 = 15_000;
+const TRAIN_STEPS: u64 = 10_000;
 fn train_steps() -> u64 {
     std::env::var("LEARN_STEPS")
         .ok()
@@ -33,6 +40,13 @@ fn train_steps() -> u64 {
         .unwrap_or(TRAIN_STEPS)
 }
 const EVAL_EPISODES: usize = 200;
+
+fn env_or(key: &str, default: f64) -> f64 {
+    std::env::var(key)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
 
 fn scenario(rng: &mut Rng) -> Scenario {
     let start = [
@@ -143,6 +157,8 @@ fn main() -> anyhow::Result<()> {
             .and_then(|v| v.parse().ok())
             .unwrap_or(1),
         seed: 7,
+        gamma: env_or("LEARN_GAMMA", 0.9),
+        tau: env_or("LEARN_TAU", 0.005),
         ..LearnerConfig::default()
     };
     println!(
