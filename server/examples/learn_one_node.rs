@@ -17,9 +17,12 @@
 //!
 //! Measured (2026-12-14, 1 thread): random 13.5 %, trained (mean action) 97.0 % after
 //! 10 000 steps / 8 013 updates, 129 s. γ = 0.9 here, not the paper's 0.99: with 0.99 this
-//! 60-step truncated task reached 100 % training success after ~3 000 updates and then
-//! diverged (mean Q rising past any achievable return, 12 → 24, success back to 0 %); that
-//! is an open issue for the long runs, see the server report.
+//! toy reached 100 % training success after ~3 000 updates and then unlearned it (mean Q
+//! rising to 24, above the ≈ 12 a successful episode returns; success back to 0 %). R_nav is
+//! a progress term, not potential-based shaping, and the 60-step cut is bootstrapped as if
+//! the episode went on: with γ = 0.99, flying towards the node and away again is worth more
+//! than entering it and ending the episode. A property of this check's reward, not of the
+//! learner (with γ = 0.9 it is stable), but worth knowing for the real reward's shaping.
 
 use std::time::Instant;
 
