@@ -24,6 +24,8 @@ pub struct BenchOptions {
     pub update_every: Duration,
     /// SCHED_FIFO priority of the control thread (`None`: default scheduling).
     pub rt_priority: Option<i32>,
+    /// Spin this long before each deadline instead of sleeping (see `TrainOptions`).
+    pub spin_margin: Duration,
 }
 
 impl Default for BenchOptions {
@@ -34,6 +36,7 @@ impl Default for BenchOptions {
             tick: Duration::from_millis(1),
             update_every: Duration::from_millis(30),
             rt_priority: Some(10),
+            spin_margin: Duration::from_micros(150),
         }
     }
 }
@@ -125,6 +128,7 @@ pub fn run_bench(opts: &BenchOptions) -> Result<BenchResult, crate::daemon::Daem
     topts.pacing = Pacing::RealTime { tick: opts.tick };
     topts.telemetry_period = Duration::from_millis(20);
     topts.rt_priority = opts.rt_priority;
+    topts.spin_margin = opts.spin_margin;
     let report = run_train(&topts, &stop);
     stop.store(true, Ordering::Relaxed);
     let server_result = server.join();
@@ -153,7 +157,7 @@ impl BenchResult {
         format!(
             "{}\nreal-time run ({}): tick {:?}, {} weight updates published over the iceoryx2 link (one every {:?})\n\
              steps {}  swaps {}  swap arrival→first step: last {:.1} us, max {:.1} us  deadline misses {}  \
-             rejected {}\ncontrol-loop inference p50 {:.2} us  p99 {:.2} us  p99.9 {:.2} us  max {:.2} us\n{}\n",
+             rejected {}\nlongest step {:.1} us, latest wake-up {:.1} us after its deadline\ncontrol-loop inference p50 {:.2} us  p99 {:.2} us  p99.9 {:.2} us  max {:.2} us\n{}\n",
             self.forward_table,
             opts.rt_priority.map_or_else(
                 || "default scheduling".to_string(),
@@ -168,6 +172,8 @@ impl BenchResult {
             r.swap_max_us,
             r.deadline_misses,
             r.weights_rejected,
+            r.max_step_work_us,
+            r.max_wake_late_us,
             r.inference.p50_us,
             r.inference.p99_us,
             r.inference.p999_us,

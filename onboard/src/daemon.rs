@@ -62,6 +62,11 @@ pub struct TrainOptions {
     /// and the weights decoder's threads cannot preempt a control step. Needs root or
     /// CAP_SYS_NICE; when refused, a warning is logged and the loop runs as before.
     pub rt_priority: Option<i32>,
+    /// Real-time pacing spins for the last `spin_margin` before each deadline instead of
+    /// sleeping, since an OS sleep can wake late (this VM: up to several ms at times).
+    /// Under SCHED_FIFO keep it well below the tick: a thread that spins a whole tick
+    /// hits the kernel's RT throttling (sched_rt_runtime_us, 50 ms per second).
+    pub spin_margin: Duration,
 }
 
 impl TrainOptions {
@@ -76,6 +81,7 @@ impl TrainOptions {
             max_episodes: None,
             noise_seed: 0x5EED,
             rt_priority: None,
+            spin_margin: Duration::from_micros(150),
         }
     }
 }
@@ -99,6 +105,10 @@ pub struct DaemonReport {
     pub swap_max_us: f64,
     pub swap_last_us: f64,
     pub deadline_misses: u64,
+    /// Real-time pacing diagnostics: longest step (wake-up to end of work) and latest
+    /// wake-up after a deadline, µs.
+    pub max_step_work_us: f64,
+    pub max_wake_late_us: f64,
     pub weights_rejected: u64,
     pub weights_version: u64,
     pub link: proto::LinkCounters,
@@ -112,6 +122,12 @@ impl DaemonReport {
             "episodes {}  steps {}  swaps {} (max {:.1} us arrival→first step)  deadline misses {}  rejected updates {}\n",
             self.episodes, self.steps, self.swaps, self.swap_max_us, self.deadline_misses, self.weights_rejected
         ));
+        if self.max_step_work_us > 0.0 {
+            t.push_str(&format!(
+                "real-time pacing: longest step {:.1} us, latest wake-up {:.1} us after its deadline\n",
+                self.max_step_work_us, self.max_wake_late_us
+            ));
+        }
         t.push_str(&format!(
             "transitions sent {}  dropped {}  unacked at peer loss {}\n",
             self.link.transitions_sent,
@@ -175,6 +191,17 @@ fn note_swap(
 
 /// Put the calling thread under SCHED_FIFO at `priority`; `Err` with the OS error if refused.
 pub fn set_realtime_priority(priority: i32) -> Result<(), std::io::Error> {
+    // Large buffers (weights, frames) would otherwise come from mmap and go back with
+    // munmap on every update; both take the process's mmap lock, which a page fault of the
+    // control thread then waits for. Keep them on the heap, and keep every page resident.
+    // SAFETY: plain libc calls with constant arguments.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 64 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 256 << 20);
+        if libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) != 0 {
+            tracing::warn!(error = %std::io::Error::last_os_error(), "mlockall refused; pages may fault in the control loop");
+        }
+    }
     let param = libc::sched_param {
         sched_priority: priority,
     };
@@ -187,14 +214,13 @@ pub fn set_realtime_priority(priority: i32) -> Result<(), std::io::Error> {
     }
 }
 
-/// Sleep until `deadline`: the OS sleep for all but the last [`SPIN_MARGIN`], then spin,
+/// Sleep until `deadline`: the OS sleep for all but the last `spin_margin`, then spin,
 /// because a plain sleep overshoots by tens of microseconds (and by far more when the
 /// scheduler is busy), which at a 1 ms tick is a large share of the step.
-fn sleep_until(deadline: Instant) {
-    const SPIN_MARGIN: Duration = Duration::from_micros(150);
+fn sleep_until(deadline: Instant, spin_margin: Duration) {
     let now = Instant::now();
-    if deadline > now + SPIN_MARGIN {
-        std::thread::sleep(deadline - now - SPIN_MARGIN);
+    if deadline > now + spin_margin {
+        std::thread::sleep(deadline - now - spin_margin);
     }
     while Instant::now() < deadline {
         std::hint::spin_loop();
@@ -397,7 +423,13 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 // Weights that arrive while held are installed now; their swap time is
                 // arrival → install, since the hold (not the swap) delays the next step.
                 if let Some(rec) = slot.take_if_newer(&mut policy, first_step) {
-                    note_swap(&rec, &mut report, &mut swap_arrival, &mut current, &mut per_version);
+                    note_swap(
+                        &rec,
+                        &mut report,
+                        &mut swap_arrival,
+                        &mut current,
+                        &mut per_version,
+                    );
                     if swap_arrival.take().is_some() {
                         let us = rec.arrival_to_take().as_secs_f64() * 1e6;
                         report.swap_last_us = us;
@@ -421,7 +453,8 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 );
             }
             first_step = false;
-            let t0 = Instant::now();
+            let step_began = Instant::now();
+            let t0 = step_began;
             let (a, lp) = r.act(&mut policy);
             let dt = t0.elapsed();
             current.record(dt);
@@ -448,13 +481,18 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 batch.clear();
             }
             if let Pacing::RealTime { tick } = opts.pacing {
-                next_deadline += tick;
                 let now = Instant::now();
+                report.max_step_work_us = report
+                    .max_step_work_us
+                    .max((now - step_began).as_secs_f64() * 1e6);
+                next_deadline += tick;
                 if now > next_deadline {
                     report.deadline_misses += 1;
                     next_deadline = now;
                 } else {
-                    sleep_until(next_deadline);
+                    sleep_until(next_deadline, opts.spin_margin);
+                    let late = Instant::now().saturating_duration_since(next_deadline);
+                    report.max_wake_late_us = report.max_wake_late_us.max(late.as_secs_f64() * 1e6);
                 }
             }
             if stopping {

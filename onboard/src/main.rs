@@ -49,6 +49,10 @@ struct BenchArgs {
     /// SCHED_FIFO priority of the control thread during the real-time run (0: default scheduling).
     #[arg(long, default_value_t = 10)]
     rt_priority: i32,
+    /// Spin this many microseconds before each deadline instead of sleeping. Spinning a
+    /// whole tick under SCHED_FIFO runs into the kernel's RT throttling (50 ms per second).
+    #[arg(long, default_value_t = 150)]
+    spin_us: u64,
 }
 
 #[derive(Debug, clap::Args)]
@@ -85,6 +89,9 @@ struct TrainArgs {
     /// Run the control thread under SCHED_FIFO at this priority (1-99; needs root or CAP_SYS_NICE).
     #[arg(long)]
     rt_priority: Option<i32>,
+    /// With --realtime, spin this many microseconds before each deadline instead of sleeping.
+    #[arg(long, default_value_t = 150)]
+    spin_us: u64,
     /// Longest a transition frame waits for room in the server's buffer before it is dropped
     /// and counted, ms. Default: 250 when free-running (the learner's pace throttles the
     /// actor), 1 with --realtime (a control step never waits on the link).
@@ -217,6 +224,7 @@ fn run(cli: Cli) -> Result<()> {
                 tick: std::time::Duration::from_micros(a.tick_us),
                 update_every: std::time::Duration::from_millis(a.update_every_ms),
                 rt_priority: (a.rt_priority > 0).then_some(a.rt_priority),
+                spin_margin: std::time::Duration::from_micros(a.spin_us),
             };
             let res = onboard::bench::run_bench(&opts)?;
             print!("{}", res.render(&opts));
@@ -256,6 +264,7 @@ fn run(cli: Cli) -> Result<()> {
             opts.telemetry_period = std::time::Duration::from_millis(a.telemetry_ms.max(1));
             opts.noise_seed = a.seed;
             opts.rt_priority = a.rt_priority;
+            opts.spin_margin = std::time::Duration::from_micros(a.spin_us);
             // SIGINT/SIGTERM: finish the current step, flush, print the table, exit 0.
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
             for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
