@@ -3,7 +3,7 @@
 # shared memory, then fly the untrained and the trained actor on held-out test scenarios and
 # print their tables side by side.
 #
-#   deploy/run.sh [PROFILE]     PROFILE: default (about 15 min), reference, paper, or a TOML path
+#   deploy/run.sh [PROFILE]     PROFILE: default (about 15 min), paper, smoke, or a TOML path
 #
 # Does its own set-up (libtorch, release build); idempotent. Results go to
 # results/runs/<profile>-<time>/ (metrics.jsonl, checkpoint/, actor.safetensors, eval-*.jsonl).
