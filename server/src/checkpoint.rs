@@ -82,6 +82,9 @@ pub struct CheckpointMeta {
     pub sample_rng: u64,
     /// Rate limiter `(inserts, samples)`.
     pub limiter: (u64, u64),
+    /// Rate limiter minimum size (the warm-up, possibly moved by `rebase_warmup`).
+    #[serde(default)]
+    pub limiter_min_size: Option<u64>,
     /// The replay file of this checkpoint, if it has one.
     pub replay_file: Option<String>,
     /// The learner configuration of the run.
@@ -350,6 +353,7 @@ mod tests {
             last_published_update: 10,
             sample_rng: 77,
             limiter: (40, 512),
+            limiter_min_size: Some(20),
             replay_file: None,
             config: LearnerConfig::default(),
             extra: serde_json::Value::Null,

@@ -235,6 +235,7 @@ impl LearnerCore {
             last_published_update: self.last_published_update,
             sample_rng: self.sample_rng.state(),
             limiter: self.limiter.counters(),
+            limiter_min_size: Some(self.limiter.min_size()),
             replay_file: None,
             config: self.cfg.clone(),
             extra: self.extra.clone(),
@@ -277,6 +278,9 @@ impl LearnerCore {
         let (inserts, samples) = meta.limiter;
         if replay.is_some() {
             core.limiter.set_counters(inserts, samples);
+            if let Some(min) = meta.limiter_min_size {
+                core.limiter.rebase_warmup(min);
+            }
         }
         // Without the replay the limiter starts over (a new warm-up fills the ring).
         core.progress = meta.progress;
@@ -387,7 +391,12 @@ mod tests {
         let curriculum = CurriculumConfig::default();
         let mut a = LearnerCore::sac(cfg());
         let mut rng = Rng::new(2);
-        for i in 0..60 {
+        for i in 0..30 {
+            a.insert(&transition(&mut rng, i)).unwrap();
+        }
+        // The warm-up is moved past the configured 20 (the checkpoint must keep that).
+        a.rebase_warmup();
+        for i in 30..60 {
             a.insert(&transition(&mut rng, i)).unwrap();
             while a.update().unwrap().is_some() {}
         }

@@ -331,6 +331,10 @@ impl RateLimiter {
     pub fn in_warmup(&self) -> bool {
         self.inserts < self.min_size
     }
+    /// Inserts needed before the first sample (the warm-up, after any rebase).
+    pub fn min_size(&self) -> u64 {
+        self.min_size
+    }
     /// `(inserts, samples)` so far.
     pub fn counters(&self) -> (u64, u64) {
         (self.inserts, self.samples)
