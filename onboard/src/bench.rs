@@ -52,19 +52,14 @@ pub struct BenchResult {
 }
 
 fn task() -> proto::TaskConfig {
+    // The final-curriculum sample task, flown with SAC's stochastic actions and the full reward.
     proto::TaskConfig {
         task_id: 1,
-        actor: None,
-        curriculum_episode: 0,
-        curriculum: proto::Curriculum::FINAL,
         enforce_energy: false,
-        e_max_j: 212_000.0,
-        sensing_scale: 1.0,
-        preset: proto::Preset::Paper,
         ablation: proto::Ablation::None,
-        interference: proto::Interference::Paper,
         scenario_seed: 1,
         exploration: proto::ExplorationMode::Stochastic,
+        ..proto::samples::task()
     }
 }
 

@@ -165,6 +165,28 @@ fn placeholder_policy() -> ActorPolicy {
     .expect("the paper architecture with zero weights is valid")
 }
 
+/// Apply every waiting command addressed to this actor: `Start` releases a hold, `Stop`
+/// holds the control loop, `Shutdown` ends the run.
+fn drain_commands(
+    link: &mut OnboardLink,
+    actor_id: u32,
+    paused: &mut bool,
+    shutdown: &mut bool,
+) -> Result<(), LinkError> {
+    while let Some(c) = link.try_recv_command()? {
+        if !c.is_for(actor_id) {
+            continue;
+        }
+        match c {
+            proto::Control::Start { .. } => *paused = false,
+            proto::Control::Stop { .. } => *paused = true,
+            proto::Control::Shutdown { .. } => *shutdown = true,
+            proto::Control::Heartbeat(_) => {}
+        }
+    }
+    Ok(())
+}
+
 /// Book a taken update. The first weights after start (replacing the version-0
 /// placeholder) are an install, not a swap: they are not counted or timed.
 fn note_swap(
@@ -310,17 +332,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             break;
         }
         // Commands and the newest task.
-        while let Some(c) = link.try_recv_command()? {
-            if !c.is_for(actor_id) {
-                continue;
-            }
-            match c {
-                proto::Control::Start { .. } => paused = false,
-                proto::Control::Stop { .. } => paused = true,
-                proto::Control::Shutdown { .. } => shutdown = true,
-                proto::Control::Heartbeat(_) => {}
-            }
-        }
+        drain_commands(&mut link, actor_id, &mut paused, &mut shutdown)?;
         let mut newest = pending_task.take();
         while let Some(t) = link.try_recv_task()? {
             if t.actor.is_none_or(|a| a == actor_id) {
@@ -400,16 +412,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             // control while its learner catches up; the simulated episode resumes where it
             // stopped), `Start` releases it, `Shutdown` ends the run after this step.
             loop {
-                while let Some(c) = link.try_recv_command()? {
-                    if c.is_for(actor_id) {
-                        match c {
-                            proto::Control::Start { .. } => paused = false,
-                            proto::Control::Stop { .. } => paused = true,
-                            proto::Control::Shutdown { .. } => shutdown = true,
-                            proto::Control::Heartbeat(_) => {}
-                        }
-                    }
-                }
+                drain_commands(&mut link, actor_id, &mut paused, &mut shutdown)?;
                 if !paused || shutdown || stop.load(Ordering::Relaxed) {
                     break;
                 }

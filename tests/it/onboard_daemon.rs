@@ -17,7 +17,9 @@ fn weights(version: u64, salt: u32) -> ActorWeights {
     let arch = ActorArch::paper();
     let n = arch.param_count().unwrap();
     let params = (0..n)
-        .map(|i| ((((i as u32).wrapping_mul(2_654_435_761) ^ salt) % 1000) as f32 / 1000.0 - 0.5) * 0.06)
+        .map(|i| {
+            ((((i as u32).wrapping_mul(2_654_435_761) ^ salt) % 1000) as f32 / 1000.0 - 0.5) * 0.06
+        })
         .collect();
     ActorWeights::new(version, version * 100, arch, params)
 }
@@ -25,17 +27,11 @@ fn weights(version: u64, salt: u32) -> ActorWeights {
 fn task(seed: u64) -> TaskConfig {
     TaskConfig {
         task_id: 1,
-        actor: None,
-        curriculum_episode: 0,
-        curriculum: proto::Curriculum::FINAL,
         enforce_energy: false,
-        e_max_j: 212_000.0,
-        sensing_scale: 1.0,
-        preset: proto::Preset::Paper,
         ablation: proto::Ablation::None,
-        interference: proto::Interference::Paper,
         scenario_seed: seed,
         exploration: proto::ExplorationMode::Stochastic,
+        ..proto::samples::task()
     }
 }
 
@@ -51,7 +47,17 @@ impl Drop for Daemon {
 fn spawn(fleet: &Fleet, extra: &[&str]) -> Daemon {
     Daemon(
         Command::new(cargo_bin("onboard"))
-            .args(["train", "--fleet", fleet.as_str(), "--actor-id", "7", "--batch", "16", "--telemetry-ms", "50"])
+            .args([
+                "train",
+                "--fleet",
+                fleet.as_str(),
+                "--actor-id",
+                "7",
+                "--batch",
+                "16",
+                "--telemetry-ms",
+                "50",
+            ])
             .args(extra)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -79,7 +85,10 @@ fn flies_server_weights_swaps_at_runtime_and_refuses_stale_updates() {
         server.drain_transitions(&mut got).unwrap();
         for t in &got {
             assert_eq!(t.actor_id, 7);
-            assert!(t.log_prob.is_some_and(f32::is_finite), "stochastic mode carries log π");
+            assert!(
+                t.log_prob.is_some_and(f32::is_finite),
+                "stochastic mode carries log π"
+            );
             assert!(t.action.iter().all(|a| (-1.0..=1.0).contains(a)));
             if versions.last() != Some(&t.policy_version) {
                 versions.push(t.policy_version);
@@ -103,21 +112,47 @@ fn flies_server_weights_swaps_at_runtime_and_refuses_stale_updates() {
         }
     }
     assert_eq!(versions.first(), Some(&1), "{versions:?}");
-    assert!(versions.contains(&2), "onboard swapped to v2 at runtime: {versions:?}");
-    assert!(rejected_seen >= 1, "the stale update was counted as rejected");
+    assert!(
+        versions.contains(&2),
+        "onboard swapped to v2 at runtime: {versions:?}"
+    );
+    assert!(
+        rejected_seen >= 1,
+        "the stale update was counted as rejected"
+    );
     // v2 keeps flying after the refusal
     std::thread::sleep(Duration::from_millis(200));
     got.clear();
     server.drain_transitions(&mut got).unwrap();
-    assert!(got.iter().all(|t| t.policy_version == 2), "{:?}", got.iter().map(|t| t.policy_version).collect::<Vec<_>>());
+    assert!(
+        got.iter().all(|t| t.policy_version == 2),
+        "{:?}",
+        got.iter().map(|t| t.policy_version).collect::<Vec<_>>()
+    );
 
     // SIGTERM: finish the step, flush, print the latency table, exit 0.
     let pid = daemon.0.id().to_string();
-    assert!(Command::new("kill").args(["-TERM", &pid]).status().unwrap().success());
-    let out = std::mem::replace(&mut daemon.0, Command::new("true").spawn().unwrap()).wait_with_output().unwrap();
+    assert!(
+        Command::new("kill")
+            .args(["-TERM", &pid])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let out = std::mem::replace(&mut daemon.0, Command::new("true").spawn().unwrap())
+        .wait_with_output()
+        .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "exit {:?}: {}", out.status, String::from_utf8_lossy(&out.stderr));
-    assert!(stdout.contains("weights version") && stdout.contains("p99 us"), "{stdout}");
+    assert!(
+        out.status.success(),
+        "exit {:?}: {}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("weights version") && stdout.contains("p99 us"),
+        "{stdout}"
+    );
     drop(server);
     remove_fleet_files(&fleet);
 }
@@ -140,8 +175,16 @@ fn episodes_end_with_summaries_and_max_episodes_exits_cleanly() {
         }
     }
     assert_eq!(summaries.len(), 2);
-    let out = { let mut d = daemon; let c = std::mem::replace(&mut d.0, Command::new("true").spawn().unwrap()); c.wait_with_output().unwrap() };
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = {
+        let mut d = daemon;
+        let c = std::mem::replace(&mut d.0, Command::new("true").spawn().unwrap());
+        c.wait_with_output().unwrap()
+    };
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     server.drain_transitions(&mut transitions).unwrap();
     // every step of both episodes arrived, and each episode ends with a terminal transition
     let steps: u32 = summaries.iter().map(|s| s.steps).sum();
