@@ -20,6 +20,7 @@ pub mod curriculum;
 pub mod env;
 pub mod metrics;
 pub mod physics;
+pub mod planner;
 pub mod scenario;
 
 pub use config::{

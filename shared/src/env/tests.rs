@@ -134,40 +134,7 @@ fn altitude_clamp_corrects_vertical_velocity() {
     assert!((s.p_total_w - 155.0).abs() < 1e-12);
 }
 
-/// A scripted controller: fly at V_eco toward the nearest unserved node at H_min, slow
-/// down near it, split power toward the node type it approaches.
-fn scripted_action(env: &UavIsacEnv) -> Action {
-    let st = env.state();
-    let sc = env.scenario();
-    let q = st.position_m;
-    let mut best = None;
-    for j in 0..NUM_NODES {
-        if st.served[j] {
-            continue;
-        }
-        let p = sc.node_xy(j);
-        let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2)).sqrt();
-        if best.is_none_or(|(_, bd, _)| d < bd) {
-            best = Some((j, d, p));
-        }
-    }
-    let (j, d, p) = best.expect("an unserved node");
-    let speed = (d * 0.15).min(24.0).max(0.0) / 40.0;
-    let (dx, dy) = if d > 1e-9 {
-        ((p[0] - q[0]) / d, (p[1] - q[1]) / d)
-    } else {
-        (0.0, 0.0)
-    };
-    let descend = -1.0;
-    let mut a = [dx * speed, dy * speed, descend, 0.0, -1.0, -1.0, -1.0];
-    if j < NUM_CUS {
-        a[3] = 1.0;
-        a[4 + j] = 1.0;
-    } else {
-        a[3] = -1.0;
-    }
-    a
-}
+use crate::planner::greedy_nearest_action as scripted_action;
 
 #[test]
 fn success_by_a_scripted_sequence() {
