@@ -31,12 +31,16 @@ pub fn outcome_from_wire(o: proto::Outcome) -> Outcome {
 pub fn preset_from_wire(p: proto::Preset) -> Preset {
     match p {
         proto::Preset::Paper => Preset::Paper,
+        proto::Preset::Finish => Preset::Finish,
+        proto::Preset::FinishTracked => Preset::FinishTracked,
     }
 }
 
 pub fn preset_to_wire(p: Preset) -> proto::Preset {
     match p {
         Preset::Paper => proto::Preset::Paper,
+        Preset::Finish => proto::Preset::Finish,
+        Preset::FinishTracked => proto::Preset::FinishTracked,
     }
 }
 

@@ -47,6 +47,10 @@ pub enum Preset {
     /// The `paper` preset of spec §1.
     #[default]
     Paper,
+    /// `paper` with non-positive per-step speed and EE terms (schema 2).
+    Finish,
+    /// `finish` with the tracked-node observation (schema 2).
+    FinishTracked,
 }
 
 /// Reward ablation (spec §3.8): one term set to zero.

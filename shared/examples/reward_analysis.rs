@@ -1,12 +1,11 @@
 //! What the reward as printed pays for: the discounted return (γ = 0.99) from the start
 //! state of a non-learned planner that completes the mission, against a loiterer that
 //! circles at V_eco until the step cap, on the first N test scenarios, paper preset, final
-//! curriculum values. `cargo run --release -p shared --example reward_analysis [N]`
+//! curriculum values, for the `paper` preset and the project's `finish` preset.
+//! `cargo run --release -p shared --example reward_analysis [N]`
 
 use shared::planner::{greedy_nearest_action, loiter_action};
-use shared::{
-    Ablation, EpisodeMetrics, Outcome, Scenario, ScenarioSet, Task, UavIsacEnv, WorldConfig,
-};
+use shared::{Ablation, EpisodeMetrics, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
 
 struct Row {
     discounted: f64,
@@ -51,50 +50,61 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(100);
-    let cfg = WorldConfig::default();
-    let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
-    let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 2] = [
-        (
-            "greedy planner (completes)",
-            Box::new(greedy_nearest_action),
-        ),
-        (
-            "loiter at V_eco until the cap",
-            Box::new(|e: &UavIsacEnv| loiter_action(e, 150.0)),
-        ),
-    ];
-    println!("paper preset, final curriculum, first {n} test scenarios, γ = 0.99");
-    println!(
-        "{:<32} {:>12} {:>14} {:>11} {:>8} {:>9}",
-        "policy", "disc. return", "undisc. return", "completion", "steps", "EE Mbit/J"
-    );
     let mut line = Vec::new();
-    for (name, p) in &policies {
-        let rows: Vec<Row> = (0..n)
-            .map(|i| {
-                run(
-                    &mut env,
-                    Scenario::from_set(ScenarioSet::Test, i, &cfg.area, &cfg.scenario),
-                    0.99,
-                    p.as_ref(),
-                )
-            })
-            .collect();
-        let mean = |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
-        let disc = mean(&|r| r.discounted);
+    for preset in [Preset::Paper, Preset::Finish] {
+        let cfg = preset.world();
+        let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
+        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 2] = [
+            (
+                "greedy planner (completes)",
+                Box::new(greedy_nearest_action),
+            ),
+            (
+                "loiter at V_eco until the cap",
+                Box::new(|e: &UavIsacEnv| loiter_action(e, 150.0)),
+            ),
+        ];
         println!(
-            "{:<32} {:>12.1} {:>14.1} {:>10.0}% {:>8.1} {:>9.3}",
-            name,
-            disc,
-            mean(&|r| r.undiscounted),
-            100.0 * mean(&|r| f64::from(u8::from(r.completed))),
-            mean(&|r| f64::from(r.steps)),
-            mean(&|r| r.ee)
+            "\n{} preset, final curriculum, first {n} test scenarios, γ = 0.99",
+            preset.name()
         );
-        line.push(disc);
+        println!(
+            "{:<32} {:>12} {:>14} {:>11} {:>8} {:>9}",
+            "policy", "disc. return", "undisc. return", "completion", "steps", "EE Mbit/J"
+        );
+        for (name, p) in &policies {
+            let rows: Vec<Row> = (0..n)
+                .map(|i| {
+                    run(
+                        &mut env,
+                        Scenario::from_set(ScenarioSet::Test, i, &cfg.area, &cfg.scenario),
+                        0.99,
+                        p.as_ref(),
+                    )
+                })
+                .collect();
+            let mean =
+                |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
+            let disc = mean(&|r| r.discounted);
+            println!(
+                "{:<32} {:>12.1} {:>14.1} {:>10.0}% {:>8.1} {:>9.3}",
+                name,
+                disc,
+                mean(&|r| r.undiscounted),
+                100.0 * mean(&|r| f64::from(u8::from(r.completed))),
+                mean(&|r| f64::from(r.steps)),
+                mean(&|r| r.ee)
+            );
+            line.push(format!(
+                "{}_{}={disc:.1}",
+                preset.name(),
+                if line.len() % 2 == 0 {
+                    "planner"
+                } else {
+                    "loiter"
+                }
+            ));
+        }
     }
-    println!(
-        "planner_discounted_return={:.1} loiter_discounted_return={:.1}",
-        line[0], line[1]
-    );
+    println!("\n{}", line.join(" "));
 }

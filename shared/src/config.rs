@@ -26,7 +26,7 @@ pub enum ConfigError {
     Invalid { field: &'static str, reason: String },
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
-    #[error("unknown preset `{0}` (known: paper)")]
+    #[error("unknown preset `{0}` (known: paper, finish, finish_tracked)")]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
     UnknownAblation(String),
@@ -63,18 +63,30 @@ fn non_negative(field: &'static str, v: f64) -> Result<(), ConfigError> {
     }
 }
 
-/// Named parameter sets. `paper` is spec §1 exactly.
+/// Named parameter sets. `paper` is spec §1 exactly; the others are the project's named,
+/// measured changes for learning (see the README and `examples/reward_analysis.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Preset {
     #[default]
     Paper,
+    /// `paper` with the per-step speed and EE terms shifted to be non-positive
+    /// (R_spd − 1, η̂ − 1): every step then costs, so finishing beats circling until the cap.
+    Finish,
+    /// `finish` plus the tracked-node observation: the three elevation slots, redundant with
+    /// z and d_m, carry the horizontal offset to the nearest unserved node and its kind
+    /// instead, since distances alone do not say in which direction a node lies.
+    FinishTracked,
 }
 
 impl Preset {
+    pub const ALL: [Preset; 3] = [Preset::Paper, Preset::Finish, Preset::FinishTracked];
+
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
         match name {
             "paper" => Ok(Preset::Paper),
+            "finish" => Ok(Preset::Finish),
+            "finish_tracked" => Ok(Preset::FinishTracked),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -82,14 +94,34 @@ impl Preset {
     pub fn name(self) -> &'static str {
         match self {
             Preset::Paper => "paper",
+            Preset::Finish => "finish",
+            Preset::FinishTracked => "finish_tracked",
         }
     }
 
     pub fn world(self) -> WorldConfig {
-        match self {
-            Preset::Paper => WorldConfig::default(),
+        let mut w = WorldConfig::default();
+        if matches!(self, Preset::Finish | Preset::FinishTracked) {
+            w.reward.spd_baseline = 1.0;
+            w.reward.ee_baseline = 1.0;
         }
+        if self == Preset::FinishTracked {
+            w.observation = ObservationMode::TrackedNode;
+        }
+        w
     }
+}
+
+/// What slots 12–14 of the observation hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ObservationMode {
+    /// Spec §3.10: θ_m / 90 for the three CUs.
+    #[default]
+    Paper,
+    /// (n_x − x)/D, (n_y − y)/D of the nearest unserved node (3-D distance) and its kind
+    /// (+1 CU, −1 target, 0 when all are served).
+    TrackedNode,
 }
 
 /// Reward ablations of the paper's Table (spec §3.8): each sets one weight to zero.
@@ -332,6 +364,10 @@ pub struct RewardConfig {
     pub l_sens: f64,
     /// η_ref, EE normaliser in bit/J (the paper prints "2.0 bits/J"; its figures are Mbit/J).
     pub eta_ref_bit_per_j: f64,
+    /// Subtracted from R_spd in the total (0 in the paper; 1 in `finish`).
+    pub spd_baseline: f64,
+    /// Subtracted from η̂ in the total (0 in the paper; 1 in `finish`).
+    pub ee_baseline: f64,
 }
 
 impl Default for RewardConfig {
@@ -347,6 +383,8 @@ impl Default for RewardConfig {
             zeta_unv: 80.0,
             l_sens: 2.0,
             eta_ref_bit_per_j: 2.0e6,
+            spd_baseline: 0.0,
+            ee_baseline: 0.0,
         }
     }
 }
@@ -409,6 +447,7 @@ pub struct WorldConfig {
     pub reward: RewardConfig,
     pub scenario: ScenarioConfig,
     pub task: TaskDefaults,
+    pub observation: ObservationMode,
 }
 
 impl WorldConfig {
@@ -522,6 +561,8 @@ impl WorldConfig {
             non_negative(field, v)?;
         }
         positive("reward.l_sens", r.l_sens)?;
+        non_negative("reward.spd_baseline", r.spd_baseline)?;
+        non_negative("reward.ee_baseline", r.ee_baseline)?;
         positive("reward.eta_ref_bit_per_j", r.eta_ref_bit_per_j)?;
         let sc = &self.scenario;
         non_negative("scenario.node_margin_m", sc.node_margin_m)?;

@@ -3,7 +3,8 @@
 //! observations in f32. No I/O, no clock, no allocation per step.
 
 use crate::config::{
-    ACT_DIM, Ablation, ConfigError, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, Task, WorldConfig,
+    ACT_DIM, Ablation, ConfigError, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, ObservationMode,
+    Task, WorldConfig,
 };
 use crate::physics::{self, Derived};
 use crate::scenario::{Scenario, ScenarioSet};
@@ -597,7 +598,10 @@ impl UavIsacEnv {
         } else {
             task.w_pen
         };
-        let total = w_nav * nav + rw.lambda_visit * visit + w_ee * ee + rw.lambda_spd * spd
+        let total = w_nav * nav
+            + rw.lambda_visit * visit
+            + w_ee * (ee - rw.ee_baseline)
+            + rw.lambda_spd * (spd - rw.spd_baseline)
             - w_rate * pen_rate
             - w_sens * pen_sens
             + term;
@@ -682,8 +686,26 @@ impl UavIsacEnv {
         for j in 0..NUM_NODES {
             o[6 + j] = (dist[j] / diag) as f32;
         }
-        for m in 0..NUM_CUS {
-            o[12 + m] = (elevation_deg[m] / 90.0) as f32;
+        match cfg.observation {
+            ObservationMode::Paper => {
+                for m in 0..NUM_CUS {
+                    o[12 + m] = (elevation_deg[m] / 90.0) as f32;
+                }
+            }
+            ObservationMode::TrackedNode => {
+                let mut best: Option<usize> = None;
+                for j in 0..NUM_NODES {
+                    if !served[j] && best.is_none_or(|b| dist[j] < dist[b]) {
+                        best = Some(j);
+                    }
+                }
+                if let Some(j) = best {
+                    let n = self.nodes[j];
+                    o[12] = ((n[0] - q[0]) / side) as f32;
+                    o[13] = ((n[1] - q[1]) / side) as f32;
+                    o[14] = if j < NUM_CUS { 1.0 } else { -1.0 };
+                }
+            }
         }
         for j in 0..NUM_NODES {
             o[15 + j] = if served[j] { 1.0 } else { 0.0 };
@@ -711,7 +733,11 @@ pub fn observation_bounds(cfg: &WorldConfig) -> [(f32, f32); OBS_DIM] {
         b[6 + j] = (0.0, 1.01);
     }
     for m in 0..NUM_CUS {
-        b[12 + m] = (0.0, 1.0);
+        b[12 + m] = match cfg.observation {
+            ObservationMode::Paper => (0.0, 1.0),
+            // offsets to a node inside the area from a point at most one slot outside it
+            ObservationMode::TrackedNode => (-1.0 - over, 1.0 + over),
+        };
     }
     b
 }

@@ -455,11 +455,11 @@ fn a_peer_with_another_schema_gets_an_error_naming_both_versions() {
     let mut s = Peer::spawn("server", &fleet, &["server", "--run-ms", "2500"]);
     s.wait_for("READY", T, |l| l.starts_with("READY"));
     let mut o = Peer::spawn(
-        "onboard-v2",
+        "onboard-v99",
         &fleet,
         &[
             "--schema",
-            "2",
+            "99",
             "onboard",
             "--count",
             "200",
@@ -470,14 +470,14 @@ fn a_peer_with_another_schema_gets_an_error_naming_both_versions() {
         ],
     );
     let want_s = format!(
-        "the peer sends schema version 2, this build speaks version {}",
+        "the peer sends schema version 99, this build speaks version {}",
         proto::SCHEMA_VERSION
     );
     s.wait_for("schema error", T, |l| {
         (l.starts_with("REJECT") || l.starts_with("PROBLEM")) && l.contains(&want_s)
     });
     let want_o = format!(
-        "the peer sends schema version {}, this build speaks version 2",
+        "the peer sends schema version {}, this build speaks version 99",
         proto::SCHEMA_VERSION
     );
     o.wait_for("schema error", T, |l| {

@@ -195,8 +195,10 @@ fn foreign_schema_and_garbage_are_refused_with_named_errors() {
     inj.send(b"not a frame at all").unwrap();
     let e = server.try_recv_transitions().unwrap_err();
     assert!(
-        e.to_string()
-            .contains("peer sends schema version 9, this build speaks version 1"),
+        e.to_string().contains(&format!(
+            "peer sends schema version 9, this build speaks version {}",
+            crate::SCHEMA_VERSION
+        )),
         "{e}"
     );
     let e = server.try_recv_transitions().unwrap_err();

@@ -1,7 +1,7 @@
 //! Hand-worked cases, one constructed action sequence per outcome, and property tests.
 
 use super::*;
-use crate::config::Interference;
+use crate::config::{Interference, Preset};
 use proptest::prelude::*;
 
 /// A fixed layout for hand computations: start (500, 500, 100).
@@ -336,6 +336,56 @@ proptest! {
             let (sa, sb) = (a.step(act).unwrap(), b.step(act).unwrap());
             prop_assert_eq!(sa, sb);
             if sa.terminated { break; }
+        }
+    }
+}
+
+#[test]
+fn finish_preset_shifts_speed_and_ee_terms_by_their_weights() {
+    // Same step under `paper` and `finish`: parts identical, total lower by λ_spd + λ_EE = 70.
+    let a = [0.5, 1.0, -0.4, 0.2, 1.0, -1.0, 0.3];
+    let paper = env_with(Task::default()).step(&a).unwrap();
+    let mut env = UavIsacEnv::new(Preset::Finish.world(), Ablation::None).unwrap();
+    env.reset_with(hand_scenario(), Task::default()).unwrap();
+    let finish = env.step(&a).unwrap();
+    assert_eq!(finish.reward.spd, paper.reward.spd);
+    assert_eq!(finish.reward.ee, paper.reward.ee);
+    assert!((paper.reward.total - finish.reward.total - 70.0).abs() < 1e-9);
+    assert_eq!(finish.obs, paper.obs);
+}
+
+#[test]
+fn tracked_node_observation_points_at_the_nearest_unserved_node() {
+    // From (500, 500, 100) the nearest node in 3-D is CU0 at (500, 600): offset (0, 0.1), kind +1.
+    let mut env = UavIsacEnv::new(Preset::FinishTracked.world(), Ablation::None).unwrap();
+    let obs0 = env.reset_with(hand_scenario(), Task::default()).unwrap();
+    assert_eq!(&obs0[12..15], &[0.0, 0.1, 1.0]);
+    let s = env.step(&[0.0; 7]).unwrap();
+    assert_eq!(&s.obs[12..15], &[0.0, 0.1, 1.0]);
+    // everything else is the paper's observation
+    let paper = env_with(Task::default()).step(&[0.0; 7]).unwrap();
+    assert_eq!(&s.obs[..12], &paper.obs[..12]);
+    assert_eq!(&s.obs[15..], &paper.obs[15..]);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    #[test]
+    fn tracked_observation_stays_in_its_bounds(
+        seed in any::<u64>(),
+        actions in prop::collection::vec(action_strategy(), 1..200),
+    ) {
+        let cfg = Preset::FinishTracked.world();
+        let bounds = observation_bounds(&cfg);
+        let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
+        env.reset(seed);
+        for a in &actions {
+            let s = env.step(a).unwrap();
+            for (i, (&o, &(lo, hi))) in s.obs.iter().zip(bounds.iter()).enumerate() {
+                prop_assert!(o.is_finite() && o >= lo - 1e-6 && o <= hi + 1e-6, "obs[{}] = {}", i, o);
+            }
+            if s.terminated { break; }
         }
     }
 }
