@@ -381,7 +381,8 @@ pub enum Control {
         /// Addressee.
         actor: Option<u32>,
     },
-    /// Stop after the current step; the episode is cut (`truncated`).
+    /// Hold after the current step until `Start` (the server's flow control while its
+    /// learner catches up); the simulated episode resumes where it was held.
     Stop {
         /// Addressee.
         actor: Option<u32>,
