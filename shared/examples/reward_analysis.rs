@@ -1,6 +1,6 @@
 //! What the reward as printed pays for: the discounted return (γ = 0.99) from the start
 //! state of a non-learned planner that completes the mission, against a loiterer that
-//! circles at V_eco until the step cap, on the first N test scenarios, paper preset, final
+//! circles at V_eco until the step cap and a policy that flies straight out of the area, on the first N test scenarios, paper preset, final
 //! curriculum values, for the `paper` preset and the project's `finish` preset.
 //! `cargo run --release -p shared --example reward_analysis [N]`
 
@@ -54,7 +54,7 @@ fn main() {
     for preset in [Preset::Paper, Preset::Finish] {
         let cfg = preset.world();
         let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
-        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 2] = [
+        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 3] = [
             (
                 "greedy planner (completes)",
                 Box::new(greedy_nearest_action),
@@ -62,6 +62,10 @@ fn main() {
             (
                 "loiter at V_eco until the cap",
                 Box::new(|e: &UavIsacEnv| loiter_action(e, 150.0)),
+            ),
+            (
+                "leave the area at full speed",
+                Box::new(|_: &UavIsacEnv| [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
             ),
         ];
         println!(
@@ -98,11 +102,7 @@ fn main() {
             line.push(format!(
                 "{}_{}={disc:.1}",
                 preset.name(),
-                if line.len() % 2 == 0 {
-                    "planner"
-                } else {
-                    "loiter"
-                }
+                ["planner", "loiter", "leave"][line.len() % 3]
             ));
         }
     }
