@@ -292,8 +292,12 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         // The untrained actor, so the main job can fly it beside the trained one.
         let initial = opts.out_dir.join("actor-initial.safetensors");
         let params = core.learner().actor_params().map_err(CoreError::from)?;
-        crate::weights::export_safetensors(&initial, &params, 1, 0)
-            .map_err(|e| TrainError::Io { path: initial.display().to_string(), source: std::io::Error::other(e.to_string()) })?;
+        crate::weights::export_safetensors(&initial, &params, 1, 0).map_err(|e| {
+            TrainError::Io {
+                path: initial.display().to_string(),
+                source: std::io::Error::other(e.to_string()),
+            }
+        })?;
     }
     let mut link = ServerLink::open(&opts.link)?;
     let mut episode = core.progress().episodes;

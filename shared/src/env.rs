@@ -169,6 +169,21 @@ pub struct UavState {
     pub outcome: Outcome,
 }
 
+impl UavState {
+    /// The state at reset (spec §3): at `start`, at rest, nothing served, no energy used.
+    pub fn at_start(start: [f64; 3]) -> Self {
+        Self {
+            position_m: start,
+            velocity_mps: [0.0; 3],
+            served: [false; NUM_NODES],
+            energy_j: 0.0,
+            t: 0,
+            ee_norm_sum: 0.0,
+            outcome: Outcome::Running,
+        }
+    }
+}
+
 /// Why a step could not run.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StepError {
@@ -235,15 +250,7 @@ impl UavIsacEnv {
             ablation,
             scenario,
             task,
-            state: UavState {
-                position_m: [0.0; 3],
-                velocity_mps: [0.0; 3],
-                served: [false; NUM_NODES],
-                energy_j: 0.0,
-                t: 0,
-                ee_norm_sum: 0.0,
-                outcome: Outcome::Running,
-            },
+            state: UavState::at_start(scenario.start),
             nodes: [[0.0; 3]; NUM_NODES],
             dist_t: [0.0; NUM_NODES],
         };
@@ -293,15 +300,7 @@ impl UavIsacEnv {
             self.nodes[j] = [p[0], p[1], 0.0];
             self.dist_t[j] = dist3(scenario.start, self.nodes[j]);
         }
-        self.state = UavState {
-            position_m: scenario.start,
-            velocity_mps: [0.0; 3],
-            served: [false; NUM_NODES],
-            energy_j: 0.0,
-            t: 0,
-            ee_norm_sum: 0.0,
-            outcome: Outcome::Running,
-        };
+        self.state = UavState::at_start(scenario.start);
         self.observation(scenario.start, [0.0; 3], 0)
     }
 

@@ -25,14 +25,31 @@ fn trace(input: &str) -> std::process::Output {
 #[test]
 fn writes_one_json_line_per_step_with_every_key() {
     let out = trace(SCENARIO);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
-    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
     assert_eq!(lines.len(), 3);
     for (i, l) in lines.iter().enumerate() {
         assert_eq!(l["t"], i as u64 + 1);
         for key in [
-            "q", "v", "rates_bps", "p_total_w", "energy_j", "eps_sens", "tracked", "served", "arrivals", "reward", "obs",
+            "q",
+            "v",
+            "rates_bps",
+            "p_total_w",
+            "energy_j",
+            "eps_sens",
+            "tracked",
+            "served",
+            "arrivals",
+            "reward",
+            "obs",
             "outcome",
         ] {
             assert!(l.get(key).is_some(), "line {i} lacks `{key}`");
@@ -45,8 +62,14 @@ fn writes_one_json_line_per_step_with_every_key() {
     let total = lines[0]["reward"]["total"].as_f64().unwrap();
     assert!((total - 15.429_009_543_093_327).abs() < 1e-8, "{total}");
     // energy accumulates P_total δt
-    let e: Vec<f64> = lines.iter().map(|l| l["energy_j"].as_f64().unwrap()).collect();
-    let p: Vec<f64> = lines.iter().map(|l| l["p_total_w"].as_f64().unwrap()).collect();
+    let e: Vec<f64> = lines
+        .iter()
+        .map(|l| l["energy_j"].as_f64().unwrap())
+        .collect();
+    let p: Vec<f64> = lines
+        .iter()
+        .map(|l| l["p_total_w"].as_f64().unwrap())
+        .collect();
     assert!((e[2] - (p[0] + p[1] + p[2])).abs() < 1e-9);
 }
 
@@ -54,12 +77,30 @@ fn writes_one_json_line_per_step_with_every_key() {
 fn bad_input_exits_2_naming_the_problem_without_panicking() {
     let cases = [
         ("{\"cus\": ", "not valid JSON"),
-        (r#"{"cus": [[1,2]], "targets": [[1,2],[3,4],[5,6]], "actions": []}"#, "`cus`"),
-        (&SCENARIO.replace("[0, 0, 0, 1, 0, 0, 0]", "[0, 0, 0, 1, 0, 0]"), "actions[0]"),
-        (&SCENARIO.replace("[0, 0, 0, 1, 0, 0, 0]", "[0, 0, 0, 1, 0, 0, -1.01]"), "actions[0][6]"),
-        (&SCENARIO.replace("\"paper\", \"ablation\"", "\"cartoon\", \"ablation\""), "unknown preset `cartoon`"),
-        (&SCENARIO.replace("\"ablation\": null", "\"ablation\": \"no_fun\""), "unknown ablation `no_fun`"),
-        (&SCENARIO.replace("[500, 600]", "[1e999, 600]"), "not valid JSON"),
+        (
+            r#"{"cus": [[1,2]], "targets": [[1,2],[3,4],[5,6]], "actions": []}"#,
+            "`cus`",
+        ),
+        (
+            &SCENARIO.replace("[0, 0, 0, 1, 0, 0, 0]", "[0, 0, 0, 1, 0, 0]"),
+            "actions[0]",
+        ),
+        (
+            &SCENARIO.replace("[0, 0, 0, 1, 0, 0, 0]", "[0, 0, 0, 1, 0, 0, -1.01]"),
+            "actions[0][6]",
+        ),
+        (
+            &SCENARIO.replace("\"paper\", \"ablation\"", "\"cartoon\", \"ablation\""),
+            "unknown preset `cartoon`",
+        ),
+        (
+            &SCENARIO.replace("\"ablation\": null", "\"ablation\": \"no_fun\""),
+            "unknown ablation `no_fun`",
+        ),
+        (
+            &SCENARIO.replace("[500, 600]", "[1e999, 600]"),
+            "not valid JSON",
+        ),
     ];
     for (input, needle) in cases {
         let out = trace(input);
