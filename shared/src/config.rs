@@ -71,7 +71,8 @@ pub enum Preset {
     #[default]
     Paper,
     /// `paper` with the per-step speed and EE terms shifted to be non-positive
-    /// (R_spd − 1, η̂ − 1): every step then costs, so finishing beats circling until the cap.
+    /// (R_spd − 1, η̂ − 1): every step then costs, so finishing beats circling until the cap;
+    /// and ζ_bnd = 6000, so that flying out of the area to stop the cost is worse still.
     Finish,
     /// `finish` plus the tracked-node observation: the three elevation slots, redundant with
     /// z and d_m, carry the horizontal offset to the nearest unserved node and its kind
@@ -104,6 +105,10 @@ impl Preset {
         if matches!(self, Preset::Finish | Preset::FinishTracked) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
+            // With every step costing up to c ≈ λ_spd·0.62 + λ_EE + 2·w_pen* ≈ 61, leaving the
+            // area must cost more than the whole discounted future, c / (1 − γ) ≈ 6100;
+            // ζ_bnd = 300 made flying out the best policy (examples/reward_analysis.rs).
+            w.reward.zeta_bnd = 6000.0;
         }
         if self == Preset::FinishTracked {
             w.observation = ObservationMode::TrackedNode;
