@@ -115,6 +115,13 @@ pub struct DaemonReport {
 }
 
 impl DaemonReport {
+    /// Book one swap's time (message arrival → first step on the new weights).
+    fn record_swap(&mut self, d: Duration) {
+        let us = d.as_secs_f64() * 1e6;
+        self.swap_last_us = us;
+        self.swap_max_us = self.swap_max_us.max(us);
+    }
+
     /// The latency table printed at exit.
     pub fn render(&self) -> String {
         let mut t = String::new();
@@ -434,9 +441,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                         &mut per_version,
                     );
                     if swap_arrival.take().is_some() {
-                        let us = rec.arrival_to_take().as_secs_f64() * 1e6;
-                        report.swap_last_us = us;
-                        report.swap_max_us = report.swap_max_us.max(us);
+                        report.record_swap(rec.arrival_to_take());
                     }
                 }
                 link.wait(Duration::from_millis(5));
@@ -457,16 +462,13 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             }
             first_step = false;
             let step_began = Instant::now();
-            let t0 = step_began;
             let (a, lp) = r.act(&mut policy);
-            let dt = t0.elapsed();
+            let dt = step_began.elapsed();
             current.record(dt);
             overall.record(dt);
             let Some(step) = r.apply(a, lp) else { break };
             if let Some(arrived) = swap_arrival.take() {
-                let us = arrived.elapsed().as_secs_f64() * 1e6;
-                report.swap_last_us = us;
-                report.swap_max_us = report.swap_max_us.max(us);
+                report.record_swap(arrived.elapsed());
             }
             versions.last = policy.version();
             report.steps += 1;

@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 use shared::{
     ACT_DIM, Ablation, ConfigError, Interference, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM,
-    Outcome, Preset, Scenario, StepResult, Task, UavIsacEnv,
+    Outcome, Preset, RewardParts, Scenario, StepResult, Task, UavIsacEnv,
 };
 use std::io::Write;
 
@@ -209,7 +209,8 @@ pub struct TraceLine {
     pub tracked: Option<u8>,
     pub served: [bool; NUM_NODES],
     pub arrivals: Vec<TraceArrival>,
-    pub reward: TraceReward,
+    /// Every part before weighting and the total: the world model's own struct.
+    pub reward: RewardParts,
     pub obs: [f32; OBS_DIM],
     pub outcome: Outcome,
 }
@@ -221,25 +222,12 @@ pub struct TraceArrival {
     pub met: bool,
 }
 
-#[derive(Debug, Serialize)]
-pub struct TraceReward {
-    pub nav: f64,
-    pub visit: f64,
-    pub ee: f64,
-    pub spd: f64,
-    pub pen_rate: f64,
-    pub pen_sens: f64,
-    pub term: f64,
-    pub total: f64,
-}
-
 fn finite(x: f64) -> Option<f64> {
     x.is_finite().then_some(x)
 }
 
 impl From<&StepResult> for TraceLine {
     fn from(s: &StepResult) -> Self {
-        let r = s.reward;
         TraceLine {
             t: s.t,
             q: s.position_m,
@@ -260,16 +248,7 @@ impl From<&StepResult> for TraceLine {
                     met: a.met,
                 })
                 .collect(),
-            reward: TraceReward {
-                nav: r.nav,
-                visit: r.visit,
-                ee: r.ee,
-                spd: r.spd,
-                pen_rate: r.pen_rate,
-                pen_sens: r.pen_sens,
-                term: r.term,
-                total: r.total,
-            },
+            reward: s.reward,
             obs: s.obs,
             outcome: s.outcome,
         }
