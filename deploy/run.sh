@@ -29,6 +29,9 @@ cargo build --release -p server -p onboard --bins
 
 eval_n=$(sed -n 's/^eval_scenarios *= *\([0-9]*\).*/\1/p' "$profile_file" | head -n 1)
 eval_n=${eval_n:-200}
+# The actor flies the world it was trained in (its observation and action frame).
+preset=$(sed -n 's/^preset *= *"\([a-z_]*\)".*/\1/p' "$profile_file" | head -n 1)
+preset=${preset:-paper}
 out=results/runs/$name-$(date +%Y%m%d-%H%M%S)
 mkdir -p "$out"
 fleet=main-$$-$RANDOM
@@ -52,9 +55,9 @@ for actor in initial trained; do
   file=$out/actor.safetensors
   [ "$actor" = initial ] && file=$out/actor-initial.safetensors
   echo
-  echo "== $actor actor on $eval_n held-out test scenarios =="
-  target/release/onboard fly --weights "$file" --scenarios "$eval_n" --json >"$out/eval-$actor.jsonl"
-  target/release/onboard fly --weights "$file" --scenarios "$eval_n"
+  echo "== $actor actor on $eval_n held-out test scenarios ($preset preset) =="
+  target/release/onboard fly --weights "$file" --preset "$preset" --scenarios "$eval_n" --json >"$out/eval-$actor.jsonl"
+  target/release/onboard fly --weights "$file" --preset "$preset" --scenarios "$eval_n"
 done
 echo
 echo "results: $out"

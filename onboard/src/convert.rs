@@ -33,6 +33,7 @@ pub fn preset_from_wire(p: proto::Preset) -> Preset {
         proto::Preset::Paper => Preset::Paper,
         proto::Preset::Finish => Preset::Finish,
         proto::Preset::FinishTracked => Preset::FinishTracked,
+        proto::Preset::Guided => Preset::Guided,
     }
 }
 
@@ -41,6 +42,7 @@ pub fn preset_to_wire(p: Preset) -> proto::Preset {
         Preset::Paper => proto::Preset::Paper,
         Preset::Finish => proto::Preset::Finish,
         Preset::FinishTracked => proto::Preset::FinishTracked,
+        Preset::Guided => proto::Preset::Guided,
     }
 }
 

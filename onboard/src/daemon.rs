@@ -473,15 +473,18 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             versions.last = policy.version();
             report.steps += 1;
             let stopping = stop.load(Ordering::Relaxed);
+            // The server's training step limit: the episode ends here as a truncation.
+            let cut =
+                tc.episode_step_limit > 0 && step.step >= tc.episode_step_limit && !step.terminated;
             batch.push(convert::transition_to_wire(
                 &step,
                 actor_id,
                 episode_id,
                 policy.version(),
                 stochastic,
-                stopping && !step.terminated,
+                (stopping || cut) && !step.terminated,
             ));
-            if batch.len() >= opts.batch_transitions || step.terminated || stopping {
+            if batch.len() >= opts.batch_transitions || step.terminated || stopping || cut {
                 link.send_transitions(&batch)?;
                 batch.clear();
             }
@@ -502,6 +505,9 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             }
             if stopping {
                 break 'episodes;
+            }
+            if cut {
+                break;
             }
             if last_telemetry.elapsed() >= opts.telemetry_period {
                 send_telemetry(&mut link, &report, &overall, policy.version());

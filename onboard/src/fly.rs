@@ -64,7 +64,8 @@ pub struct TaskOverrides {
 pub struct FlyOptions {
     pub weights: PathBuf,
     pub source: ScenarioSource,
-    pub preset: Preset,
+    /// World preset; `None`: the one recorded in the weights file, else `paper`.
+    pub preset: Option<Preset>,
     pub ablation: Ablation,
     pub overrides: TaskOverrides,
     /// One JSON line per episode, then a summary line.
@@ -165,7 +166,7 @@ pub struct FlyResult {
 
 /// Build the list of (scenario, task, ablation) to fly.
 fn plan(opts: &FlyOptions) -> Result<Vec<(Scenario, Task, Ablation)>, FlyError> {
-    let world = opts.preset.world();
+    let world = opts.preset.unwrap_or_default().world();
     let apply = |mut t: Task| {
         if let Some(v) = opts.overrides.enforce_energy {
             t.enforce_energy = v;
@@ -205,7 +206,7 @@ pub fn fly_policy(
     mut out: impl Write,
 ) -> Result<FlyResult, FlyError> {
     let plan = plan(opts)?;
-    let world = opts.preset.world();
+    let world = opts.preset.unwrap_or_default().world();
     let mut runner = EpisodeRunner::new(world, opts.ablation, 0)?;
     let mut latency = LatencyRecorder::new();
     let mut reports = Vec::with_capacity(plan.len());
@@ -259,13 +260,27 @@ pub fn fly_policy(
 }
 
 /// `onboard fly --weights FILE …`.
+/// The actor flies the world its file says it was trained in unless `--preset` says
+/// otherwise (a different one is flown, with a warning: its frames may not match).
 pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
-    let mut policy =
-        ActorPolicy::from_safetensors_file(&opts.weights).map_err(|source| FlyError::Weights {
-            path: opts.weights.display().to_string(),
-            source,
-        })?;
-    fly_policy(&mut policy, opts, out)
+    let err = |source| FlyError::Weights {
+        path: opts.weights.display().to_string(),
+        source,
+    };
+    let file = crate::policy::read_safetensors_file(&opts.weights).map_err(err)?;
+    let trained_in = file.preset;
+    let mut policy = file.into_policy(None).map_err(err)?;
+    let mut opts = opts.clone();
+    match (opts.preset, trained_in) {
+        (None, p) => opts.preset = Some(p.unwrap_or_default()),
+        (Some(asked), Some(trained)) if asked != trained => tracing::warn!(
+            asked = asked.name(),
+            trained = trained.name(),
+            "flying an actor in another preset than it was trained in"
+        ),
+        _ => {}
+    }
+    fly_policy(&mut policy, &opts, out)
 }
 
 fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
@@ -355,6 +370,7 @@ mod tests {
             &ActorMeta {
                 version: 3,
                 learner_step: 10,
+                preset: None,
             },
         )
         .unwrap();
@@ -365,7 +381,7 @@ mod tests {
         FlyOptions {
             weights,
             source,
-            preset: Preset::Paper,
+            preset: Some(Preset::Paper),
             ablation: Ablation::None,
             overrides: TaskOverrides::default(),
             json: true,

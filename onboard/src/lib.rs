@@ -1,6 +1,7 @@
 //! Onboard daemon library.
 pub mod actor_loop;
 pub mod bench;
+pub mod cli;
 pub mod convert;
 pub mod daemon;
 pub mod fly;

@@ -1,156 +1,10 @@
 //! `onboard`: the daemon that flies. Thin: parse, set up tracing, call the library.
 
 use anyhow::Result;
-use clap::{Parser, Subcommand};
-use std::path::PathBuf;
+use clap::Parser;
 use std::process::ExitCode;
 
-#[derive(Debug, Parser)]
-#[command(
-    name = "onboard",
-    version,
-    about = "UAV onboard daemon: actor-only inference over the UAV-ISAC world model"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// Step the world model over a scenario's action list and print one JSON line per step (spec §5).
-    Trace {
-        /// Input JSON: cus, targets, [start, task, preset, ablation, interference], actions.
-        #[arg(long)]
-        scenario: PathBuf,
-    },
-    /// Fly an exported actor with its mean action on held-out scenarios (no server needed).
-    Fly(FlyArgs),
-    /// Join a fleet: fly the server's tasks with its weights, stream transitions back.
-    Train(TrainArgs),
-    /// Forward latency of every kernel, then a real-time run while weight updates arrive.
-    Bench(BenchArgs),
-}
-
-#[derive(Debug, clap::Args)]
-struct BenchArgs {
-    /// Timed forward calls per kernel.
-    #[arg(long, default_value_t = 200_000)]
-    iters: u64,
-    /// Weight updates delivered during the real-time run.
-    #[arg(long, default_value_t = 100)]
-    swaps: u64,
-    /// Control tick of the real-time run, microseconds.
-    #[arg(long, default_value_t = 1000)]
-    tick_us: u64,
-    /// Gap between weight updates, milliseconds.
-    #[arg(long, default_value_t = 30)]
-    update_every_ms: u64,
-    /// SCHED_FIFO priority of the control thread during the real-time run (0: default scheduling).
-    #[arg(long, default_value_t = 10)]
-    rt_priority: i32,
-    /// Spin this many microseconds before each deadline instead of sleeping. Spinning a
-    /// whole tick under SCHED_FIFO runs into the kernel's RT throttling (50 ms per second).
-    #[arg(long, default_value_t = 150)]
-    spin_us: u64,
-}
-
-#[derive(Debug, clap::Args)]
-struct TrainArgs {
-    #[command(flatten)]
-    fleet: proto::link::FleetArgs,
-    /// This UAV's actor id within the fleet.
-    #[arg(long, default_value_t = 0)]
-    actor_id: u32,
-    /// Pace the control loop in real time (one step per δt / speed-up) and count deadline misses.
-    #[arg(long)]
-    realtime: bool,
-    /// Speed-up of real-time pacing: 1000 gives a 1 ms tick for δt = 1 s.
-    #[arg(long, default_value_t = 1.0, requires = "realtime")]
-    speedup: f64,
-    /// When new weights may replace the flying ones.
-    #[arg(long, value_enum, default_value_t = SwapAt::AnyStep)]
-    swap_at: SwapAt,
-    /// Transitions per wire frame.
-    #[arg(long, default_value_t = 32)]
-    batch: usize,
-    /// Weights to fly until the server's first update (safetensors).
-    #[arg(long)]
-    initial_weights: Option<PathBuf>,
-    /// Exit after this many episodes.
-    #[arg(long)]
-    max_episodes: Option<u64>,
-    /// Telemetry period in milliseconds.
-    #[arg(long, default_value_t = 500)]
-    telemetry_ms: u64,
-    /// Seed of the exploration noise.
-    #[arg(long, default_value_t = 0x5EED)]
-    seed: u64,
-    /// Run the control thread under SCHED_FIFO at this priority (1-99; needs root or CAP_SYS_NICE).
-    #[arg(long)]
-    rt_priority: Option<i32>,
-    /// With --realtime, spin this many microseconds before each deadline instead of sleeping.
-    #[arg(long, default_value_t = 150)]
-    spin_us: u64,
-    /// Longest a transition frame waits for room in the server's buffer before it is dropped
-    /// and counted, ms. Default: 250 when free-running (the learner's pace throttles the
-    /// actor), 1 with --realtime (a control step never waits on the link).
-    #[arg(long)]
-    send_timeout_ms: Option<u64>,
-}
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum SwapAt {
-    AnyStep,
-    EpisodeBoundary,
-}
-
-#[derive(Debug, clap::Args)]
-struct FlyArgs {
-    /// Actor weights (safetensors, as `server export` writes them).
-    #[arg(long)]
-    weights: PathBuf,
-    /// Number of scenarios from the seeded test set (ignored with --scenario-file).
-    #[arg(long, default_value_t = 100)]
-    scenarios: usize,
-    /// Which seeded set --scenarios draws from.
-    #[arg(long, value_enum, default_value_t = SetArg::Test)]
-    set: SetArg,
-    /// Scenarios from a file: one JSON object per line, the `trace` input without `actions`.
-    #[arg(long, conflicts_with = "scenarios")]
-    scenario_file: Option<PathBuf>,
-    /// World preset.
-    #[arg(long, default_value = "paper")]
-    preset: String,
-    /// Reward ablation (none, no_nav, no_rate, no_sens, no_ee): changes only reported returns.
-    #[arg(long, default_value = "none")]
-    ablation: String,
-    /// End episodes that exceed the energy budget (the paper's E_max sweep).
-    #[arg(long)]
-    enforce_energy: bool,
-    /// Energy budget E_max in joules.
-    #[arg(long)]
-    e_max_j: Option<f64>,
-    /// Sensing-channel scale s_sens (the paper's zeta_sens sweep).
-    #[arg(long)]
-    sensing_scale: Option<f64>,
-    /// Rate threshold of the satisfaction share, bit/s.
-    #[arg(long, default_value_t = 25e6)]
-    rate_threshold_bps: f64,
-    /// Sensing threshold of the satisfaction share.
-    #[arg(long, default_value_t = 1e10)]
-    sensing_threshold: f64,
-    /// One JSON line per episode, then one summary line.
-    #[arg(long)]
-    json: bool,
-}
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-enum SetArg {
-    Test,
-    Ablation,
-    Train,
-}
+use onboard::cli::{Cli, Command, SetArg, SwapAt};
 
 fn init_tracing() {
     let filter =
@@ -197,7 +51,7 @@ fn run(cli: Cli) -> Result<()> {
                         count: a.scenarios,
                     },
                 },
-                preset: shared::Preset::parse(&a.preset)?,
+                preset: a.preset.as_deref().map(shared::Preset::parse).transpose()?,
                 ablation: shared::Ablation::parse(&a.ablation)?,
                 overrides: TaskOverrides {
                     enforce_energy: a.enforce_energy.then_some(true),

@@ -663,6 +663,7 @@ mod tests {
             &ActorMeta {
                 version: 9,
                 learner_step: 1,
+                preset: None,
             },
         )
         .unwrap();

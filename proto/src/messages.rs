@@ -51,6 +51,8 @@ pub enum Preset {
     Finish,
     /// `finish` with the tracked-node observation (schema 2).
     FinishTracked,
+    /// `finish` in the tracked node's frame with λ_nav = 40 (schema 3).
+    Guided,
 }
 
 /// Reward ablation (spec §3.8): one term set to zero.
@@ -217,6 +219,10 @@ pub struct TaskConfig {
     pub scenario_seed: u64,
     /// How actions are chosen.
     pub exploration: ExplorationMode,
+    /// Training episodes end after this many steps, as a truncation (bootstrapped, not a
+    /// terminal state; the step cap N_max of the world stays terminal); 0: no limit
+    /// (schema 3).
+    pub episode_step_limit: u32,
 }
 
 /// One arrival record (spec §3.7).

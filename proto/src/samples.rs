@@ -68,6 +68,7 @@ pub fn task() -> TaskConfig {
         interference: Interference::Paper,
         scenario_seed: 0xDEAD_BEEF,
         exploration: ExplorationMode::MeanPlusNoise { sigma: 0.1 },
+        episode_step_limit: 0,
     }
 }
 

@@ -101,6 +101,11 @@ pub struct LearnerConfig {
     pub gamma: f64,
     /// Soft target-update coefficient τ (paper: 0.005).
     pub tau: f64,
+    /// The learner's rewards are the world's times this (1: the paper). It changes no
+    /// optimal policy, only the size of the values the critics must reach: with the world's
+    /// rewards of tens per step and terminal penalties in the thousands, Adam's bounded step
+    /// needs tens of thousands of updates just to reach the scale (`learn_mission`).
+    pub reward_scale: f64,
     /// Mini-batch size (paper: 512).
     pub batch_size: usize,
     /// Target entropy H̄ of the automatic temperature (−|A| = −7, Haarnoja et al. 2018).
@@ -152,6 +157,7 @@ impl Default for LearnerConfig {
             lr: 3e-4,
             gamma: 0.99,
             tau: 0.005,
+            reward_scale: 1.0,
             batch_size: 512,
             target_entropy: -(shared::ACT_DIM as f64),
             initial_alpha: 0.2,
@@ -210,6 +216,12 @@ impl LearnerConfig {
         }
         if !(self.tau.is_finite() && self.tau > 0.0 && self.tau <= 1.0) {
             return bad("tau", format!("must be in (0, 1], got {}", self.tau));
+        }
+        if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
+            return bad(
+                "reward_scale",
+                format!("must be finite and > 0, got {}", self.reward_scale),
+            );
         }
         if self.batch_size == 0 {
             return bad("batch_size", "must be at least 1");

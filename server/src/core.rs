@@ -321,7 +321,7 @@ pub fn export_checkpoint_actor(dir: &Path, out: &Path) -> Result<(u64, u64), Cor
     let core = LearnerCore::resume_sac_without_replay(dir)?;
     let p = core.learner.actor_params()?;
     let (version, step) = (core.weights_version + 1, core.learner.updates());
-    crate::weights::export_safetensors(out, &p, version, step).map_err(|e| {
+    crate::weights::export_safetensors(out, &p, version, step, None).map_err(|e| {
         CoreError::Mismatch {
             dir: out.display().to_string(),
             reason: e.to_string(),

@@ -13,6 +13,7 @@
 
 pub mod bench;
 pub mod checkpoint;
+pub mod cli;
 pub mod config;
 pub mod core;
 pub mod doctor;

@@ -1,102 +1,13 @@
 //! `server`: the edge server's command line. Each subcommand is one library call.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context;
 
-use clap::{Parser, Subcommand};
+use clap::Parser;
 use tracing_subscriber::EnvFilter;
 
-#[derive(Debug, Parser)]
-#[command(
-    version,
-    about = "Edge server: the CG-SAC learner for the UAV-ISAC agent"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
-#[derive(Debug, Subcommand)]
-enum Command {
-    /// Report the linked libtorch (version, path, threads, CUDA) and check a 2x2 matmul on
-    /// every available device; exits non-zero if libtorch is not usable.
-    Doctor,
-    /// Learner updates per second at batch 512 and 256 against the same update in PyTorch
-    /// from Python (a torch==2.15.0 venv is created on first use); last line
-    /// `updates_per_s=… pytorch_updates_per_s=… ratio=…`.
-    Bench(BenchArgs),
-    /// Train CG-SAC from the transitions of live `onboard train` daemons of a fleet.
-    Train(TrainArgs),
-    /// Write the actor of a checkpoint as the safetensors file `onboard fly --weights` reads.
-    Export {
-        /// Checkpoint directory (as written by the learner, e.g. the `--resume` folder).
-        #[arg(long)]
-        checkpoint: PathBuf,
-        /// Output file, e.g. actor.safetensors.
-        #[arg(long)]
-        out: PathBuf,
-    },
-}
-
-#[derive(Debug, clap::Args)]
-struct TrainArgs {
-    #[command(flatten)]
-    fleet: proto::link::FleetArgs,
-    /// Training profile (TOML: [run], [learner], [curriculum], [task]); see deploy/profiles/.
-    #[arg(long)]
-    profile: PathBuf,
-    /// Run folder for metrics.jsonl, checkpoint/ and actor.safetensors.
-    #[arg(long)]
-    out: PathBuf,
-    /// Continue from a checkpoint folder (e.g. OUT/checkpoint).
-    #[arg(long)]
-    resume: Option<PathBuf>,
-    /// Override the profile's episode budget.
-    #[arg(long)]
-    episodes: Option<u64>,
-    /// Override the profile's wall-time budget, seconds.
-    #[arg(long)]
-    time_budget_s: Option<u64>,
-    /// `auto`, `cpu`, `cuda` or `cuda:N` (overrides the profile).
-    #[arg(long)]
-    device: Option<server::config::DeviceSpec>,
-    /// Hide the progress bar.
-    #[arg(long)]
-    no_progress: bool,
-}
-
-#[derive(Debug, clap::Args)]
-struct BenchArgs {
-    /// libtorch intra-op threads (and torch.set_num_threads for the Python reference).
-    #[arg(long, default_value_t = 2)]
-    threads: usize,
-    /// Timed updates per row.
-    #[arg(long, default_value_t = 200)]
-    iters: usize,
-    /// Untimed updates before each row.
-    #[arg(long, default_value_t = 20)]
-    warmup: usize,
-    /// Batch sizes; the first is the headline of the last line.
-    #[arg(long, value_delimiter = ',', default_values_t = [512, 256])]
-    batches: Vec<usize>,
-    /// `auto`, `cpu`, `cuda` or `cuda:N` for the tch variants.
-    #[arg(long, default_value = "cpu")]
-    device: server::config::DeviceSpec,
-    /// Skip the PyTorch-from-Python reference (no venv is created).
-    #[arg(long)]
-    no_python: bool,
-    /// Skip the straight-port variant.
-    #[arg(long)]
-    no_straight: bool,
-    /// Skip the bf16 variant.
-    #[arg(long)]
-    no_bf16: bool,
-    /// Rounds over all variants; each row reports its best round (shared machines).
-    #[arg(long, default_value_t = 3)]
-    repeat: usize,
-}
+use server::cli::{Cli, Command};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -152,8 +63,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let opts = server::train::TrainOptions {
                 profile,
                 link: proto::link::LinkConfig::new(a.fleet.fleet()?),
+                resume: a.resume.or_else(|| {
+                    let ckpt = a.out.join("checkpoint");
+                    (a.resume_existing && ckpt.join(server::checkpoint::LEARNER_FILE).exists())
+                        .then_some(ckpt)
+                }),
                 out_dir: a.out,
-                resume: a.resume,
             };
             // Ctrl-C / SIGTERM: stop, checkpoint, export.
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));

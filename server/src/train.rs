@@ -31,6 +31,11 @@ pub enum TrainError {
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    #[error(
+        "`{path}` already holds a checkpoint and would be overwritten; continue it with \
+         `--resume {path}` (or `--resume-existing`), or choose another --out"
+    )]
+    WouldOverwrite { path: String },
     #[error("cannot write `{path}`")]
     Io {
         path: String,
@@ -55,6 +60,10 @@ pub struct RunConfig {
     pub eval_scenarios: usize,
     /// Print an indicatif progress bar.
     pub progress_bar: bool,
+    /// Training episodes are cut (truncated, bootstrapped) after this many steps; 0: they
+    /// run until the world ends them (N_max = 800). More, shorter episodes give the learner
+    /// more starts and scenarios in a short budget; evaluation always flies full episodes.
+    pub episode_step_limit: u32,
 }
 
 impl Default for RunConfig {
@@ -66,6 +75,7 @@ impl Default for RunConfig {
             ablation: "none".into(),
             eval_scenarios: 200,
             progress_bar: true,
+            episode_step_limit: 0,
         }
     }
 }
@@ -241,6 +251,7 @@ fn task_config(
         interference: convert::interference_to_wire(preset.world().channel.interference),
         scenario_seed: ScenarioSet::Train.seed(episode),
         exploration,
+        episode_step_limit: profile.run.episode_step_limit,
     }
 }
 
@@ -273,8 +284,14 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             source,
         }
     };
-    std::fs::create_dir_all(&opts.out_dir).map_err(io(&opts.out_dir))?;
     let ckpt_dir = opts.out_dir.join("checkpoint");
+    // A fresh run must not replace what an earlier run learned in the same folder.
+    if opts.resume.is_none() && ckpt_dir.join(crate::checkpoint::LEARNER_FILE).exists() {
+        return Err(TrainError::WouldOverwrite {
+            path: ckpt_dir.display().to_string(),
+        });
+    }
+    std::fs::create_dir_all(&opts.out_dir).map_err(io(&opts.out_dir))?;
     let metrics_path = opts.out_dir.join("metrics.jsonl");
     let actor_path = opts.out_dir.join("actor.safetensors");
     let mut core = match &opts.resume {
@@ -292,11 +309,16 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         // The untrained actor, so the main job can fly it beside the trained one.
         let initial = opts.out_dir.join("actor-initial.safetensors");
         let params = core.learner().actor_params().map_err(CoreError::from)?;
-        crate::weights::export_safetensors(&initial, &params, 1, 0).map_err(|e| {
-            TrainError::Io {
-                path: initial.display().to_string(),
-                source: std::io::Error::other(e.to_string()),
-            }
+        crate::weights::export_safetensors(
+            &initial,
+            &params,
+            1,
+            0,
+            Preset::parse(&profile.run.preset).ok(),
+        )
+        .map_err(|e| TrainError::Io {
+            path: initial.display().to_string(),
+            source: std::io::Error::other(e.to_string()),
         })?;
     }
     let mut link = ServerLink::open(&opts.link)?;
@@ -470,11 +492,17 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     core.save_checkpoint(&ckpt_dir)?;
     let params = core.learner().actor_params().map_err(CoreError::from)?;
     let version = core.weights_version() + 1;
-    crate::weights::export_safetensors(&actor_path, &params, version, core.learner().updates())
-        .map_err(|e| TrainError::Io {
-            path: actor_path.display().to_string(),
-            source: std::io::Error::other(e.to_string()),
-        })?;
+    crate::weights::export_safetensors(
+        &actor_path,
+        &params,
+        version,
+        core.learner().updates(),
+        Preset::parse(&profile.run.preset).ok(),
+    )
+    .map_err(|e| TrainError::Io {
+        path: actor_path.display().to_string(),
+        source: std::io::Error::other(e.to_string()),
+    })?;
     let lost = link.counters();
     Ok(TrainSummary {
         episodes: episode,
@@ -542,5 +570,34 @@ mod deploy_files {
             }
         }
         assert!(n >= 2, "expected the profiles in {}", dir.display());
+    }
+}
+
+#[cfg(test)]
+mod overwrite_guard {
+    use super::*;
+
+    /// A fresh run into a folder that holds a checkpoint stops before it touches anything
+    /// (and before it opens the link), naming the checkpoint and how to continue it.
+    #[test]
+    fn fresh_run_refuses_to_overwrite_a_checkpoint() {
+        let dir = tempfile::tempdir().unwrap();
+        let ckpt = dir.path().join("checkpoint");
+        std::fs::create_dir_all(&ckpt).unwrap();
+        std::fs::write(ckpt.join(crate::checkpoint::LEARNER_FILE), b"learned").unwrap();
+        let opts = TrainOptions {
+            profile: TrainProfile::default(),
+            link: LinkConfig::new(proto::link::Fleet::new("overwrite-guard").unwrap()),
+            out_dir: dir.path().to_path_buf(),
+            resume: None,
+        };
+        let err = train(&opts, &AtomicBool::new(false)).unwrap_err();
+        assert!(matches!(err, TrainError::WouldOverwrite { .. }), "{err}");
+        assert!(err.to_string().contains("--resume"), "{err}");
+        assert_eq!(
+            std::fs::read(ckpt.join(crate::checkpoint::LEARNER_FILE)).unwrap(),
+            b"learned"
+        );
+        assert!(!dir.path().join("metrics.jsonl").exists());
     }
 }

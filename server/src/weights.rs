@@ -95,10 +95,12 @@ pub fn export_safetensors(
     p: &ActorParams,
     version: u64,
     learner_step: u64,
+    preset: Option<shared::Preset>,
 ) -> Result<(), WeightsError> {
     let meta = onboard::policy::ActorMeta {
         version,
         learner_step,
+        preset,
     };
     onboard::policy::write_safetensors_file(path, &p.layer_sizes, p.head, &p.params, &meta)?;
     Ok(())
@@ -119,7 +121,7 @@ mod tests {
         assert_eq!(p.layer_sizes, onboard::policy::PAPER_LAYER_SIZES);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("actor.safetensors");
-        export_safetensors(&path, &p, 7, 123).unwrap();
+        export_safetensors(&path, &p, 7, 123, Some(shared::Preset::Guided)).unwrap();
         let mut policy = onboard::policy::ActorPolicy::from_safetensors_file(&path).unwrap();
         assert_eq!(policy.version(), 7);
 

@@ -2,7 +2,8 @@
 //! state of a non-learned planner that completes the mission, against a loiterer that
 //! circles at V_eco until the step cap and a policy that flies straight out of the area, on the first N test scenarios, paper preset, final
 //! curriculum values, for the `paper` preset and the project's `finish` preset.
-//! `cargo run --release -p shared --example reward_analysis [N]`
+//! The `guided` preset too; a second argument sets γ (the `default` profile learns with 0.95).
+//! `cargo run --release -p shared --example reward_analysis [N] [GAMMA]`
 
 use shared::planner::{greedy_nearest_action, loiter_action};
 use shared::{Ablation, EpisodeMetrics, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
@@ -51,7 +52,11 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(100);
     let mut line = Vec::new();
-    for preset in [Preset::Paper, Preset::Finish] {
+    let gamma: f64 = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.99);
+    for preset in [Preset::Paper, Preset::Finish, Preset::Guided] {
         let cfg = preset.world();
         let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
         let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 3] = [
@@ -65,11 +70,13 @@ fn main() {
             ),
             (
                 "leave the area at full speed",
-                Box::new(|_: &UavIsacEnv| [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]),
+                Box::new(|e: &UavIsacEnv| {
+                    e.action_from_world(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+                }),
             ),
         ];
         println!(
-            "\n{} preset, final curriculum, first {n} test scenarios, γ = 0.99",
+            "\n{} preset, final curriculum, first {n} test scenarios, γ = {gamma}",
             preset.name()
         );
         println!(
@@ -82,7 +89,7 @@ fn main() {
                     run(
                         &mut env,
                         Scenario::from_set(ScenarioSet::Test, i, &cfg.area, &cfg.scenario),
-                        0.99,
+                        gamma,
                         p.as_ref(),
                     )
                 })

@@ -26,7 +26,7 @@ pub enum ConfigError {
     Invalid { field: &'static str, reason: String },
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
-    #[error("unknown preset `{0}` (known: paper, finish, finish_tracked)")]
+    #[error("unknown preset `{0}` (known: paper, finish, finish_tracked, guided)")]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
     UnknownAblation(String),
@@ -78,16 +78,28 @@ pub enum Preset {
     /// z and d_m, carry the horizontal offset to the nearest unserved node and its kind
     /// instead, since distances alone do not say in which direction a node lies.
     FinishTracked,
+    /// `finish` plus the tracked-node frame: observation and horizontal command relative to
+    /// the bearing of the nearest unserved node (ObservationMode::TrackedFrame), and
+    /// λ_nav = 40, so that progress towards it pays about what a step at V_eco costs
+    /// (λ_nav · V_eco / V_max ≈ 24.7 against λ_EE ≈ 20): the learning signal is dense instead
+    /// of waiting for a service event. Measured with `server --example learn_mission`.
+    Guided,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 3] = [Preset::Paper, Preset::Finish, Preset::FinishTracked];
+    pub const ALL: [Preset; 4] = [
+        Preset::Paper,
+        Preset::Finish,
+        Preset::FinishTracked,
+        Preset::Guided,
+    ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
         match name {
             "paper" => Ok(Preset::Paper),
             "finish" => Ok(Preset::Finish),
             "finish_tracked" => Ok(Preset::FinishTracked),
+            "guided" => Ok(Preset::Guided),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -97,12 +109,16 @@ impl Preset {
             Preset::Paper => "paper",
             Preset::Finish => "finish",
             Preset::FinishTracked => "finish_tracked",
+            Preset::Guided => "guided",
         }
     }
 
     pub fn world(self) -> WorldConfig {
         let mut w = WorldConfig::default();
-        if matches!(self, Preset::Finish | Preset::FinishTracked) {
+        if matches!(
+            self,
+            Preset::Finish | Preset::FinishTracked | Preset::Guided
+        ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
             // With every step costing up to c ≈ λ_spd·0.62 + λ_EE + 2·w_pen* ≈ 61, leaving the
@@ -112,6 +128,10 @@ impl Preset {
         }
         if self == Preset::FinishTracked {
             w.observation = ObservationMode::TrackedNode;
+        }
+        if self == Preset::Guided {
+            w.observation = ObservationMode::TrackedFrame;
+            w.reward.lambda_nav = 40.0;
         }
         w
     }
@@ -127,6 +147,14 @@ pub enum ObservationMode {
     /// (n_x − x)/D, (n_y − y)/D of the nearest unserved node (3-D distance) and its kind
     /// (+1 CU, −1 target, 0 when all are served).
     TrackedNode,
+    /// The frame of the tracked node (nearest unserved node by 3-D distance): its horizontal
+    /// bearing u is the forward axis, u rotated by +90° the left axis. Slots 3–4 hold the
+    /// horizontal velocity as (forward, left) / V_max, slot 12 min(r / 100 m, 1), slot 13
+    /// r / D (r: horizontal distance to the node), slot 14 its kind (+1 CU, −1 target, 0 when
+    /// all are served: then the frame is the world's). The action's (a0, a1) are read in the
+    /// same frame (spec §3.1 then applies to the rotated pair), so "towards the node" is one
+    /// constant action wherever the node lies.
+    TrackedFrame,
 }
 
 /// Reward ablations of the paper's Table (spec §3.8): each sets one weight to zero.

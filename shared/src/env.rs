@@ -237,6 +237,36 @@ fn dist3(a: [f64; 3], b: [f64; 3]) -> f64 {
     norm3([a[0] - b[0], a[1] - b[1], a[2] - b[2]])
 }
 
+/// Scale of slot 12 in [`ObservationMode::TrackedFrame`]: linear in the last 100 m before a
+/// node, where the approach is decided, saturated beyond.
+const FRAME_NEAR_M: f64 = 100.0;
+
+/// The tracked node of the frame modes: the unserved node nearest to `q` by 3-D distance
+/// (ties to the lower index), as (index, unit horizontal bearing, horizontal distance).
+/// The bearing is (1, 0) when the UAV is exactly above the node.
+fn tracked_node(
+    q: [f64; 3],
+    nodes: &[[f64; 3]; NUM_NODES],
+    dist: &[f64; NUM_NODES],
+    served: &[bool; NUM_NODES],
+) -> Option<(usize, [f64; 2], f64)> {
+    let mut best: Option<usize> = None;
+    for j in 0..NUM_NODES {
+        if !served[j] && best.is_none_or(|b| dist[j] < dist[b]) {
+            best = Some(j);
+        }
+    }
+    let j = best?;
+    let (dx, dy) = (nodes[j][0] - q[0], nodes[j][1] - q[1]);
+    let r = (dx * dx + dy * dy).sqrt();
+    let u = if r > 1e-9 {
+        [dx / r, dy / r]
+    } else {
+        [1.0, 0.0]
+    };
+    Some((j, u, r))
+}
+
 impl UavIsacEnv {
     /// A validated environment, reset to scenario 0 of the training set at the final task.
     pub fn new(cfg: WorldConfig, ablation: Ablation) -> Result<Self, ConfigError> {
@@ -350,7 +380,12 @@ impl UavIsacEnv {
             };
         }
         let k = &self.cfg.kinematics;
-        let mut v_cmd = [a[0] * k.v_max_mps, a[1] * k.v_max_mps, a[2] * k.v_z_max_mps];
+        let (a0, a1) = match self.frame_bearing() {
+            // (forward, left) in the tracked node's frame → world axes
+            Some(u) => (a[0] * u[0] - a[1] * u[1], a[0] * u[1] + a[1] * u[0]),
+            None => (a[0], a[1]),
+        };
+        let mut v_cmd = [a0 * k.v_max_mps, a1 * k.v_max_mps, a[2] * k.v_z_max_mps];
         let h = (v_cmd[0] * v_cmd[0] + v_cmd[1] * v_cmd[1]).sqrt();
         if h > k.v_max_mps {
             let s = k.v_max_mps / h;
@@ -388,6 +423,33 @@ impl UavIsacEnv {
             p_sens_w: p_sens,
             p_cu_w: [beta[0] * p_comm, beta[1] * p_comm, beta[2] * p_comm],
         }
+    }
+
+    /// The bearing whose frame the horizontal command is read in: `Some` only in
+    /// [`ObservationMode::TrackedFrame`] while a node is unserved (computed at q_t, b_t, the
+    /// state the observation s_t describes).
+    pub fn frame_bearing(&self) -> Option<[f64; 2]> {
+        if self.cfg.observation != ObservationMode::TrackedFrame {
+            return None;
+        }
+        let q = self.state.position_m;
+        let mut dist = [0.0; NUM_NODES];
+        for j in 0..NUM_NODES {
+            dist[j] = dist3(q, self.nodes[j]);
+        }
+        tracked_node(q, &self.nodes, &dist, &self.state.served).map(|(_, u, _)| u)
+    }
+
+    /// A world-frame action (spec §3.1: a0, a1 along x and y) as this environment reads
+    /// actions: rotated into the tracked node's frame in [`ObservationMode::TrackedFrame`],
+    /// unchanged otherwise. Non-learned policies written in world axes go through it.
+    pub fn action_from_world(&self, world: &Action) -> Action {
+        let mut a = *world;
+        if let Some(u) = self.frame_bearing() {
+            a[0] = world[0] * u[0] + world[1] * u[1];
+            a[1] = -world[0] * u[1] + world[1] * u[0];
+        }
+        a
     }
 
     /// One step, spec §3 steps 1–10 in order.
@@ -705,6 +767,15 @@ impl UavIsacEnv {
                     o[14] = if j < NUM_CUS { 1.0 } else { -1.0 };
                 }
             }
+            ObservationMode::TrackedFrame => {
+                if let Some((j, u, r)) = tracked_node(q, &self.nodes, dist, served) {
+                    o[3] = ((v[0] * u[0] + v[1] * u[1]) / k.v_max_mps) as f32;
+                    o[4] = ((-v[0] * u[1] + v[1] * u[0]) / k.v_max_mps) as f32;
+                    o[12] = (r / FRAME_NEAR_M).min(1.0) as f32;
+                    o[13] = (r / side) as f32;
+                    o[14] = if j < NUM_CUS { 1.0 } else { -1.0 };
+                }
+            }
         }
         for j in 0..NUM_NODES {
             o[15 + j] = if served[j] { 1.0 } else { 0.0 };
@@ -736,6 +807,7 @@ pub fn observation_bounds(cfg: &WorldConfig) -> [(f32, f32); OBS_DIM] {
             ObservationMode::Paper => (0.0, 1.0),
             // offsets to a node inside the area from a point at most one slot outside it
             ObservationMode::TrackedNode => (-1.0 - over, 1.0 + over),
+            ObservationMode::TrackedFrame => [(0.0, 1.0), (0.0, 1.5), (-1.0, 1.0)][m],
         };
     }
     b

@@ -1,5 +1,7 @@
 //! Non-learned reference policies on the world model: the yardsticks a learner must beat
 //! (and the probes of what the reward pays for). Pure functions of the environment state.
+//! They think in world axes and return actions as the environment reads them
+//! ([`UavIsacEnv::action_from_world`]), so they fly the same way under every preset.
 
 use crate::config::{NUM_CUS, NUM_NODES};
 use crate::env::{Action, UavIsacEnv};
@@ -24,7 +26,7 @@ pub fn greedy_nearest_action(env: &UavIsacEnv) -> Action {
         }
     }
     let Some((j, d, p)) = best else {
-        return [0.0; 7];
+        return env.action_from_world(&[0.0; 7]);
     };
     let speed = (d * 0.15).min(24.0) / v_max;
     let (dx, dy) = if d > 1e-9 {
@@ -39,7 +41,7 @@ pub fn greedy_nearest_action(env: &UavIsacEnv) -> Action {
     } else {
         a[3] = -1.0;
     }
-    a
+    env.action_from_world(&a)
 }
 
 /// Loiterer: circle at V_eco on a circle of `radius_m` through the start point (centre
@@ -59,5 +61,5 @@ pub fn loiter_action(env: &UavIsacEnv, radius_m: f64) -> Action {
     let (ux, uy) = (tx + k * rx / r, ty + k * ry / r);
     let n = (ux * ux + uy * uy).sqrt().max(1e-9);
     let s = env.derived().v_eco / env.config().kinematics.v_max_mps;
-    [s * ux / n, s * uy / n, 0.0, 0.0, 0.0, 0.0, 0.0]
+    env.action_from_world(&[s * ux / n, s * uy / n, 0.0, 0.0, 0.0, 0.0, 0.0])
 }

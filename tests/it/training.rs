@@ -101,7 +101,15 @@ fn tiny_run_swaps_resumes_and_exports_a_flyable_actor() {
 
     // the exported actor flies standalone
     let fly = Command::new(cargo_bin("onboard"))
-        .args(["fly", "--scenarios", "3", "--json", "--weights"])
+        .args([
+            "fly",
+            "--preset",
+            "guided",
+            "--scenarios",
+            "3",
+            "--json",
+            "--weights",
+        ])
         .arg(run.join("actor.safetensors"))
         .output()
         .unwrap();

@@ -75,6 +75,10 @@ pub mod meta_keys {
     /// CRC32 (decimal u32) of the plain parameter layout's little-endian
     /// bytes (`params_crc32`); verified when present.
     pub const PARAMS_CRC32: &str = "params_crc32";
+    /// World preset the actor was trained in (`shared::Preset::name`), optional: its
+    /// observation and action frame are part of what the weights mean, so `onboard fly`
+    /// flies that preset unless told otherwise.
+    pub const PRESET: &str = "preset";
 }
 
 /// Header metadata the writer records beyond what the tensors imply.
@@ -84,6 +88,8 @@ pub struct ActorMeta {
     pub version: u64,
     /// Learner step at export.
     pub learner_step: u64,
+    /// World preset of the training run, when known.
+    pub preset: Option<shared::Preset>,
 }
 
 /// A decoded weights file, in the plain layout.
@@ -99,6 +105,8 @@ pub struct ActorFile {
     pub version: Option<u64>,
     /// `learner_step` metadata, if the file has it.
     pub learner_step: Option<u64>,
+    /// `preset` metadata, if the file has it.
+    pub preset: Option<shared::Preset>,
     /// CRC32 of `params` (computed; equal to the file's when it had one).
     pub params_crc32: u32,
 }
@@ -330,6 +338,15 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
         params,
         version: parse_u64(&meta, meta_keys::VERSION)?,
         learner_step: parse_u64(&meta, meta_keys::LEARNER_STEP)?,
+        preset: meta
+            .get(meta_keys::PRESET)
+            .map(|v| {
+                shared::Preset::parse(v).map_err(|_| PolicyError::BadMetadata {
+                    key: meta_keys::PRESET,
+                    value: v.clone(),
+                })
+            })
+            .transpose()?,
         params_crc32: crc,
     })
 }
@@ -370,7 +387,7 @@ pub fn write_safetensors(
             TensorView::new(Dtype::F32, shape.clone(), bytes).map(|v| (name.as_str(), v))
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let info: HashMap<String, String> = [
+    let mut info: HashMap<String, String> = [
         (meta_keys::FORMAT, FORMAT_TAG.to_owned()),
         (meta_keys::VERSION, meta.version.to_string()),
         (meta_keys::LEARNER_STEP, meta.learner_step.to_string()),
@@ -383,6 +400,9 @@ pub fn write_safetensors(
     .into_iter()
     .map(|(k, v)| (k.to_owned(), v))
     .collect();
+    if let Some(p) = meta.preset {
+        info.insert(meta_keys::PRESET.to_owned(), p.name().to_owned());
+    }
     Ok(safetensors::tensor::serialize(views, Some(info))?)
 }
 
@@ -422,10 +442,37 @@ mod tests {
             &ActorMeta {
                 version,
                 learner_step: 1234,
+                preset: None,
             },
         )
         .unwrap();
         (p, bytes)
+    }
+
+    #[test]
+    fn preset_metadata_round_trips_and_an_unknown_one_is_named() {
+        let p = random_params(&PAPER_LAYER_SIZES, 42);
+        let meta = ActorMeta {
+            version: 3,
+            learner_step: 0,
+            preset: Some(shared::Preset::Guided),
+        };
+        let bytes =
+            write_safetensors(&PAPER_LAYER_SIZES, HeadKind::SquashedGaussian, &p, &meta).unwrap();
+        assert_eq!(
+            read_safetensors(&bytes).unwrap().preset,
+            Some(shared::Preset::Guided)
+        );
+        assert_eq!(read_safetensors(&paper_file(1).1).unwrap().preset, None);
+        // same length, so the header stays valid: only the value is unknown
+        let at = bytes.windows(8).position(|w| w == b"\"guided\"").unwrap();
+        let mut bad = bytes.clone();
+        bad[at + 1..at + 7].copy_from_slice(b"gaided");
+        let err = read_safetensors(&bad).unwrap_err();
+        assert!(
+            matches!(&err, PolicyError::BadMetadata { key: "preset", value } if value == "gaided"),
+            "{err}"
+        );
     }
 
     #[test]
@@ -651,6 +698,7 @@ mod tests {
             &ActorMeta {
                 version: 4,
                 learner_step: 10,
+                preset: None,
             },
         )
         .unwrap();

@@ -81,6 +81,7 @@ pub struct Sac {
     hidden: usize,
     gamma: f64,
     tau: f64,
+    reward_scale: f64,
     target_entropy: f64,
     use_floor: bool,
     device: Device,
@@ -110,6 +111,7 @@ impl Sac {
             hidden: cfg.hidden,
             gamma: cfg.gamma,
             tau: cfg.tau,
+            reward_scale: cfg.reward_scale,
             target_entropy: cfg.target_entropy,
             use_floor: cfg.use_alpha_floor,
             device,
@@ -173,7 +175,7 @@ impl Learner for Sac {
                 .target
                 .forward(&Tensor::cat(&[&next_obs, &next.action], 1));
             td_target(
-                &batch.reward(),
+                &(batch.reward() * self.reward_scale),
                 &batch.done(),
                 &q_next[0].minimum(&q_next[1]),
                 &next.log_prob,

@@ -368,8 +368,64 @@ fn tracked_node_observation_points_at_the_nearest_unserved_node() {
     assert_eq!(&s.obs[15..], &paper.obs[15..]);
 }
 
+#[test]
+fn guided_frame_reads_forward_as_towards_the_tracked_node() {
+    // Tracked node from (500, 500, 100): CU0 at (500, 600), bearing (0, 1). "Forward" (a0 = 1)
+    // is +y in world axes, "left" (a1 = 1) is −x; the world-axis planner action comes back
+    // unchanged through action_from_world + decode.
+    let mut env = UavIsacEnv::new(Preset::Guided.world(), Ablation::None).unwrap();
+    let obs0 = env.reset_with(hand_scenario(), Task::default()).unwrap();
+    assert_eq!(&obs0[12..15], &[1.0, 0.1, 1.0]);
+    assert_eq!(env.frame_bearing(), Some([0.0, 1.0]));
+    let fwd = env.decode_action(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    assert!(fwd.v_cmd_mps[0].abs() < 1e-12 && (fwd.v_cmd_mps[1] - 40.0).abs() < 1e-12);
+    let left = env.decode_action(&[0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    assert!((left.v_cmd_mps[0] + 20.0).abs() < 1e-12 && left.v_cmd_mps[1].abs() < 1e-12);
+    let world = [0.3, -0.7, 0.2, 0.1, 0.5, -0.5, 0.0];
+    let paper = env_with(Task::default()).decode_action(&world);
+    let guided = env.decode_action(&env.action_from_world(&world));
+    for i in 0..3 {
+        assert!((paper.v_cmd_mps[i] - guided.v_cmd_mps[i]).abs() < 1e-9);
+    }
+    // After one forward step the velocity is (0, 5) m/s: all forward, none left; the node is
+    // now 95 m away horizontally (slot 12 = 0.95, slot 13 = 0.095).
+    let s = env.step(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    assert!((s.velocity_mps[1] - 5.0).abs() < 1e-9 && s.velocity_mps[0].abs() < 1e-9);
+    assert!((s.obs[3] - 5.0 / 40.0).abs() < 1e-6 && s.obs[4].abs() < 1e-6);
+    assert!((s.obs[12] - 0.95).abs() < 1e-6 && (s.obs[13] - 0.095).abs() < 1e-6);
+    // Same world, same reward as the world-axis command (0, 1) without the frame.
+    let mut world_axes = Preset::Guided.world();
+    world_axes.observation = crate::config::ObservationMode::Paper;
+    let mut e = UavIsacEnv::new(world_axes, Ablation::None).unwrap();
+    e.reset_with(hand_scenario(), Task::default()).unwrap();
+    let w = e.step(&[0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    assert_eq!(s.reward, w.reward);
+    assert_eq!(s.position_m, w.position_m);
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    #[test]
+    fn guided_observation_stays_in_its_bounds_and_keeps_the_speed(
+        seed in any::<u64>(),
+        actions in prop::collection::vec(action_strategy(), 1..200),
+    ) {
+        let cfg = Preset::Guided.world();
+        let bounds = observation_bounds(&cfg);
+        let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
+        env.reset(seed);
+        for a in &actions {
+            let s = env.step(a).unwrap();
+            for (i, (&o, &(lo, hi))) in s.obs.iter().zip(bounds.iter()).enumerate() {
+                prop_assert!(o.is_finite() && o >= lo - 1e-6 && o <= hi + 1e-6, "obs[{}] = {}", i, o);
+            }
+            // the frame is a rotation: the horizontal speed is the world's
+            let sp = f64::from(s.obs[3]).hypot(f64::from(s.obs[4])) * 40.0;
+            prop_assert!((sp - s.speed_xy_mps).abs() < 1e-3, "{} vs {}", sp, s.speed_xy_mps);
+            if s.terminated { break; }
+        }
+    }
 
     #[test]
     fn tracked_observation_stays_in_its_bounds(

@@ -1,0 +1,100 @@
+//! The `server` command line (clap derive). In the library so that tests can parse the
+//! deployment files' command lines (`deploy/systemd/`) with the real parser.
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    version,
+    about = "Edge server: the CG-SAC learner for the UAV-ISAC agent"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Report the linked libtorch (version, path, threads, CUDA) and check a 2x2 matmul on
+    /// every available device; exits non-zero if libtorch is not usable.
+    Doctor,
+    /// Learner updates per second at batch 512 and 256 against the same update in PyTorch
+    /// from Python (a torch==2.15.0 venv is created on first use); last line
+    /// `updates_per_s=… pytorch_updates_per_s=… ratio=…`.
+    Bench(BenchArgs),
+    /// Train CG-SAC from the transitions of live `onboard train` daemons of a fleet.
+    Train(TrainArgs),
+    /// Write the actor of a checkpoint as the safetensors file `onboard fly --weights` reads.
+    Export {
+        /// Checkpoint directory (as written by the learner, e.g. the `--resume` folder).
+        #[arg(long)]
+        checkpoint: PathBuf,
+        /// Output file, e.g. actor.safetensors.
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    pub fleet: proto::link::FleetArgs,
+    /// Training profile (TOML: [run], [learner], [curriculum], [task]); see deploy/profiles/.
+    #[arg(long)]
+    pub profile: PathBuf,
+    /// Run folder for metrics.jsonl, checkpoint/ and actor.safetensors.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Continue from a checkpoint folder (e.g. OUT/checkpoint).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Continue from OUT/checkpoint when it holds a checkpoint, start fresh otherwise (what a
+    /// service that restarts wants).
+    #[arg(long, conflicts_with = "resume")]
+    pub resume_existing: bool,
+    /// Override the profile's episode budget.
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// Override the profile's wall-time budget, seconds.
+    #[arg(long)]
+    pub time_budget_s: Option<u64>,
+    /// `auto`, `cpu`, `cuda` or `cuda:N` (overrides the profile).
+    #[arg(long)]
+    pub device: Option<crate::config::DeviceSpec>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub no_progress: bool,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// libtorch intra-op threads (and torch.set_num_threads for the Python reference).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Timed updates per row.
+    #[arg(long, default_value_t = 200)]
+    pub iters: usize,
+    /// Untimed updates before each row.
+    #[arg(long, default_value_t = 20)]
+    pub warmup: usize,
+    /// Batch sizes; the first is the headline of the last line.
+    #[arg(long, value_delimiter = ',', default_values_t = [512, 256])]
+    pub batches: Vec<usize>,
+    /// `auto`, `cpu`, `cuda` or `cuda:N` for the tch variants.
+    #[arg(long, default_value = "cpu")]
+    pub device: crate::config::DeviceSpec,
+    /// Skip the PyTorch-from-Python reference (no venv is created).
+    #[arg(long)]
+    pub no_python: bool,
+    /// Skip the straight-port variant.
+    #[arg(long)]
+    pub no_straight: bool,
+    /// Skip the bf16 variant.
+    #[arg(long)]
+    pub no_bf16: bool,
+    /// Rounds over all variants; each row reports its best round (shared machines).
+    #[arg(long, default_value_t = 3)]
+    pub repeat: usize,
+}
