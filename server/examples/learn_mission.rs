@@ -180,12 +180,9 @@ fn main() -> anyhow::Result<()> {
             },
         )?;
         for (o, a, r, o2, d) in pending {
-            core.insert_parts(&o, &a, r, &o2, d, version)?;
-            while let Some(s) = core.update()? {
-                last = s;
-            }
-            if core.weights_due() {
-                let w = core.publish_weights()?;
+            let (stats, published) = core.insert_and_learn(&o, &a, r, &o2, d, version)?;
+            last = stats.unwrap_or(last);
+            if let Some(w) = published {
                 policy = Some(ActorPolicy::from_parts(
                     &w.arch.layer_sizes,
                     HeadKind::SquashedGaussian,
@@ -202,7 +199,7 @@ fn main() -> anyhow::Result<()> {
             ep.ret,
         ));
         e += 1;
-        if e % 20 == 0 {
+        if e.is_multiple_of(20) {
             let n = hist.len().min(50);
             let w = &hist[hist.len() - n..];
             let succ = w.iter().filter(|h| h.0).count() as f64 / n as f64;

@@ -201,12 +201,9 @@ fn main() -> anyhow::Result<()> {
             pending.push((*o, *a, r, *o2, d));
         })?;
         for (o, a, r, o2, d) in pending {
-            core.insert_parts(&o, &a, r, &o2, d, version)?;
-            while let Some(stats) = core.update()? {
-                last_stats = stats;
-            }
-            if core.weights_due() {
-                let w = core.publish_weights()?;
+            let (stats, published) = core.insert_and_learn(&o, &a, r, &o2, d, version)?;
+            last_stats = stats.unwrap_or(last_stats);
+            if let Some(w) = published {
                 policy = Some(ActorPolicy::from_parts(
                     &w.arch.layer_sizes,
                     HeadKind::SquashedGaussian,

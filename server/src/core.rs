@@ -143,6 +143,32 @@ impl LearnerCore {
         Ok(())
     }
 
+    /// In-process loops (examples, checks): stores one transition, runs every update the
+    /// rate limiter now allows, and publishes the actor when it is due. Returns the last
+    /// update's statistics (if one ran) and the published weights (if any).
+    #[allow(clippy::too_many_arguments)]
+    pub fn insert_and_learn(
+        &mut self,
+        obs: &[f32; shared::OBS_DIM],
+        action: &[f32; shared::ACT_DIM],
+        reward: f32,
+        next_obs: &[f32; shared::OBS_DIM],
+        terminated: bool,
+        policy_version: u64,
+    ) -> Result<(Option<UpdateStats>, Option<proto::weights::ActorWeights>), CoreError> {
+        self.insert_parts(obs, action, reward, next_obs, terminated, policy_version)?;
+        let mut last = None;
+        while let Some(s) = self.update()? {
+            last = Some(s);
+        }
+        let weights = if self.weights_due() {
+            Some(self.publish_weights()?)
+        } else {
+            None
+        };
+        Ok((last, weights))
+    }
+
     /// Whether actors should still act uniformly at random.
     pub fn in_warmup(&self) -> bool {
         self.limiter.in_warmup() || self.replay.len() < self.cfg.batch_size

@@ -433,10 +433,7 @@ impl UavIsacEnv {
             return None;
         }
         let q = self.state.position_m;
-        let mut dist = [0.0; NUM_NODES];
-        for j in 0..NUM_NODES {
-            dist[j] = dist3(q, self.nodes[j]);
-        }
+        let dist = self.nodes.map(|n| dist3(q, n));
         tracked_node(q, &self.nodes, &dist, &self.state.served).map(|(_, u, _)| u)
     }
 

@@ -407,11 +407,12 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
 
     #[test]
-    fn guided_observation_stays_in_its_bounds_and_keeps_the_speed(
+    fn tracked_observations_stay_in_their_bounds(
+        preset in prop::sample::select(vec![Preset::FinishTracked, Preset::Guided]),
         seed in any::<u64>(),
         actions in prop::collection::vec(action_strategy(), 1..200),
     ) {
-        let cfg = Preset::Guided.world();
+        let cfg = preset.world();
         let bounds = observation_bounds(&cfg);
         let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
         env.reset(seed);
@@ -420,26 +421,10 @@ proptest! {
             for (i, (&o, &(lo, hi))) in s.obs.iter().zip(bounds.iter()).enumerate() {
                 prop_assert!(o.is_finite() && o >= lo - 1e-6 && o <= hi + 1e-6, "obs[{}] = {}", i, o);
             }
-            // the frame is a rotation: the horizontal speed is the world's
-            let sp = f64::from(s.obs[3]).hypot(f64::from(s.obs[4])) * 40.0;
-            prop_assert!((sp - s.speed_xy_mps).abs() < 1e-3, "{} vs {}", sp, s.speed_xy_mps);
-            if s.terminated { break; }
-        }
-    }
-
-    #[test]
-    fn tracked_observation_stays_in_its_bounds(
-        seed in any::<u64>(),
-        actions in prop::collection::vec(action_strategy(), 1..200),
-    ) {
-        let cfg = Preset::FinishTracked.world();
-        let bounds = observation_bounds(&cfg);
-        let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
-        env.reset(seed);
-        for a in &actions {
-            let s = env.step(a).unwrap();
-            for (i, (&o, &(lo, hi))) in s.obs.iter().zip(bounds.iter()).enumerate() {
-                prop_assert!(o.is_finite() && o >= lo - 1e-6 && o <= hi + 1e-6, "obs[{}] = {}", i, o);
+            if preset == Preset::Guided {
+                // the frame is a rotation: the horizontal speed is the world's
+                let sp = f64::from(s.obs[3]).hypot(f64::from(s.obs[4])) * 40.0;
+                prop_assert!((sp - s.speed_xy_mps).abs() < 1e-3, "{} vs {}", sp, s.speed_xy_mps);
             }
             if s.terminated { break; }
         }
