@@ -59,14 +59,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if a.no_progress {
                 profile.run.progress_bar = false;
             }
-            profile.validate()?;
             let opts = server::train::TrainOptions {
                 profile,
                 link: proto::link::LinkConfig::new(a.fleet.fleet()?),
                 resume: a.resume.or_else(|| {
-                    let ckpt = a.out.join("checkpoint");
-                    (a.resume_existing && ckpt.join(server::checkpoint::LEARNER_FILE).exists())
-                        .then_some(ckpt)
+                    a.resume_existing
+                        .then(|| server::train::existing_checkpoint(&a.out))
+                        .flatten()
                 }),
                 out_dir: a.out,
             };

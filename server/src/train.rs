@@ -273,10 +273,38 @@ pub struct TrainOptions {
     pub resume: Option<PathBuf>,
 }
 
+/// `OUT/checkpoint` when it holds a checkpoint (what `--resume-existing` continues and what a
+/// fresh run refuses to overwrite).
+pub fn existing_checkpoint(out_dir: &Path) -> Option<PathBuf> {
+    let dir = out_dir.join("checkpoint");
+    dir.join(crate::checkpoint::LEARNER_FILE)
+        .exists()
+        .then_some(dir)
+}
+
+/// Writes the actor file `onboard fly --weights` reads, recording the run's preset.
+fn export_actor(
+    path: &Path,
+    params: &crate::learner::ActorParams,
+    version: u64,
+    learner_step: u64,
+    preset: Preset,
+) -> Result<(), TrainError> {
+    crate::weights::export_safetensors(path, params, version, learner_step, Some(preset)).map_err(
+        |e| TrainError::Io {
+            path: path.display().to_string(),
+            source: std::io::Error::other(e.to_string()),
+        },
+    )
+}
+
 /// Train until the episode budget, the time budget, or `stop`.
 pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, TrainError> {
     let started = Instant::now();
     let profile = &opts.profile;
+    // Bad settings are an error here, not a panic in `task_config` later.
+    profile.validate()?;
+    let preset = Preset::parse(&profile.run.preset).expect("validated");
     let io = |path: &Path| {
         let p = path.display().to_string();
         move |source| TrainError::Io {
@@ -286,9 +314,11 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     };
     let ckpt_dir = opts.out_dir.join("checkpoint");
     // A fresh run must not replace what an earlier run learned in the same folder.
-    if opts.resume.is_none() && ckpt_dir.join(crate::checkpoint::LEARNER_FILE).exists() {
+    if opts.resume.is_none()
+        && let Some(dir) = existing_checkpoint(&opts.out_dir)
+    {
         return Err(TrainError::WouldOverwrite {
-            path: ckpt_dir.display().to_string(),
+            path: dir.display().to_string(),
         });
     }
     std::fs::create_dir_all(&opts.out_dir).map_err(io(&opts.out_dir))?;
@@ -309,17 +339,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         // The untrained actor, so the main job can fly it beside the trained one.
         let initial = opts.out_dir.join("actor-initial.safetensors");
         let params = core.learner().actor_params().map_err(CoreError::from)?;
-        crate::weights::export_safetensors(
-            &initial,
-            &params,
-            1,
-            0,
-            Preset::parse(&profile.run.preset).ok(),
-        )
-        .map_err(|e| TrainError::Io {
-            path: initial.display().to_string(),
-            source: std::io::Error::other(e.to_string()),
-        })?;
+        export_actor(&initial, &params, 1, 0, preset)?;
     }
     let mut link = ServerLink::open(&opts.link)?;
     let mut episode = core.progress().episodes;
@@ -492,17 +512,13 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     core.save_checkpoint(&ckpt_dir)?;
     let params = core.learner().actor_params().map_err(CoreError::from)?;
     let version = core.weights_version() + 1;
-    crate::weights::export_safetensors(
+    export_actor(
         &actor_path,
         &params,
         version,
         core.learner().updates(),
-        Preset::parse(&profile.run.preset).ok(),
-    )
-    .map_err(|e| TrainError::Io {
-        path: actor_path.display().to_string(),
-        source: std::io::Error::other(e.to_string()),
-    })?;
+        preset,
+    )?;
     let lost = link.counters();
     Ok(TrainSummary {
         episodes: episode,

@@ -241,22 +241,27 @@ fn dist3(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// node, where the approach is decided, saturated beyond.
 const FRAME_NEAR_M: f64 = 100.0;
 
-/// The tracked node of the frame modes: the unserved node nearest to `q` by 3-D distance
-/// (ties to the lower index), as (index, unit horizontal bearing, horizontal distance).
-/// The bearing is (1, 0) when the UAV is exactly above the node.
-fn tracked_node(
-    q: [f64; 3],
-    nodes: &[[f64; 3]; NUM_NODES],
-    dist: &[f64; NUM_NODES],
-    served: &[bool; NUM_NODES],
-) -> Option<(usize, [f64; 2], f64)> {
+/// The tracked node of the observation modes that have one: the unserved node nearest by
+/// 3-D distance `dist` (ties to the lower index); `None` when all are served.
+fn nearest_unserved(dist: &[f64; NUM_NODES], served: &[bool; NUM_NODES]) -> Option<usize> {
     let mut best: Option<usize> = None;
     for j in 0..NUM_NODES {
         if !served[j] && best.is_none_or(|b| dist[j] < dist[b]) {
             best = Some(j);
         }
     }
-    let j = best?;
+    best
+}
+
+/// [`nearest_unserved`] as (index, unit horizontal bearing from `q`, horizontal distance);
+/// the bearing is (1, 0) when the UAV is exactly above the node.
+fn tracked_node(
+    q: [f64; 3],
+    nodes: &[[f64; 3]; NUM_NODES],
+    dist: &[f64; NUM_NODES],
+    served: &[bool; NUM_NODES],
+) -> Option<(usize, [f64; 2], f64)> {
+    let j = nearest_unserved(dist, served)?;
     let (dx, dy) = (nodes[j][0] - q[0], nodes[j][1] - q[1]);
     let r = (dx * dx + dy * dy).sqrt();
     let u = if r > 1e-9 {
@@ -427,14 +432,13 @@ impl UavIsacEnv {
 
     /// The bearing whose frame the horizontal command is read in: `Some` only in
     /// [`ObservationMode::TrackedFrame`] while a node is unserved (computed at q_t, b_t, the
-    /// state the observation s_t describes).
+    /// state the observation s_t describes, whose distances `dist_t` holds).
     pub fn frame_bearing(&self) -> Option<[f64; 2]> {
         if self.cfg.observation != ObservationMode::TrackedFrame {
             return None;
         }
         let q = self.state.position_m;
-        let dist = self.nodes.map(|n| dist3(q, n));
-        tracked_node(q, &self.nodes, &dist, &self.state.served).map(|(_, u, _)| u)
+        tracked_node(q, &self.nodes, &self.dist_t, &self.state.served).map(|(_, u, _)| u)
     }
 
     /// A world-frame action (spec §3.1: a0, a1 along x and y) as this environment reads
@@ -751,13 +755,7 @@ impl UavIsacEnv {
                 }
             }
             ObservationMode::TrackedNode => {
-                let mut best: Option<usize> = None;
-                for j in 0..NUM_NODES {
-                    if !served[j] && best.is_none_or(|b| dist[j] < dist[b]) {
-                        best = Some(j);
-                    }
-                }
-                if let Some(j) = best {
+                if let Some(j) = nearest_unserved(dist, served) {
                     let n = self.nodes[j];
                     o[12] = ((n[0] - q[0]) / side) as f32;
                     o[13] = ((n[1] - q[1]) / side) as f32;

@@ -26,7 +26,7 @@ pub fn greedy_nearest_action(env: &UavIsacEnv) -> Action {
         }
     }
     let Some((j, d, p)) = best else {
-        return env.action_from_world(&[0.0; 7]);
+        return [0.0; 7];
     };
     let speed = (d * 0.15).min(24.0) / v_max;
     let (dx, dy) = if d > 1e-9 {
