@@ -385,8 +385,14 @@ impl UavIsacEnv {
             };
         }
         let k = &self.cfg.kinematics;
-        let (a0, a1) = match self.frame_bearing() {
-            // (forward, left) in the tracked node's frame → world axes
+        // (forward, left) in the tracked node's frame → world axes; the paper's presets skip
+        // the bearing search on this hot path.
+        let bearing = if self.cfg.observation == ObservationMode::TrackedFrame {
+            self.frame_bearing()
+        } else {
+            None
+        };
+        let (a0, a1) = match bearing {
             Some(u) => (a[0] * u[0] - a[1] * u[1], a[0] * u[1] + a[1] * u[0]),
             None => (a[0], a[1]),
         };
