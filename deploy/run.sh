@@ -3,10 +3,17 @@
 # shared memory, then fly the untrained and the trained actor on held-out test scenarios and
 # print their tables side by side.
 #
-#   deploy/run.sh [PROFILE]     PROFILE: default (about 15 min), paper, smoke, or a TOML path
+#   deploy/run.sh [PROFILE] [--seed N | --seeds K]
+#
+#   PROFILE    default (about 15 min), reference, paper, smoke, or a TOML path
+#   --seed N   learner and exploration seed N (default: the profile's learner seed)
+#   --seeds K  K runs with seeds 1..K one after the other, then a table of all K and their
+#              mean and minimum (`seeds: …` lines)
 #
 # Does its own set-up (libtorch, release build); idempotent. Results go to
-# results/runs/<profile>-<time>/ (metrics.jsonl, checkpoint/, actor.safetensors, eval-*.jsonl).
+# results/runs/<profile>-s<seed>-<time>/ (metrics.jsonl, validation.jsonl, checkpoint/,
+# actor.safetensors = the best validated actor, actor-last.safetensors, eval-*.jsonl).
+# UAV_ISAC_ONBOARD_ARGS adds flags to `onboard train` (e.g. "--realtime --speedup 400").
 set -euo pipefail
 
 die() {
@@ -16,7 +23,31 @@ die() {
 
 repo=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$repo"
-profile=${1:-default}
+profile=default
+seed=
+seeds=
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --seed)
+      [ $# -ge 2 ] || die "--seed needs a number"
+      seed=$2
+      shift 2
+      ;;
+    --seeds)
+      [ $# -ge 2 ] || die "--seeds needs a number"
+      seeds=$2
+      shift 2
+      ;;
+    -*) die "unknown option $1 (known: --seed N, --seeds K)" ;;
+    *)
+      profile=$1
+      shift
+      ;;
+  esac
+done
+[ -z "$seed" ] || [[ "$seed" =~ ^[0-9]+$ ]] || die "--seed must be a non-negative integer, got '$seed'"
+[ -z "$seeds" ] || [[ "$seeds" =~ ^[1-9][0-9]*$ ]] || die "--seeds must be a positive integer, got '$seeds'"
+[ -z "$seed" ] || [ -z "$seeds" ] || die "give --seed or --seeds, not both"
 case "$profile" in
   */* | *.toml) profile_file=$profile ;;
   *) profile_file=deploy/profiles/$profile.toml ;;
@@ -32,32 +63,79 @@ eval_n=${eval_n:-200}
 # The actor flies the world it was trained in (its observation and action frame).
 preset=$(sed -n 's/^preset *= *"\([a-z_]*\)".*/\1/p' "$profile_file" | head -n 1)
 preset=${preset:-paper}
-out=results/runs/$name-$(date +%Y%m%d-%H%M%S)
-mkdir -p "$out"
-fleet=main-$$-$RANDOM
 
-# The onboard daemon paces itself (400 control steps per simulated second of wall time) so
-# the learner's flow control, not the receive buffer, sets the pace.
-target/release/onboard train --fleet "$fleet" --realtime --speedup 400 >"$out/onboard.txt" 2>"$out/onboard.log" &
-onboard_pid=$!
-cleanup() { kill -TERM "$onboard_pid" 2>/dev/null || true; }
-trap cleanup EXIT
+# One training run and its evaluation flights; prints the run folder last.
+one_run() {
+  local seed=$1 out fleet onboard_pid
+  local seed_args=()
+  local tag=
+  if [ -n "$seed" ]; then
+    seed_args=(--seed "$seed")
+    tag=-s$seed
+  fi
+  out=results/runs/$name$tag-$(date +%Y%m%d-%H%M%S)
+  mkdir -p "$out"
+  fleet=main-$$-$RANDOM
 
-target/release/server train --fleet "$fleet" --profile "$profile_file" --out "$out" | tee "$out/server.txt"
-kill -TERM "$onboard_pid"
-wait "$onboard_pid" || die "onboard daemon failed (see $out/onboard.log)"
-trap - EXIT
+  # The onboard daemon runs free: the learner's flow control (its update-to-data ratio) and
+  # the link's send window hold it, so it produces data as fast as the learner uses it.
+  # shellcheck disable=SC2086
+  target/release/onboard train --fleet "$fleet" "${seed_args[@]}" ${UAV_ISAC_ONBOARD_ARGS:-} \
+    >"$out/onboard.txt" 2>"$out/onboard.log" &
+  onboard_pid=$!
+  trap 'kill -TERM '"$onboard_pid"' 2>/dev/null || true' EXIT
 
-echo
-echo "== onboard daemon during training =="
-head -n 2 "$out/onboard.txt"
-for actor in initial trained; do
-  file=$out/actor.safetensors
-  [ "$actor" = initial ] && file=$out/actor-initial.safetensors
+  target/release/server train --fleet "$fleet" --profile "$profile_file" --out "$out" "${seed_args[@]}" |
+    tee "$out/server.txt"
+  kill -TERM "$onboard_pid"
+  wait "$onboard_pid" || die "onboard daemon failed (see $out/onboard.log)"
+  trap - EXIT
+
   echo
-  echo "== $actor actor on $eval_n held-out test scenarios ($preset preset) =="
-  target/release/onboard fly --weights "$file" --preset "$preset" --scenarios "$eval_n" --json >"$out/eval-$actor.jsonl"
-  target/release/onboard fly --weights "$file" --preset "$preset" --scenarios "$eval_n"
-done
-echo
-echo "results: $out"
+  echo "== onboard daemon during training =="
+  head -n 2 "$out/onboard.txt"
+  for actor in initial trained; do
+    file=$out/actor.safetensors
+    [ "$actor" = initial ] && file=$out/actor-initial.safetensors
+    echo
+    echo "== $actor actor on $eval_n held-out test scenarios ($preset preset) =="
+    target/release/onboard fly --weights "$file" --preset "$preset" --scenarios "$eval_n" --json >"$out/eval-$actor.jsonl"
+    target/release/onboard fly --weights "$file" --preset "$preset" --scenarios "$eval_n"
+  done
+  echo
+  echo "results: $out"
+  runs+=("$out")
+}
+
+runs=()
+if [ -n "$seeds" ]; then
+  for s in $(seq 1 "$seeds"); do
+    echo "== seed $s of $seeds =="
+    one_run "$s"
+  done
+  echo
+  echo "== $name: $seeds seeds, trained actor on $eval_n held-out test scenarios =="
+  python3 - "${runs[@]}" <<'PY'
+import json, sys
+rows = []
+for run in sys.argv[1:]:
+    with open(f"{run}/eval-trained.jsonl") as f:
+        s = [json.loads(l) for l in f if l.startswith('{"summary"')][-1]["summary"]
+    rows.append((run, s["completion_rate"], s.get("mean_ee_completed_mbit_per_j"), s.get("mean_steps_completed")))
+fmt = lambda v, spec: "-" if v is None else format(v, spec)
+print(f"{'run':<48} {'completion':>10} {'EE completed':>13} {'steps completed':>16}")
+for run, c, ee, st in rows:
+    print(f"{run:<48} {100*c:>9.1f}% {fmt(ee, '.3f'):>13} {fmt(st, '.1f'):>16}")
+def stats(vals):
+    vals = [v for v in vals if v is not None]
+    return (sum(vals) / len(vals), min(vals)) if vals else (None, None)
+c_mean, c_min = stats([r[1] for r in rows])
+ee_mean, ee_min = stats([r[2] for r in rows])
+st_mean, st_max = stats([r[3] for r in rows])[0], max([r[3] for r in rows if r[3] is not None], default=None)
+print(f"seeds: n={len(rows)} completion_mean={c_mean:.3f} completion_min={c_min:.3f} "
+      f"ee_completed_mean={fmt(ee_mean, '.3f')} ee_completed_min={fmt(ee_min, '.3f')} "
+      f"steps_completed_mean={fmt(st_mean, '.1f')} steps_completed_max={fmt(st_max, '.1f')}")
+PY
+else
+  one_run "$seed"
+fi

@@ -167,6 +167,7 @@ pub fn summary_to_wire(
     task_id: u64,
     versions: proto::PolicyVersions,
     task: &Task,
+    stream: proto::StreamCounters,
 ) -> proto::EpisodeSummary {
     proto::EpisodeSummary {
         episode_id,
@@ -194,6 +195,7 @@ pub fn summary_to_wire(
             })
             .collect(),
         curriculum: curriculum_to_wire(task),
+        stream,
     }
 }
 

@@ -396,10 +396,13 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         let (_, _, r) = runner.as_mut().expect("built above");
         r.set_ablation(convert::ablation_from_wire(tc.ablation));
         let world = r.env().config().clone();
-        let seed = if episodes_on_task == 0 {
+        // Every actor of a fleet and every episode on one task draws its own scenario (the
+        // actor id goes into the high half of the index; actor 0 keeps the task's seed).
+        let index = (u64::from(actor_id) << 32) | episodes_on_task;
+        let seed = if index == 0 {
             tc.scenario_seed
         } else {
-            mix_seed(tc.scenario_seed, episodes_on_task)
+            mix_seed(tc.scenario_seed, index)
         };
         let scenario = Scenario::generate(seed, &world.area, &world.scenario);
         let wtask = convert::task_from_wire(&tc);
@@ -417,10 +420,15 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         while r.is_running() {
             // Commands between two steps: `Stop` holds the loop here (the server's flow
             // control while its learner catches up; the simulated episode resumes where it
-            // stopped), `Start` releases it, `Shutdown` ends the run after this step.
+            // stopped), `Start` releases it, `Shutdown` ends the run after this step. A full
+            // send window holds it the same way until the server's acks arrive.
             loop {
                 drain_commands(&mut link, actor_id, &mut paused, &mut shutdown)?;
-                if !paused || shutdown || stop.load(Ordering::Relaxed) {
+                // Credit: a live server that has not acknowledged a window's worth of
+                // transitions holds the loop too, before its receive buffer could overflow
+                // (the server may be busy writing a checkpoint), so nothing is dropped.
+                let held = paused || link.send_window_full();
+                if !held || shutdown || stop.load(Ordering::Relaxed) {
                     break;
                 }
                 // Keep the task subscriber drained too, or its pending frame would end every
@@ -516,8 +524,15 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         }
         report.episodes += 1;
         let ep = r.report();
-        let summary =
-            convert::summary_to_wire(&ep, actor_id, episode_id, tc.task_id, versions, &wtask);
+        let summary = convert::summary_to_wire(
+            &ep,
+            actor_id,
+            episode_id,
+            tc.task_id,
+            versions,
+            &wtask,
+            link.stream_counters(),
+        );
         if let Err(e) = link.send_summary(&summary) {
             tracing::warn!(error = %e, episode = episode_id, "episode summary not sent");
         }

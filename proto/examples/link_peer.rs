@@ -330,6 +330,7 @@ fn onboard(
                     episode_id: sent / 100,
                     actor_id: actor,
                     outcome: Outcome::Timeout,
+                    stream: link.stream_counters(),
                     ..samples::summary()
                 };
                 link.send_summary(&s)?;
@@ -340,6 +341,7 @@ fn onboard(
                     episode_id: DONE_MARK,
                     actor_id: actor,
                     steps: sent as u32,
+                    stream: link.stream_counters(),
                     ..samples::summary()
                 };
                 let d = link.send_summary(&s)?;

@@ -282,6 +282,18 @@ pub struct EpisodeSummary {
     pub arrivals: Vec<Arrival>,
     /// Curriculum values the episode ran with.
     pub curriculum: Curriculum,
+    /// The sender's transition stream when this summary was sent (schema 4), so the server
+    /// can count what never reached it, before its first frame and after its last included.
+    pub stream: StreamCounters,
+}
+
+/// One onboard link's transition stream, counted by its sender.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub struct StreamCounters {
+    /// Transitions handed to the link since it opened: the stream index after the last one.
+    pub sent: u64,
+    /// Of those, transitions not delivered (no receiver, or its buffer stayed full).
+    pub dropped: u64,
 }
 
 /// Latency percentiles in microseconds.

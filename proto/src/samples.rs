@@ -126,6 +126,10 @@ pub fn summary() -> EpisodeSummary {
             },
         ],
         curriculum: Curriculum::FINAL,
+        stream: StreamCounters {
+            sent: 300,
+            dropped: 2,
+        },
     }
 }
 

@@ -159,7 +159,7 @@ fn main() -> anyhow::Result<()> {
     let mut last = server::learner::UpdateStats::default();
     let mut e: u64 = 0;
     while t0.elapsed().as_secs_f64() < budget_s {
-        core.begin_episode(e, &curriculum);
+        core.begin_episode(curriculum.progress(e), &curriculum);
         let task = curriculum.task(e, &world.task);
         let scen = Scenario::from_set(ScenarioSet::Train, e, &world.area, &world.scenario);
         let version = core.weights_version();

@@ -60,6 +60,12 @@ pub struct TrainArgs {
     /// Override the profile's wall-time budget, seconds.
     #[arg(long)]
     pub time_budget_s: Option<u64>,
+    /// Override the profile's environment-step budget.
+    #[arg(long)]
+    pub env_steps: Option<u64>,
+    /// Override the learner's seed (network initialisation, replay sampling, policy noise).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// `auto`, `cpu`, `cuda` or `cuda:N` (overrides the profile).
     #[arg(long)]
     pub device: Option<crate::config::DeviceSpec>,

@@ -134,8 +134,13 @@ pub struct LearnerConfig {
     pub rate_tolerance_updates: f64,
     /// **[choice]** publish the actor's weights to the onboard daemons every K updates.
     pub weights_publish_every: u64,
-    /// **[choice]** write a checkpoint every N finished episodes (and on Ctrl-C).
+    /// **[choice]** write a checkpoint every N finished episodes (counts episodes; 0: off).
+    /// A checkpoint is also written at the end of a run and on Ctrl-C.
     pub checkpoint_every_episodes: u64,
+    /// **[choice]** write a checkpoint every this many seconds of wall time (0: off). With
+    /// free-running actors episodes come by the hundred per minute, and a checkpoint with
+    /// its replay is tens of megabytes: time is what a checkpoint cadence means there.
+    pub checkpoint_every_s: u64,
     /// Include the replay contents in checkpoints (so a resume continues exactly); without
     /// it a resumed run warms up again.
     pub checkpoint_replay: bool,
@@ -168,6 +173,7 @@ impl Default for LearnerConfig {
             rate_tolerance_updates: 100.0,
             weights_publish_every: 100,
             checkpoint_every_episodes: 100,
+            checkpoint_every_s: 0,
             checkpoint_replay: true,
             device: DeviceSpec::Auto,
             threads: 2,
@@ -271,8 +277,11 @@ impl LearnerConfig {
         if self.weights_publish_every == 0 {
             return bad("weights_publish_every", "must be at least 1");
         }
-        if self.checkpoint_every_episodes == 0 {
-            return bad("checkpoint_every_episodes", "must be at least 1");
+        if self.checkpoint_every_episodes == 0 && self.checkpoint_every_s == 0 {
+            return bad(
+                "checkpoint_every_episodes",
+                "and `checkpoint_every_s` are both 0: set at least one, or nothing is saved until the run ends",
+            );
         }
         if self.threads > 1024 {
             return bad(

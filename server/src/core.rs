@@ -6,7 +6,7 @@
 //! for each received transition t:   core.insert(&t)?
 //! while core.can_update():          let stats = core.update()?;   // log stats.named()
 //! if core.weights_due():            publish(core.publish_weights()?)
-//! at an episode start:              core.begin_episode(e, &curriculum)   // sets α_min(e)
+//! at an episode start:              core.begin_episode(c, &curriculum)   // sets α_min(c)
 //! at an episode end:                if core.end_episode() { core.save_checkpoint(dir)? }
 //! on Ctrl-C:                        core.save_checkpoint(dir)?
 //! ```
@@ -60,6 +60,7 @@ pub struct LearnerCore {
     weights_version: u64,
     last_published_update: u64,
     episodes_since_checkpoint: u64,
+    last_checkpoint: std::time::Instant,
     /// Free-form loop state saved with checkpoints.
     pub extra: serde_json::Value,
 }
@@ -76,6 +77,7 @@ impl LearnerCore {
             weights_version: 0,
             last_published_update: 0,
             episodes_since_checkpoint: 0,
+            last_checkpoint: std::time::Instant::now(),
             extra: serde_json::Value::Null,
             device,
             learner,
@@ -231,22 +233,28 @@ impl LearnerCore {
         ))
     }
 
-    /// Starts curriculum episode `episode` (Algorithm 1 line 7: α_min from the phase).
-    /// With `use_alpha_floor = false` (vanilla SAC) the floor stays off.
-    pub fn begin_episode(&mut self, episode: u64, curriculum: &CurriculumConfig) {
+    /// Starts an episode at curriculum progress `progress` (Algorithm 1 line 7: α_min from
+    /// the phase). With `use_alpha_floor = false` (vanilla SAC) the floor stays off.
+    pub fn begin_episode(&mut self, progress: f64, curriculum: &CurriculumConfig) {
         let floor = if self.cfg.use_alpha_floor {
-            curriculum.alpha_min(curriculum.progress(episode))
+            curriculum.alpha_min(progress)
         } else {
             0.0
         };
         self.learner.set_alpha_floor(floor);
     }
 
-    /// Counts a finished episode; returns whether a checkpoint is due.
+    /// Counts a finished episode; returns whether a checkpoint is due
+    /// (`checkpoint_every_episodes` episodes or `checkpoint_every_s` seconds since the last).
     pub fn end_episode(&mut self) -> bool {
         self.progress.episodes += 1;
         self.episodes_since_checkpoint += 1;
-        self.episodes_since_checkpoint >= self.cfg.checkpoint_every_episodes
+        let (every_ep, every_s) = (
+            self.cfg.checkpoint_every_episodes,
+            self.cfg.checkpoint_every_s,
+        );
+        (every_ep > 0 && self.episodes_since_checkpoint >= every_ep)
+            || (every_s > 0 && self.last_checkpoint.elapsed().as_secs() >= every_s)
     }
 
     /// Writes a checkpoint into `dir` (atomically, see [`crate::checkpoint`]).
@@ -269,6 +277,7 @@ impl LearnerCore {
         let replay = self.cfg.checkpoint_replay.then(|| self.replay.state());
         checkpoint::save(dir, &meta, &state, replay.as_ref())?;
         self.episodes_since_checkpoint = 0;
+        self.last_checkpoint = std::time::Instant::now();
         Ok(())
     }
 
@@ -426,7 +435,7 @@ mod tests {
             a.insert(&transition(&mut rng, i)).unwrap();
             while a.update().unwrap().is_some() {}
         }
-        a.begin_episode(0, &curriculum);
+        a.begin_episode(0.0, &curriculum);
         assert!(!a.end_episode());
         a.save_checkpoint(dir.path()).unwrap();
         let mut b = LearnerCore::resume_sac(dir.path(), 1).unwrap();

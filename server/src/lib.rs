@@ -23,4 +23,5 @@ pub mod optim;
 pub mod replay;
 pub mod rng;
 pub mod train;
+pub mod validation;
 pub mod weights;

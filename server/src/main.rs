@@ -53,6 +53,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if let Some(t) = a.time_budget_s {
                 profile.run.time_budget_s = t;
             }
+            if let Some(n) = a.env_steps {
+                profile.run.env_steps = n;
+            }
+            if let Some(seed) = a.seed {
+                profile.learner.seed = seed;
+            }
             if let Some(d) = a.device {
                 profile.learner.device = d;
             }
@@ -76,7 +82,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let s = server::train::train(&opts, &stop)?;
             println!(
-                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={}",
+                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={}",
                 s.episodes,
                 s.env_steps,
                 s.updates,
@@ -84,7 +90,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 s.wall_s,
                 s.completion_last_100,
                 s.ee_last_100,
-                s.transitions_lost
+                s.transitions_lost,
+                s.transitions_dropped_onboard,
+                s.validation_completion
+                    .map_or("-".into(), |v| format!("{v:.3}")),
+                s.best_validation_at_s
+                    .map_or("-".into(), |v| format!("{v:.0}")),
             );
             println!(
                 "policy lag (versions behind): {}",

@@ -261,27 +261,42 @@ impl Replay {
 /// With `spi` samples per insert, `min_size` inserts before any sampling, and an error
 /// buffer `e`: sampling `n` is allowed iff `inserts ≥ min_size` and
 /// `samples + n ≤ (inserts − min_size)·spi + e`; inserting `n` is allowed iff
-/// `inserts + n ≤ min_size` or `(inserts + n − min_size)·spi − samples ≤ e`. So the
-/// learner waits instead of over-training on a slow actor, and a learner that falls more
-/// than `e` behind tells the transport to hold back its actors ([`RateLimiter::can_insert`]
-/// is advisory: UAVs are not blocked, but the lag is visible and bounded by policy).
+/// `inserts + n ≤ min_size`, or `(inserts + n − min_size)·spi − samples ≤ e`, or the learner
+/// cannot sample one batch now. So the learner waits instead of over-training on a slow
+/// actor, and a learner that falls more than `e` behind tells the transport to hold back its
+/// actors ([`RateLimiter::can_insert`] is advisory: UAVs are not blocked, but the lag is
+/// visible and bounded by policy).
+///
+/// The last clause is what keeps the two sides from refusing each other: without it a
+/// message of `n` transitions with `n·spi > 2e − batch` (380 transitions at UTD 0.05, batch
+/// 256 and a tolerance of 10 batches) could never be inserted while the learner waited for
+/// data. Reverb avoids the same dead zone by requiring a wide enough error buffer.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RateLimiter {
     samples_per_insert: f64,
     min_size: u64,
     error_buffer: f64,
+    /// Samples of one learner update (the batch): an insert is never refused while the
+    /// learner cannot draw this many.
+    sample_size: u64,
     inserts: u64,
     samples: u64,
 }
 
 impl RateLimiter {
     /// A limiter with Reverb's three parameters (`samples_per_insert > 0`,
-    /// `error_buffer ≥ 0`).
-    pub fn new(samples_per_insert: f64, min_size: u64, error_buffer: f64) -> Self {
+    /// `error_buffer ≥ 0`) and the learner's batch (`sample_size`).
+    pub fn new(
+        samples_per_insert: f64,
+        min_size: u64,
+        error_buffer: f64,
+        sample_size: u64,
+    ) -> Self {
         Self {
             samples_per_insert,
             min_size,
             error_buffer,
+            sample_size,
             inserts: 0,
             samples: 0,
         }
@@ -295,6 +310,7 @@ impl RateLimiter {
             cfg.updates_per_insert * b,
             cfg.warmup_steps.max(cfg.batch_size as u64),
             cfg.rate_tolerance_updates * b,
+            cfg.batch_size as u64,
         )
     }
 
@@ -313,12 +329,14 @@ impl RateLimiter {
                 <= (self.inserts - self.min_size) as f64 * self.samples_per_insert
                     + self.error_buffer
     }
-    /// Whether `n` more inserts stay within the ratio (advisory, see the type docs).
+    /// Whether `n` more inserts stay within the ratio, or are needed because the learner
+    /// cannot sample a batch now (advisory, see the type docs).
     pub fn can_insert(&self, n: u64) -> bool {
-        let after = self.inserts + n;
+        let after = self.inserts.saturating_add(n);
         after <= self.min_size
             || (after - self.min_size) as f64 * self.samples_per_insert - self.samples as f64
                 <= self.error_buffer
+            || !self.can_sample(self.sample_size)
     }
     /// Ends the warm-up at `inserts` transitions: the ratio counts only data inserted from
     /// now on. A free-running actor overshoots the warm-up size while the first update
@@ -435,7 +453,7 @@ mod tests {
     #[test]
     fn rate_limiter_keeps_the_ratio_within_tolerance() {
         // 1 update of 4 samples per insert, min size 10, tolerance 2 updates (8 samples).
-        let mut l = RateLimiter::new(4.0, 10, 8.0);
+        let mut l = RateLimiter::new(4.0, 10, 8.0, 4);
         l.on_insert(9);
         assert!(l.in_warmup() && !l.can_sample(4));
         l.on_insert(1);
@@ -452,7 +470,7 @@ mod tests {
         l.on_insert(3);
         assert!(l.can_insert(0) && !l.can_insert(2));
         // Over a long run the sample/insert ratio converges to 4.
-        let mut l = RateLimiter::new(4.0, 10, 8.0);
+        let mut l = RateLimiter::new(4.0, 10, 8.0, 4);
         for _ in 0..10_000 {
             l.on_insert(1);
             while l.can_sample(4) {
@@ -462,5 +480,27 @@ mod tests {
         let (i, s) = l.counters();
         let ratio = s as f64 / (i - 10) as f64;
         assert!((ratio - 4.0).abs() < 1e-3, "{ratio}");
+    }
+
+    proptest::proptest! {
+        /// Whatever the ratio, batch, tolerance and message size, the limiter never refuses
+        /// both sides at once: either the actors may insert the next message or the learner
+        /// may sample (the stall of issue 14: a UTD-0.05 learner waited for data that its
+        /// limiter would not let in).
+        #[test]
+        fn inserts_and_samples_are_never_both_refused(
+            updates_per_insert in 0.001f64..4.0,
+            batch in 1u64..1024,
+            tolerance_updates in 1.0f64..200.0,
+            min_size in 0u64..10_000,
+            message in 0u64..100_000,
+            inserts in 0u64..10_000_000,
+            sample_batches in 0u64..1_000_000,
+        ) {
+            let b = batch as f64;
+            let mut l = RateLimiter::new(updates_per_insert * b, min_size, tolerance_updates * b, batch);
+            l.set_counters(inserts, sample_batches * batch);
+            proptest::prop_assert!(l.can_insert(message) || l.can_sample(batch));
+        }
     }
 }

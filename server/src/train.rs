@@ -44,13 +44,17 @@ pub enum TrainError {
     },
 }
 
-/// Run-level settings of a training profile.
+/// Run-level settings of a training profile. A run ends at the first budget it reaches:
+/// `episodes` counts finished episodes, `env_steps` environment steps (transitions taken in),
+/// `time_budget_s` wall seconds; 0 switches a budget off, and at least one must be on.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
-    /// Training episodes E (paper: 5000).
+    /// Training episodes E (counts episodes; paper: 5000; 0: no episode budget).
     pub episodes: u64,
-    /// Stop after this wall time even if episodes remain (0: no limit).
+    /// Environment steps taken in (counts transitions; 0: no step budget).
+    pub env_steps: u64,
+    /// Stop after this wall time (counts seconds; 0: no limit).
     pub time_budget_s: u64,
     /// World preset the onboard daemons simulate.
     pub preset: String,
@@ -64,18 +68,27 @@ pub struct RunConfig {
     /// run until the world ends them (N_max = 800). More, shorter episodes give the learner
     /// more starts and scenarios in a short budget; evaluation always flies full episodes.
     pub episode_step_limit: u32,
+    /// Fly the current actor on the validation scenario set every this many seconds of
+    /// wall time after warm-up (0: never; the last actor is then exported). The best
+    /// validated actor becomes `actor.safetensors`, the last `actor-last.safetensors`.
+    pub validation_every_s: u64,
+    /// Scenarios of the validation set each validation flies (disjoint from the test set).
+    pub validation_scenarios: usize,
 }
 
 impl Default for RunConfig {
     fn default() -> Self {
         Self {
             episodes: 5000,
+            env_steps: 0,
             time_budget_s: 0,
             preset: "paper".into(),
             ablation: "none".into(),
             eval_scenarios: 200,
             progress_bar: true,
             episode_step_limit: 0,
+            validation_every_s: 60,
+            validation_scenarios: 50,
         }
     }
 }
@@ -129,8 +142,12 @@ impl TrainProfile {
         Preset::parse(&self.run.preset).map_err(|e| bad("run.preset", e.to_string()))?;
         shared::Ablation::parse(&self.run.ablation)
             .map_err(|e| bad("run.ablation", e.to_string()))?;
-        if self.run.episodes == 0 {
-            return Err(bad("run.episodes", "must be at least 1".into()));
+        if self.run.episodes == 0 && self.run.env_steps == 0 && self.run.time_budget_s == 0 {
+            return Err(bad(
+                "run.episodes",
+                "`episodes`, `env_steps` and `time_budget_s` are all 0: the run would never end"
+                    .into(),
+            ));
         }
         let mut world = Preset::parse(&self.run.preset).expect("checked").world();
         world.task = self.task.clone();
@@ -190,8 +207,17 @@ pub struct TrainSummary {
     pub wall_s: f64,
     pub completion_last_100: f64,
     pub ee_last_100: f64,
+    /// Transitions the daemons sent that never reached the learner, lost anywhere (see
+    /// `proto::link::ServerCounters::transitions_lost`).
     pub transitions_lost: u64,
+    /// Of those, what the daemons report they could not deliver.
+    pub transitions_dropped_onboard: u64,
     pub policy_lag: LagHistogram,
+    /// Validation completion of the exported actor (`None`: validation off).
+    pub validation_completion: Option<f64>,
+    /// Wall time at which the exported actor was validated.
+    pub best_validation_at_s: Option<f64>,
+    /// The exported actor: the best validated one, or the last without validation.
     pub actor_path: PathBuf,
     pub checkpoint_dir: PathBuf,
 }
@@ -233,9 +259,10 @@ impl Window {
 fn task_config(
     profile: &TrainProfile,
     episode: u64,
+    progress: f64,
     exploration: proto::ExplorationMode,
 ) -> proto::TaskConfig {
-    let task = profile.curriculum.task(episode, &profile.task);
+    let task = profile.curriculum.task_at_progress(progress, &profile.task);
     let preset = Preset::parse(&profile.run.preset).expect("validated");
     let ablation = shared::Ablation::parse(&profile.run.ablation).expect("validated");
     proto::TaskConfig {
@@ -298,13 +325,36 @@ fn export_actor(
     )
 }
 
-/// Train until the episode budget, the time budget, or `stop`.
+/// Summaries taken in per turn of the loop: enough to keep up with any fleet, few enough
+/// that the transitions, the updates and the flow control get their turn in between. (An
+/// unbounded inner loop let a free-running daemon's summaries keep the server from ever
+/// draining transitions again: issue 14.)
+const SUMMARIES_PER_TURN: usize = 8;
+
+/// The best validated actor so far, kept in checkpoints (`extra.best_validation`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct BestValidation {
+    completion: f64,
+    ee_completed_mbit_per_j: Option<f64>,
+    steps_completed: Option<f64>,
+    wall_s: f64,
+    env_steps: u64,
+    updates: u64,
+    #[serde(skip)]
+    summary: Option<shared::EvalSummary>,
+}
+
+/// Train until a budget (episodes, environment steps, wall time) is reached, or `stop`.
 pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, TrainError> {
     let started = Instant::now();
     let profile = &opts.profile;
+    let run = &profile.run;
     // Bad settings are an error here, not a panic in `task_config` later.
     profile.validate()?;
-    let preset = Preset::parse(&profile.run.preset).expect("validated");
+    let preset = Preset::parse(&run.preset).expect("validated");
+    let ablation = shared::Ablation::parse(&run.ablation).expect("validated");
+    let mut world = preset.world();
+    world.task = profile.task.clone();
     let io = |path: &Path| {
         let p = path.display().to_string();
         move |source| TrainError::Io {
@@ -323,44 +373,79 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     }
     std::fs::create_dir_all(&opts.out_dir).map_err(io(&opts.out_dir))?;
     let metrics_path = opts.out_dir.join("metrics.jsonl");
+    let validation_path = opts.out_dir.join("validation.jsonl");
     let actor_path = opts.out_dir.join("actor.safetensors");
+    let last_actor_path = opts.out_dir.join("actor-last.safetensors");
     let mut core = match &opts.resume {
         Some(dir) => LearnerCore::resume_sac(dir, profile.learner.threads)?,
         None => LearnerCore::sac(profile.learner.clone()),
     };
-    let mut metrics = std::io::BufWriter::new(
-        std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(&metrics_path)
-            .map_err(io(&metrics_path))?,
-    );
+    // A fresh run starts its curves afresh; a resumed one continues them.
+    let open_log = |path: &Path| {
+        let mut o = std::fs::OpenOptions::new();
+        o.create(true);
+        if opts.resume.is_some() {
+            o.append(true);
+        } else {
+            o.write(true).truncate(true);
+        }
+        o.open(path).map(std::io::BufWriter::new).map_err(io(path))
+    };
+    let mut metrics = open_log(&metrics_path)?;
+    let mut validation_log = open_log(&validation_path)?;
     if opts.resume.is_none() {
         // The untrained actor, so the main job can fly it beside the trained one.
         let initial = opts.out_dir.join("actor-initial.safetensors");
         let params = core.learner().actor_params().map_err(CoreError::from)?;
         export_actor(&initial, &params, 1, 0, preset)?;
     }
+    let mut best: Option<BestValidation> = core
+        .extra
+        .get("best_validation")
+        .and_then(|v| serde_json::from_value(v.clone()).ok());
     let mut link = ServerLink::open(&opts.link)?;
     let mut episode = core.progress().episodes;
-    core.begin_episode(episode, &profile.curriculum);
+    let progress = |episode: u64, core: &LearnerCore| {
+        profile
+            .curriculum
+            .progress_at(episode, core.progress().env_steps)
+    };
+    core.begin_episode(progress(episode, &core), &profile.curriculum);
     link.publish_weights(core.publish_weights()?);
     let mut exploration = core.exploration();
-    link.publish_task(task_config(profile, episode, exploration));
+    link.publish_task(task_config(
+        profile,
+        episode,
+        progress(episode, &core),
+        exploration,
+    ));
 
-    let bar = if profile.run.progress_bar {
-        let b = indicatif::ProgressBar::new(profile.run.episodes);
+    // The bar counts what ends the run: seconds when there is a time budget, else episodes,
+    // else environment steps.
+    let (bar_len, bar_unit) = if run.time_budget_s > 0 {
+        (run.time_budget_s, "s")
+    } else if run.episodes > 0 {
+        (run.episodes, "ep")
+    } else {
+        (run.env_steps, "steps")
+    };
+    let bar = if run.progress_bar {
+        let b = indicatif::ProgressBar::new(bar_len);
         b.set_style(
-            indicatif::ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] ep {pos}/{len} {msg}",
-            )
+            indicatif::ProgressStyle::with_template(&format!(
+                "{{elapsed_precise}} [{{bar:30}}] {{pos}}/{{len}} {bar_unit} {{msg}}"
+            ))
             .expect("static template")
             .progress_chars("=> "),
         );
-        b.set_position(episode);
         b
     } else {
         indicatif::ProgressBar::hidden()
+    };
+    let bar_position = |episode: u64, core: &LearnerCore| match bar_unit {
+        "s" => started.elapsed().as_secs(),
+        "ep" => episode,
+        _ => core.progress().env_steps,
     };
     let mut window = Window {
         items: Default::default(),
@@ -376,10 +461,73 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     } else {
         Warmup::Done
     };
-    let budget =
-        (profile.run.time_budget_s > 0).then(|| Duration::from_secs(profile.run.time_budget_s));
+    let budget = (run.time_budget_s > 0).then(|| Duration::from_secs(run.time_budget_s));
+    let within_episodes = |episode: u64| run.episodes == 0 || episode < run.episodes;
+    let within_steps =
+        |core: &LearnerCore| run.env_steps == 0 || core.progress().env_steps < run.env_steps;
+    let validation_every = (run.validation_every_s > 0 && run.validation_scenarios > 0)
+        .then(|| Duration::from_secs(run.validation_every_s));
+    let mut last_validation = Instant::now();
 
-    while episode < profile.run.episodes
+    // Flies the current actor on the validation set, logs it, and exports it as
+    // `actor.safetensors` when it is the best so far.
+    let validate = |core: &mut LearnerCore,
+                    best: &mut Option<BestValidation>,
+                    log: &mut std::io::BufWriter<std::fs::File>|
+     -> Result<(), TrainError> {
+        let params = core.learner().actor_params().map_err(CoreError::from)?;
+        let s = crate::validation::evaluate(&params, &world, ablation, run.validation_scenarios)
+            .map_err(|e| TrainError::Profile {
+                path: "<validation>".into(),
+                source: Box::new(e),
+            })?;
+        let improved = best.as_ref().is_none_or(|b| {
+            b.summary
+                .as_ref()
+                .is_none_or(|bs| crate::validation::better(&s, bs))
+        });
+        let wall_s = started.elapsed().as_secs_f64();
+        let line = serde_json::json!({
+            "wall_s": wall_s,
+            "learner/env_steps": core.progress().env_steps,
+            "learner/updates": core.learner().updates(),
+            "episode": core.progress().episodes,
+            "validation/scenarios": s.episodes,
+            "validation/completion": s.completion_rate,
+            "validation/served": s.mean_served,
+            "validation/ee_mbit_per_j": s.mean_ee_mbit_per_j,
+            "validation/ee_completed_mbit_per_j": s.mean_ee_completed_mbit_per_j,
+            "validation/steps_completed": s.mean_steps_completed,
+            "validation/mean_speed_mps": s.mean_speed_mps,
+            "validation/best": improved,
+        });
+        writeln!(log, "{line}").map_err(io(&validation_path))?;
+        log.flush().map_err(io(&validation_path))?;
+        if improved {
+            export_actor(
+                &actor_path,
+                &params,
+                core.weights_version() + 1,
+                core.learner().updates(),
+                preset,
+            )?;
+            let b = BestValidation {
+                completion: s.completion_rate,
+                ee_completed_mbit_per_j: s.mean_ee_completed_mbit_per_j,
+                steps_completed: s.mean_steps_completed,
+                wall_s,
+                env_steps: core.progress().env_steps,
+                updates: core.learner().updates(),
+                summary: Some(s),
+            };
+            core.extra = serde_json::json!({ "best_validation": b });
+            *best = Some(b);
+        }
+        Ok(())
+    };
+
+    while within_episodes(episode)
+        && within_steps(&core)
         && !stop.load(Ordering::Relaxed)
         && budget.is_none_or(|b| started.elapsed() < b)
     {
@@ -409,6 +557,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             Warmup::Draining(since) if since.elapsed() >= Duration::from_millis(100) => {
                 core.rebase_warmup();
                 warmup = Warmup::Done;
+                last_validation = Instant::now();
             }
             _ => {}
         }
@@ -423,7 +572,12 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         }
         if core.exploration() != exploration {
             exploration = core.exploration();
-            link.publish_task(task_config(profile, episode, exploration));
+            link.publish_task(task_config(
+                profile,
+                episode,
+                progress(episode, &core),
+                exploration,
+            ));
         }
         // Flow control: hold the actors back while the learner is behind the ratio.
         let over = core.inserts_over_limit();
@@ -446,7 +600,17 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 Err(e) => tracing::warn!(error = %e, "flow-control command failed; retrying"),
             }
         }
-        while episode < profile.run.episodes {
+        if warmup == Warmup::Done
+            && let Some(every) = validation_every
+            && last_validation.elapsed() >= every
+        {
+            validate(&mut core, &mut best, &mut validation_log)?;
+            last_validation = Instant::now();
+        }
+        for _ in 0..SUMMARIES_PER_TURN {
+            if !within_episodes(episode) {
+                break;
+            }
             let Some(s) = link.try_recv_summary()? else {
                 break;
             };
@@ -458,7 +622,9 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             let ups = (updates - updates_at_last_ep) as f64 / dt;
             updates_at_last_ep = updates;
             time_at_last_ep = Instant::now();
-            let cur = profile.curriculum.values(episode - 1);
+            // What the episode ran with (its task may be a few episodes old), and where
+            // the curriculum stands now.
+            let c_now = progress(episode, &core);
             let mut line = serde_json::json!({
                 "episode": episode - 1,
                 "actor": s.actor_id,
@@ -471,12 +637,12 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 "charts/completion_100": window.completion(),
                 "charts/ee_100": window.ee(),
                 "charts/served_100": window.served(),
-                "curriculum/progress": cur.curriculum_progress,
-                "curriculum/r_min_bps": cur.r_min_bps,
-                "curriculum/gamma_sens": cur.gamma_sens,
-                "curriculum/d_th_m": cur.d_th_m,
-                "curriculum/w_pen": cur.w_pen,
-                "curriculum/alpha_min": cur.alpha_min,
+                "curriculum/progress": c_now,
+                "curriculum/r_min_bps": s.curriculum.r_min_bps,
+                "curriculum/gamma_sens": s.curriculum.gamma_sens,
+                "curriculum/d_th_m": s.curriculum.d_th_m,
+                "curriculum/w_pen": s.curriculum.w_pen,
+                "curriculum/alpha_min": profile.curriculum.alpha_min(c_now),
                 "policy/lag_min": version.saturating_sub(s.policy_versions.last),
                 "policy/lag_max": version.saturating_sub(s.policy_versions.first),
                 "learner/updates": updates,
@@ -490,7 +656,6 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             }
             line["alpha"] = serde_json::json!(last_stats.alpha_next);
             writeln!(metrics, "{line}").map_err(io(&metrics_path))?;
-            bar.set_position(episode);
             bar.set_message(format!(
                 "done(100) {:.0}%  served(100) {:.2}  EE(100) {:.3} Mbit/J  α {:.3}  {:.0} upd/s",
                 100.0 * window.completion(),
@@ -503,23 +668,49 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 metrics.flush().map_err(io(&metrics_path))?;
                 core.save_checkpoint(&ckpt_dir)?;
             }
-            core.begin_episode(episode, &profile.curriculum);
-            link.publish_task(task_config(profile, episode, exploration));
+            let c = progress(episode, &core);
+            core.begin_episode(c, &profile.curriculum);
+            link.publish_task(task_config(profile, episode, c, exploration));
         }
+        bar.set_position(bar_position(episode, &core));
     }
     bar.finish();
+    // Count what reached this server: summaries first (they say how far each stream was
+    // sent), then the transitions sent before them. Bounded: the daemons keep flying (the
+    // send window stops them once nothing is acknowledged any more).
+    for _ in 0..1024 {
+        if link.try_recv_summary()?.is_none() {
+            break;
+        }
+    }
+    buf.clear();
+    link.drain_transitions(&mut buf)?;
     metrics.flush().map_err(io(&metrics_path))?;
+    // The last actor is a candidate too.
+    if validation_every.is_some() && warmup == Warmup::Done {
+        validate(&mut core, &mut best, &mut validation_log)?;
+    }
     core.save_checkpoint(&ckpt_dir)?;
     let params = core.learner().actor_params().map_err(CoreError::from)?;
     let version = core.weights_version() + 1;
     export_actor(
-        &actor_path,
+        &last_actor_path,
         &params,
         version,
         core.learner().updates(),
         preset,
     )?;
-    let lost = link.counters();
+    if best.is_none() {
+        // No validation ran: the last actor is the one to fly.
+        export_actor(
+            &actor_path,
+            &params,
+            version,
+            core.learner().updates(),
+            preset,
+        )?;
+    }
+    let link_counters = link.counters();
     Ok(TrainSummary {
         episodes: episode,
         env_steps: core.progress().env_steps,
@@ -528,8 +719,11 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         wall_s: started.elapsed().as_secs_f64(),
         completion_last_100: window.completion(),
         ee_last_100: window.ee(),
-        transitions_lost: lost.transitions_lost,
+        transitions_lost: link_counters.transitions_lost,
+        transitions_dropped_onboard: link_counters.transitions_dropped_onboard,
         policy_lag: lag,
+        validation_completion: best.as_ref().map(|b| b.completion),
+        best_validation_at_s: best.as_ref().map(|b| b.wall_s),
         actor_path,
         checkpoint_dir: ckpt_dir,
     })

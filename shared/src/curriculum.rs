@@ -16,8 +16,13 @@ pub struct AlphaFloorStep {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CurriculumConfig {
-    /// E_c, episodes until the constraints reach their final values.
+    /// E_c, episodes until the constraints reach their final values (counts episodes; used
+    /// when `horizon_env_steps` is 0).
     pub horizon_episodes: u64,
+    /// **[choice]** the same horizon counted in environment steps (0: count episodes, the
+    /// paper's E_c). The paper sized E_c for one slow actor; with free-running actors an
+    /// episode count says little about how much the learner has seen, steps do.
+    pub horizon_env_steps: u64,
     /// R_min⁰ (the clip floor), bit/s.
     pub r_min_start_bps: f64,
     /// R_min*, bit/s.
@@ -44,6 +49,7 @@ impl Default for CurriculumConfig {
     fn default() -> Self {
         Self {
             horizon_episodes: 3000,
+            horizon_env_steps: 0,
             r_min_start_bps: 5e6,
             r_min_final_bps: 25e6,
             gamma_log10_start: 12.0,
@@ -91,6 +97,16 @@ impl CurriculumConfig {
             return 1.0;
         }
         (episode as f64 / self.horizon_episodes as f64).min(1.0)
+    }
+
+    /// c after `episode` episodes and `env_steps` environment steps: counted in steps when
+    /// `horizon_env_steps > 0`, else [`CurriculumConfig::progress`] of the episode.
+    pub fn progress_at(&self, episode: u64, env_steps: u64) -> f64 {
+        if self.horizon_env_steps > 0 {
+            (env_steps as f64 / self.horizon_env_steps as f64).min(1.0)
+        } else {
+            self.progress(episode)
+        }
     }
 
     /// R_min(c) = clip(c · R_min*, R_min⁰, R_min*).
@@ -256,6 +272,19 @@ mod tests {
         };
         assert_eq!(c.progress(0), 1.0);
         assert_eq!(c.values(0).d_th_m, 60.0);
+    }
+
+    #[test]
+    fn horizon_in_env_steps_ignores_episodes() {
+        let c = CurriculumConfig {
+            horizon_env_steps: 1000,
+            ..Default::default()
+        };
+        assert_eq!(c.progress_at(5000, 0), 0.0);
+        assert_eq!(c.progress_at(0, 250), 0.25);
+        assert_eq!(c.progress_at(0, 10_000), 1.0);
+        let episodes = CurriculumConfig::default();
+        assert_eq!(episodes.progress_at(1500, 123), 0.5);
     }
 
     #[test]

@@ -12,6 +12,9 @@ use serde::{Deserialize, Serialize};
 pub const TEST_SET_SEED: u64 = 0x7E57_5E7_2000;
 /// Base seed of the 100-scenario ablation set.
 pub const ABLATION_SET_SEED: u64 = 0xAB1A_7E_0100;
+/// Base seed of the validation set: the scenarios a training run evaluates its actor on to
+/// choose which one to keep (never the test set, which is only for the final table).
+pub const VALIDATION_SET_SEED: u64 = 0x7A11_DA7E_0300;
 /// Base seed of training scenarios.
 pub const TRAIN_SET_SEED: u64 = 0x7_2A1_0000;
 /// Size of the paper's test set.
@@ -26,6 +29,7 @@ pub enum ScenarioSet {
     Train,
     Test,
     Ablation,
+    Validation,
 }
 
 impl ScenarioSet {
@@ -34,6 +38,7 @@ impl ScenarioSet {
             ScenarioSet::Train => TRAIN_SET_SEED,
             ScenarioSet::Test => TEST_SET_SEED,
             ScenarioSet::Ablation => ABLATION_SET_SEED,
+            ScenarioSet::Validation => VALIDATION_SET_SEED,
         }
     }
 
@@ -211,9 +216,14 @@ mod tests {
         let test: HashSet<u64> = (0..2000).map(|i| ScenarioSet::Test.seed(i)).collect();
         let abl: HashSet<u64> = (0..100).map(|i| ScenarioSet::Ablation.seed(i)).collect();
         let train: HashSet<u64> = (0..100_000).map(|i| ScenarioSet::Train.seed(i)).collect();
+        let val: HashSet<u64> = (0..1000).map(|i| ScenarioSet::Validation.seed(i)).collect();
         assert_eq!(test.len(), 2000);
+        assert_eq!(val.len(), 1000);
         assert!(test.is_disjoint(&abl));
         assert!(test.is_disjoint(&train));
         assert!(abl.is_disjoint(&train));
+        for other in [&test, &abl, &train] {
+            assert!(val.is_disjoint(other));
+        }
     }
 }

@@ -7,19 +7,25 @@ use proto::link::{Fleet, remove_fleet_files};
 use std::process::{Command, Stdio};
 
 fn onboard(fleet: &Fleet) -> std::process::Child {
+    onboard_with(fleet, &["--realtime", "--speedup", "2000"])
+}
+
+fn onboard_with(fleet: &Fleet, extra: &[&str]) -> std::process::Child {
     Command::new(cargo_bin("onboard"))
-        .args([
-            "train",
-            "--fleet",
-            fleet.as_str(),
-            "--realtime",
-            "--speedup",
-            "2000",
-        ])
+        .args(["train", "--fleet", fleet.as_str()])
+        .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .unwrap()
+}
+
+/// `key=value` of the server's summary line.
+fn summary_value<'a>(stdout: &'a str, key: &str) -> &'a str {
+    stdout
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix(key).and_then(|v| v.strip_prefix('=')))
+        .unwrap_or_else(|| panic!("no {key}= in {stdout}"))
 }
 
 fn stop(child: std::process::Child) -> String {
@@ -31,6 +37,20 @@ fn stop(child: std::process::Child) -> String {
 }
 
 fn server_train(fleet: &Fleet, out: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    server_train_with(
+        fleet,
+        &workspace_root().join("deploy/profiles/smoke.toml"),
+        out,
+        extra,
+    )
+}
+
+fn server_train_with(
+    fleet: &Fleet,
+    profile: &std::path::Path,
+    out: &std::path::Path,
+    extra: &[&str],
+) -> std::process::Output {
     Command::new(cargo_bin("server"))
         .args([
             "train",
@@ -39,7 +59,7 @@ fn server_train(fleet: &Fleet, out: &std::path::Path, extra: &[&str]) -> std::pr
             "--no-progress",
             "--profile",
         ])
-        .arg(workspace_root().join("deploy/profiles/smoke.toml"))
+        .arg(profile)
         .arg("--out")
         .arg(out)
         .args(extra)
@@ -121,5 +141,88 @@ fn tiny_run_swaps_resumes_and_exports_a_flyable_actor() {
     let text = String::from_utf8_lossy(&fly.stdout);
     let summary: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
     assert_eq!(summary["summary"]["episodes"], 3);
+    remove_fleet_files(&fleet);
+}
+
+/// Issue 14: a free-running daemon against a learner at a low update-to-data ratio. Before
+/// the fix the server stopped taking transitions and updating after a while (its summary
+/// loop never let go while the unthrottled daemon's episodes poured in) and the daemon's
+/// drops were reported as `transitions_lost=0`. Now both sides move for the whole budget,
+/// the daemon is held before the server's buffer overflows, and the loss figure counts
+/// everything sent (before the fix a 20 s run of this kind reported 0 with thousands dropped).
+#[test]
+fn free_running_daemon_and_low_utd_learner_keep_moving_and_lose_nothing() {
+    let fleet = Fleet::new(format!("it-utd-{}", std::process::id())).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let profile = dir.path().join("utd.toml");
+    // Short episodes (many summaries), no episode budget: the run is 20 s of wall time.
+    std::fs::write(
+        &profile,
+        r#"
+[run]
+episodes = 0
+time_budget_s = 20
+preset = "guided"
+episode_step_limit = 40
+progress_bar = false
+validation_every_s = 0
+
+[learner]
+batch_size = 64
+hidden = 64
+warmup_steps = 500
+replay_capacity = 200000
+updates_per_insert = 0.05
+rate_tolerance_updates = 10.0
+weights_publish_every = 5
+checkpoint_every_episodes = 0
+checkpoint_every_s = 5
+threads = 1
+
+[curriculum]
+horizon_env_steps = 20000
+"#,
+    )
+    .unwrap();
+    let run = dir.path().join("run");
+    let daemon = onboard_with(&fleet, &[]);
+    let out = server_train_with(&fleet, &profile, &run, &[]);
+    let report = stop(daemon);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "server train failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(run.join("metrics.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let at = |wall: f64| {
+        lines
+            .iter()
+            .rev()
+            .find(|l| l["wall_s"].as_f64().unwrap() <= wall)
+            .unwrap_or(&lines[0])
+    };
+    let (mid, last) = (at(12.0), lines.last().unwrap());
+    for key in ["learner/env_steps", "learner/updates"] {
+        assert!(
+            last[key].as_u64().unwrap() > mid[key].as_u64().unwrap(),
+            "{key} froze between 12 s ({mid}) and the end ({last})"
+        );
+    }
+    assert!(last["wall_s"].as_f64().unwrap() > 17.0, "{last}");
+    assert_eq!(
+        summary_value(&stdout, "transitions_lost"),
+        "0",
+        "{stdout}\n{report}"
+    );
+    assert_eq!(
+        summary_value(&stdout, "transitions_dropped_onboard"),
+        "0",
+        "{stdout}"
+    );
     remove_fleet_files(&fleet);
 }

@@ -45,7 +45,7 @@ use std::time::Duration;
 
 pub use fleet::{Fleet, FleetArgs, remove_fleet_files};
 pub use liveness::PeerStatus;
-pub use onboard::OnboardLink;
+pub use onboard::{OnboardLink, SEND_WINDOW};
 pub use port::{Delivery, RawInjector, SendReport};
 pub use server::{ServerCounters, ServerLink, StreamStats};
 pub use weights::{WeightsReceiver, WeightsThread, spawn_weights_receiver};

@@ -13,6 +13,11 @@ use super::{LinkConfig, LinkError};
 use crate::messages::*;
 use crate::wire::DecodeError;
 
+/// Delivered but unacknowledged transitions a sender may have in flight: half of what the
+/// server's receive buffer holds in full frames, so partial frames (episode ends) and one
+/// heartbeat period of acks in flight still fit.
+pub const SEND_WINDOW: u64 = (port::TRANSITIONS.buffer * port::TRANSITIONS_PER_FRAME / 2) as u64;
+
 /// The onboard end of the link. See the crate docs for an example.
 #[derive(Debug)]
 pub struct OnboardLink {
@@ -171,6 +176,14 @@ impl OnboardLink {
         self.shared.incarnation
     }
 
+    /// This link's transition stream so far (what episode summaries carry).
+    pub fn stream_counters(&self) -> StreamCounters {
+        StreamCounters {
+            sent: self.transitions_sent,
+            dropped: self.transitions_dropped,
+        }
+    }
+
     /// Counters for [`Telemetry::link`].
     pub fn counters(&self) -> LinkCounters {
         let frames_dropped = self.transitions.frames_dropped + self.summaries.frames_dropped;
@@ -193,6 +206,14 @@ impl OnboardLink {
     pub fn transitions_unacked(&self) -> u64 {
         let d = self.shared.delivered_end.load(Ordering::Acquire);
         d.saturating_sub(self.shared.accounted_end.load(Ordering::Acquire))
+    }
+
+    /// Whether a live server has left [`SEND_WINDOW`] delivered transitions unacknowledged:
+    /// one more frame could then find its receive buffer full and be dropped, so the sender
+    /// should wait for acks instead (credit-based flow control; acks come with the server's
+    /// heartbeats). With no live server nothing is held: sends are counted as dropped.
+    pub fn send_window_full(&self) -> bool {
+        self.transitions_unacked() >= SEND_WINDOW && self.server_alive()
     }
 }
 

@@ -21,9 +21,15 @@ use crate::wire::DecodeError;
 pub struct ServerCounters {
     /// Transitions received.
     pub transitions_received: u64,
-    /// Transitions missing inside a stream (the sender dropped them while connected; the
-    /// sender counts them too, in its `transitions_dropped`).
+    /// Transitions sent on a stream that this server never received, lost anywhere: per
+    /// stream, the indices from its first frame here to the larger of the last index seen and
+    /// the `stream.sent` of its last episode summary, less what arrived (so gaps inside the
+    /// stream and what was dropped after its last frame count), and at least what the sender
+    /// itself reports dropped (which covers what it dropped before the first frame).
     pub transitions_lost: u64,
+    /// Transitions the senders report they could not deliver (their `stream.dropped`, from
+    /// each stream's last summary): the part of `transitions_lost` known at the sender.
+    pub transitions_dropped_onboard: u64,
     /// Frames received on every topic.
     pub frames_received: u64,
     /// Frames refused (bad header, other schema, CRC, decode).
@@ -55,6 +61,32 @@ pub struct StreamStats {
     pub received: u64,
     /// Transitions missing between `first_index` and `next_index`.
     pub lost: u64,
+    /// The sender's own count, from its last episode summary on this stream.
+    pub reported: StreamCounters,
+}
+
+impl StreamStats {
+    fn new(stream_id: u64, actor_id: u32, first_index: u64) -> Self {
+        StreamStats {
+            stream_id,
+            actor_id,
+            first_index,
+            next_index: first_index,
+            received: 0,
+            lost: 0,
+            reported: StreamCounters::default(),
+        }
+    }
+
+    /// Transitions of this stream never received here (see
+    /// [`ServerCounters::transitions_lost`]).
+    pub fn not_received(&self) -> u64 {
+        let known = self.next_index.max(self.reported.sent);
+        known
+            .saturating_sub(self.first_index)
+            .saturating_sub(self.received)
+            .max(self.reported.dropped)
+    }
 }
 
 /// The server end of the link. See the crate docs for an example.
@@ -68,7 +100,7 @@ pub struct ServerLink {
     doorbell: Doorbell,
     streams: HashMap<u64, StreamStats>,
     transitions_received: u64,
-    transitions_lost: u64,
+    transitions_gaps: u64,
     summaries_received: u64,
     weights: WeightsPublisher,
     shared: Arc<Shared>,
@@ -102,7 +134,7 @@ impl ServerLink {
             doorbell,
             streams: HashMap::new(),
             transitions_received: 0,
-            transitions_lost: 0,
+            transitions_gaps: 0,
             summaries_received: 0,
             weights,
             shared,
@@ -119,27 +151,28 @@ impl ServerLink {
             return Ok(None);
         };
         let n = b.items.len() as u64;
-        let s = self.streams.entry(h.stream_id).or_insert(StreamStats {
-            stream_id: h.stream_id,
-            actor_id: b.items.first().map_or(0, |t| t.actor_id),
-            first_index: b.first_index,
-            next_index: b.first_index,
-            received: 0,
-            lost: 0,
-        });
+        let actor_id = b.items.first().map_or(0, |t| t.actor_id);
+        let s = self
+            .streams
+            .entry(h.stream_id)
+            .or_insert_with(|| StreamStats::new(h.stream_id, actor_id, b.first_index));
+        if s.received == 0 && s.next_index == s.first_index {
+            // The first frame of a stream a summary announced: the stream starts here.
+            (s.first_index, s.next_index) = (b.first_index, b.first_index);
+        }
         s.received += n;
         if b.first_index > s.next_index {
             let gap = b.first_index - s.next_index;
             s.lost += gap;
-            self.transitions_lost += gap;
+            self.transitions_gaps += gap;
             tracing::warn!(
                 stream = format_args!("{:#x}", h.stream_id),
                 lost = gap,
-                lost_total = self.transitions_lost,
+                gaps_total = self.transitions_gaps,
                 "transition stream has a gap (sender dropped frames)"
             );
         }
-        s.next_index = s.next_index.max(b.first_index + n);
+        s.next_index = s.next_index.max(b.first_index.saturating_add(n));
         self.transitions_received += n;
         self.shared.ack(h.stream_id, s.next_index);
         Ok(Some(b))
@@ -156,13 +189,21 @@ impl ServerLink {
         Ok(n)
     }
 
-    /// Next episode summary, if any.
+    /// Next episode summary, if any. Its `stream` counters update the loss figure of the
+    /// sender's transition stream.
     pub fn try_recv_summary(&mut self) -> Result<Option<EpisodeSummary>, LinkError> {
-        let r = self.summaries.try_recv()?.map(|(_, s)| s);
-        if r.is_some() {
-            self.summaries_received += 1;
-        }
-        Ok(r)
+        let Some((h, s)) = self.summaries.try_recv()? else {
+            return Ok(None);
+        };
+        self.summaries_received += 1;
+        // Summaries and transitions of one onboard link share its stream id.
+        let st = self
+            .streams
+            .entry(h.stream_id)
+            .or_insert_with(|| StreamStats::new(h.stream_id, s.actor_id, 0));
+        st.reported.sent = st.reported.sent.max(s.stream.sent);
+        st.reported.dropped = st.reported.dropped.max(s.stream.dropped);
+        Ok(Some(s))
     }
 
     /// Next telemetry report, if any.
@@ -227,7 +268,8 @@ impl ServerLink {
     pub fn counters(&self) -> ServerCounters {
         ServerCounters {
             transitions_received: self.transitions_received,
-            transitions_lost: self.transitions_lost,
+            transitions_lost: self.streams.values().map(StreamStats::not_received).sum(),
+            transitions_dropped_onboard: self.streams.values().map(|s| s.reported.dropped).sum(),
             frames_received: self.transitions.frames_received
                 + self.summaries.frames_received
                 + self.telemetry.frames_received,

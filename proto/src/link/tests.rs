@@ -5,8 +5,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::*;
-use crate::Control;
 use crate::samples;
+use crate::{Control, EpisodeSummary, StreamCounters};
 
 fn cfg(name: &str) -> LinkConfig {
     let fleet = Fleet::new(format!("ut-{name}-{}", std::process::id())).unwrap();
@@ -66,14 +66,22 @@ fn in_process_round_trip_of_every_kind() {
     assert_eq!(out, ts);
 
     assert_eq!(
-        onboard.send_summary(&samples::summary()).unwrap(),
-        Delivery::Delivered
+        onboard.stream_counters(),
+        StreamCounters {
+            sent: 100,
+            dropped: 0
+        }
     );
+    let summary = EpisodeSummary {
+        stream: onboard.stream_counters(),
+        ..samples::summary()
+    };
+    assert_eq!(onboard.send_summary(&summary).unwrap(), Delivery::Delivered);
     assert_eq!(
         onboard.send_telemetry(&samples::telemetry()).unwrap(),
         Delivery::Delivered
     );
-    assert_eq!(server.try_recv_summary().unwrap(), Some(samples::summary()));
+    assert_eq!(server.try_recv_summary().unwrap(), Some(summary));
     assert_eq!(
         server.try_recv_telemetry().unwrap(),
         Some(samples::telemetry())
@@ -230,4 +238,80 @@ fn fleets_are_isolated() {
     );
     assert_eq!(sa.try_recv_transitions().unwrap(), None);
     assert_eq!(ob.counters().transitions_dropped, 1);
+}
+
+/// What a sender reports in its summaries counts as lost when it never arrived: the tail
+/// after the last frame the server saw, and at least what the sender says it dropped.
+#[test]
+fn summaries_make_losses_after_the_last_frame_visible() {
+    let c = cfg("tail").with_actor(2);
+    let _t = Teardown(c.fleet.clone());
+    let mut server = ServerLink::open(&c).unwrap();
+    let mut onboard = OnboardLink::open(&c).unwrap();
+    let ts: Vec<_> = (0..64).map(|i| samples::transition(2, 0, i)).collect();
+    assert_eq!(onboard.send_transitions(&ts).unwrap().delivered, 64);
+    let mut out = Vec::new();
+    assert!(until(Duration::from_secs(1), || {
+        server.drain_transitions(&mut out).unwrap();
+        out.len() == 64
+    }));
+    assert_eq!(server.counters().transitions_lost, 0);
+    // The sender says it sent 100 (36 never came) and could not deliver 10 of them.
+    let s = EpisodeSummary {
+        actor_id: 2,
+        stream: StreamCounters {
+            sent: 100,
+            dropped: 10,
+        },
+        ..samples::summary()
+    };
+    onboard.send_summary(&s).unwrap();
+    assert!(until(Duration::from_secs(1), || server
+        .try_recv_summary()
+        .unwrap()
+        .is_some()));
+    let sc = server.counters();
+    assert_eq!(
+        (sc.transitions_lost, sc.transitions_dropped_onboard),
+        (36, 10)
+    );
+    // A sender's own count is a floor even when the server saw no gap.
+    let s = EpisodeSummary {
+        stream: StreamCounters {
+            sent: 64,
+            dropped: 50,
+        },
+        ..s
+    };
+    onboard.send_summary(&s).unwrap();
+    assert!(until(Duration::from_secs(1), || server
+        .try_recv_summary()
+        .unwrap()
+        .is_some()));
+    assert_eq!(server.counters().transitions_lost, 50);
+}
+
+/// The send window: a live server that acknowledges nothing holds the sender before its
+/// receive buffer could overflow; acks release it.
+#[test]
+fn send_window_fills_without_acks_and_empties_with_them() {
+    let c = cfg("window").with_actor(4);
+    let _t = Teardown(c.fleet.clone());
+    let mut server = ServerLink::open(&c).unwrap();
+    let mut onboard = OnboardLink::open(&c).unwrap();
+    assert!(until(Duration::from_secs(2), || onboard.server_alive()));
+    let ts: Vec<_> = (0..32).map(|i| samples::transition(4, 0, i)).collect();
+    let mut sent = 0u64;
+    while !onboard.send_window_full() {
+        assert_eq!(onboard.send_transitions(&ts).unwrap().dropped, 0);
+        sent += 32;
+        assert!(sent <= SEND_WINDOW, "window never filled");
+    }
+    assert_eq!(sent, SEND_WINDOW);
+    let mut out = Vec::new();
+    assert!(until(Duration::from_secs(2), || {
+        server.drain_transitions(&mut out).unwrap();
+        !onboard.send_window_full()
+    }));
+    assert_eq!(out.len() as u64, SEND_WINDOW);
 }

@@ -1,0 +1,211 @@
+//! Choosing the actor honestly: during training the current actor flies the validation
+//! scenario set ([`ScenarioSet::Validation`], disjoint from the test set) with its mean
+//! action under the final curriculum values and full episodes, exactly as `onboard fly`
+//! judges the exported actor on the test set. The run keeps the best validated actor
+//! (TD7's checkpoint idea: fly the best evaluated policy, not the last, against the
+//! oscillation of off-policy learners) and the test set stays untouched until the end.
+//!
+//! All scenarios step in lockstep so that the actor runs as one batched forward per step.
+
+use shared::{
+    Ablation, EpisodeMetrics, EvalSummary, Scenario, ScenarioSet, Task, UavIsacEnv, WorldConfig,
+};
+use tch::{Device, Kind, Tensor};
+
+use crate::learner::ActorParams;
+
+/// Why a validation run could not fly.
+#[derive(Debug, thiserror::Error)]
+pub enum ValidationError {
+    /// The world refused the configuration or a step.
+    #[error("world model: {0}")]
+    World(String),
+    /// The parameters do not form the `[22, U, U, 14]` actor.
+    #[error("actor parameters: {0}")]
+    Params(String),
+}
+
+/// The actor's layers as tensors: per layer the transposed weight `[in, out]` and bias.
+struct BatchedActor {
+    layers: Vec<(Tensor, Tensor)>,
+}
+
+impl BatchedActor {
+    fn new(p: &ActorParams) -> Result<Self, ValidationError> {
+        let sizes = &p.layer_sizes;
+        let mut layers = Vec::new();
+        let mut at = 0usize;
+        for w in sizes.windows(2) {
+            let (i, o) = (w[0] as usize, w[1] as usize);
+            let end = at + i * o + o;
+            if end > p.params.len() {
+                return Err(ValidationError::Params(format!(
+                    "{} values for layer sizes {sizes:?}",
+                    p.params.len()
+                )));
+            }
+            let weight = Tensor::from_slice(&p.params[at..at + i * o])
+                .view([o as i64, i as i64])
+                .tr()
+                .contiguous();
+            let bias = Tensor::from_slice(&p.params[at + i * o..end]);
+            layers.push((weight, bias));
+            at = end;
+        }
+        if at != p.params.len() || sizes.first() != Some(&(shared::OBS_DIM as u32)) {
+            return Err(ValidationError::Params(format!(
+                "{} values do not match layer sizes {sizes:?}",
+                p.params.len()
+            )));
+        }
+        if sizes.last() != Some(&(2 * shared::ACT_DIM as u32)) {
+            return Err(ValidationError::Params(format!(
+                "head of {:?} outputs, want {} (mean and log σ)",
+                sizes.last(),
+                2 * shared::ACT_DIM
+            )));
+        }
+        Ok(Self { layers })
+    }
+
+    /// `tanh(μ(s))` for a batch of observations `[B, 22]` → `[B, 7]`.
+    fn mean_action(&self, obs: &[f32], batch: usize) -> Vec<f32> {
+        tch::no_grad(|| {
+            let mut x = Tensor::from_slice(obs).view([batch as i64, shared::OBS_DIM as i64]);
+            let last = self.layers.len() - 1;
+            for (k, (w, b)) in self.layers.iter().enumerate() {
+                x = b.addmm(&x, w);
+                if k < last {
+                    x = x.relu();
+                }
+            }
+            let mean = x.narrow(1, 0, shared::ACT_DIM as i64).tanh().contiguous();
+            Vec::<f32>::try_from(&mean.view([-1]).to_kind(Kind::Float).to_device(Device::Cpu))
+                .expect("a float tensor converts")
+        })
+    }
+}
+
+/// Flies the first `scenarios` validation scenarios with the mean action of `params` in
+/// `world` (its task defaults apply), final curriculum values, full episodes.
+pub fn evaluate(
+    params: &ActorParams,
+    world: &WorldConfig,
+    ablation: Ablation,
+    scenarios: usize,
+) -> Result<EvalSummary, ValidationError> {
+    let actor = BatchedActor::new(params)?;
+    let world_err = |e: &dyn std::fmt::Display| ValidationError::World(e.to_string());
+    let task = Task::final_for(world);
+    let mut envs = Vec::with_capacity(scenarios);
+    let mut obs = Vec::with_capacity(scenarios);
+    for i in 0..scenarios {
+        let mut env = UavIsacEnv::new(world.clone(), ablation).map_err(|e| world_err(&e))?;
+        let scenario = Scenario::from_set(
+            ScenarioSet::Validation,
+            i as u64,
+            &world.area,
+            &world.scenario,
+        );
+        obs.push(env.reset_with(scenario, task).map_err(|e| world_err(&e))?);
+        let metrics = EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max);
+        envs.push((env, metrics));
+    }
+    // Indices of the episodes still flying, and their observations in the same order.
+    let mut active: Vec<usize> = (0..scenarios).collect();
+    let mut reports = vec![None; scenarios];
+    let mut flat = Vec::with_capacity(scenarios * shared::OBS_DIM);
+    while !active.is_empty() {
+        flat.clear();
+        for &i in &active {
+            flat.extend_from_slice(&obs[i]);
+        }
+        let actions = actor.mean_action(&flat, active.len());
+        let mut still = Vec::with_capacity(active.len());
+        for (k, &i) in active.iter().enumerate() {
+            let a: [f64; shared::ACT_DIM] =
+                std::array::from_fn(|d| f64::from(actions[k * shared::ACT_DIM + d]));
+            let (env, metrics) = &mut envs[i];
+            let step = env.step(&a).map_err(|e| world_err(&e))?;
+            metrics.observe(&step);
+            obs[i] = step.obs;
+            if step.terminated {
+                reports[i] = Some(metrics.report());
+            } else {
+                still.push(i);
+            }
+        }
+        active = still;
+    }
+    let reports: Vec<_> = reports.into_iter().flatten().collect();
+    Ok(EvalSummary::from_reports(
+        &reports,
+        task.r_min_bps,
+        task.gamma_sens,
+    ))
+}
+
+/// Whether validation result `a` is better than `b`: more completed missions first, then
+/// the higher mission energy efficiency (the paper's objective), then fewer steps.
+pub fn better(a: &EvalSummary, b: &EvalSummary) -> bool {
+    let key = |s: &EvalSummary| {
+        (
+            s.completed,
+            s.mean_ee_completed_mbit_per_j
+                .unwrap_or(s.mean_ee_mbit_per_j),
+            -s.mean_steps_completed.unwrap_or(f64::INFINITY),
+        )
+    };
+    let (ka, kb) = (key(a), key(b));
+    ka.0 > kb.0 || (ka.0 == kb.0 && (ka.1, ka.2) > (kb.1, kb.2))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{DeviceSpec, LearnerConfig};
+    use crate::core::LearnerCore;
+
+    fn untrained() -> ActorParams {
+        let cfg = LearnerConfig {
+            hidden: 32,
+            device: DeviceSpec::Cpu,
+            threads: 1,
+            ..LearnerConfig::default()
+        };
+        LearnerCore::sac(cfg).learner().actor_params().unwrap()
+    }
+
+    #[test]
+    fn flies_every_scenario_to_its_end_and_is_deterministic() {
+        let world = shared::Preset::Guided.world();
+        let p = untrained();
+        let a = evaluate(&p, &world, Ablation::None, 6).unwrap();
+        assert_eq!(a.episodes, 6);
+        assert_eq!(a.outcomes.iter().sum::<usize>(), 6);
+        let b = evaluate(&p, &world, Ablation::None, 6).unwrap();
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let mut p = untrained();
+        p.params.pop();
+        let e = evaluate(&p, &shared::Preset::Guided.world(), Ablation::None, 1)
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("layer sizes"), "{e}");
+    }
+
+    #[test]
+    fn completion_ranks_first() {
+        let mut a = EvalSummary::from_reports(&[], 25e6, 1e10);
+        let mut b = a.clone();
+        a.completed = 3;
+        b.completed = 2;
+        b.mean_ee_mbit_per_j = 9.0;
+        assert!(better(&a, &b) && !better(&b, &a));
+        b.completed = 3;
+        assert!(better(&b, &a));
+    }
+}
