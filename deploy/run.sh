@@ -91,6 +91,7 @@ one_run() {
   wait "$onboard_pid" || die "onboard daemon failed (see $out/onboard.log)"
   trap - EXIT
 
+  target/release/server curves --run "$out" || echo "run.sh: warning: no curves for $out (see above)" >&2
   echo
   echo "== onboard daemon during training =="
   head -n 2 "$out/onboard.txt"
@@ -104,6 +105,7 @@ one_run() {
   done
   echo
   echo "results: $out"
+  [ -f "$out/curves.png" ] && echo "curves: $out/curves.png"
   runs+=("$out")
 }
 

@@ -11,6 +11,9 @@
 //! limiter decides the updates, the published `ActorWeights` are loaded into the onboard
 //! `ActorPolicy`, which acts (sampled actions while training, `tanh(mean)` when evaluated).
 //!
+//! The CI's learning regression check (`server/tests/learning_regression.rs`) runs this
+//! same check and requires a wide margin over the random policy.
+//!
 //! `cargo run --release -p server --example learn_one_node` (≈ 2–3 min on one core;
 //! `LEARN_THREADS=2` for two libtorch threads on an idle machine; `LEARN_STEPS`,
 //! `LEARN_GAMMA`, `LEARN_TAU` override the run, `LEARN_BF16=1` turns on bf16 matmuls).
@@ -140,7 +143,21 @@ fn evaluate(
     Ok(wins as f64 / EVAL_EPISODES as f64)
 }
 
-fn main() -> anyhow::Result<()> {
+/// What one learning check measured.
+#[derive(Debug, Clone, Copy)]
+pub struct CheckResult {
+    /// Success rate of the uniformly random policy.
+    pub random: f64,
+    /// Success rate of the untrained actor's mean action (the weights before any update).
+    pub untrained: f64,
+    /// Success rate of the trained policy's mean action.
+    pub trained: f64,
+    /// Learner updates made.
+    pub updates: u64,
+}
+
+/// Trains for `steps` environment steps and evaluates; `verbose` prints the progress lines.
+pub fn run(steps: u64, verbose: bool) -> anyhow::Result<CheckResult> {
     let world = WorldConfig::default();
     let curriculum = CurriculumConfig::default();
     let task = curriculum.task_at_progress(0.0, &world.task);
@@ -165,30 +182,45 @@ fn main() -> anyhow::Result<()> {
         bf16_matmul: env_or("LEARN_BF16", 0.0) != 0.0,
         ..LearnerConfig::default()
     };
-    println!(
-        "learn_one_node: SAC (hidden {}, batch {}, lr {}, γ {}, τ {}, bf16 {}), {} env steps, \
+    if verbose {
+        println!(
+            "learn_one_node: SAC (hidden {}, batch {}, lr {}, γ {}, τ {}, bf16 {}), {} env steps, \
          {} libtorch threads, d_th = {} m",
-        cfg.hidden,
-        cfg.batch_size,
-        cfg.lr,
-        cfg.gamma,
-        cfg.tau,
-        cfg.bf16_matmul,
-        train_steps(),
-        cfg.threads,
-        task.d_th_m
-    );
+            cfg.hidden,
+            cfg.batch_size,
+            cfg.lr,
+            cfg.gamma,
+            cfg.tau,
+            cfg.bf16_matmul,
+            steps,
+            cfg.threads,
+            task.d_th_m
+        );
+    }
     let random = evaluate(&mut env, task, None)?;
-    println!("random policy success: {:.1}%", 100.0 * random);
+    if verbose {
+        println!("random policy success: {:.1}%", 100.0 * random);
+    }
 
     let mut core = LearnerCore::sac(cfg);
+    let w0 = core.publish_weights()?;
+    let mut initial = ActorPolicy::from_parts(
+        &w0.arch.layer_sizes,
+        HeadKind::SquashedGaussian,
+        &w0.params,
+        w0.version,
+    )?;
+    let untrained = evaluate(&mut env, task, Some(&mut initial))?;
+    if verbose {
+        println!("untrained actor success: {:.1}%", 100.0 * untrained);
+    }
     let mut rng = Rng::new(1);
     let mut act_rng = Rng::new(2);
     let mut policy: Option<ActorPolicy> = None;
     let t0 = Instant::now();
     let (mut episodes, mut recent) = (0u64, Vec::new());
     let mut last_stats = server::learner::UpdateStats::default();
-    while core.progress().env_steps < train_steps() {
+    while core.progress().env_steps < steps {
         let scen = scenario(&mut rng);
         let version = core.weights_version();
         let mut pending = Vec::new();
@@ -214,7 +246,7 @@ fn main() -> anyhow::Result<()> {
         }
         episodes += 1;
         recent.push(won);
-        if episodes % 25 == 0 {
+        if verbose && episodes % 25 == 0 {
             let n = recent.len().min(25);
             let rate = recent[recent.len() - n..].iter().filter(|&&w| w).count() as f64 / n as f64;
             println!(
@@ -239,13 +271,25 @@ fn main() -> anyhow::Result<()> {
         w.version,
     )?;
     let learned = evaluate(&mut env, task, Some(&mut trained))?;
-    println!(
-        "random policy success: {:.1}%   trained policy (mean action) success: {:.1}%   \
-         ({} updates, {:.0} s)",
-        100.0 * random,
-        100.0 * learned,
-        core.learner().updates(),
-        t0.elapsed().as_secs_f64()
-    );
-    Ok(())
+    if verbose {
+        println!(
+            "random policy success: {:.1}%   trained policy (mean action) success: {:.1}%   \
+             ({} updates, {:.0} s)",
+            100.0 * random,
+            100.0 * learned,
+            core.learner().updates(),
+            t0.elapsed().as_secs_f64()
+        );
+    }
+    Ok(CheckResult {
+        random,
+        untrained,
+        trained: learned,
+        updates: core.learner().updates(),
+    })
+}
+
+#[allow(dead_code)] // the regression test includes this file as a module
+fn main() -> anyhow::Result<()> {
+    run(train_steps(), true).map(|_| ())
 }

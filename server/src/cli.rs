@@ -26,6 +26,13 @@ pub enum Command {
     Bench(BenchArgs),
     /// Train CG-SAC from the transitions of live `onboard train` daemons of a fleet.
     Train(TrainArgs),
+    /// Draw the learning curves of a training run (`RUN/curves.png`) from its
+    /// `validation.jsonl` and `metrics.jsonl`, with the greedy planner's level.
+    Curves {
+        /// Run folder (as written by `server train --out`).
+        #[arg(long)]
+        run: PathBuf,
+    },
     /// Write the actor of a checkpoint as the safetensors file `onboard fly --weights` reads.
     Export {
         /// Checkpoint directory (as written by the learner, e.g. the `--resume` folder).

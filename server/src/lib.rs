@@ -16,6 +16,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod config;
 pub mod core;
+pub mod curves;
 pub mod doctor;
 pub mod learner;
 pub mod nets;

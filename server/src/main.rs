@@ -107,6 +107,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 s.checkpoint_dir.display()
             );
         }
+        Command::Curves { run } => {
+            let path = server::curves::draw(&run)
+                .with_context(|| format!("drawing the curves of {}", run.display()))?;
+            println!("curves: {}", path.display());
+        }
         Command::Export { checkpoint, out } => {
             let (version, step) = server::core::export_checkpoint_actor(&checkpoint, &out)
                 .with_context(|| format!("exporting {}", checkpoint.display()))?;

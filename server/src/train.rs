@@ -391,6 +391,13 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         }
         o.open(path).map(std::io::BufWriter::new).map_err(io(path))
     };
+    // The run's profile as it ran (`server curves` and readers of the run folder use it).
+    let profile_path = opts.out_dir.join("profile.toml");
+    let profile_text = toml::to_string(profile).map_err(|e| TrainError::Profile {
+        path: profile_path.display().to_string(),
+        source: Box::new(e),
+    })?;
+    std::fs::write(&profile_path, profile_text).map_err(io(&profile_path))?;
     let mut metrics = open_log(&metrics_path)?;
     let mut validation_log = open_log(&validation_path)?;
     if opts.resume.is_none() {

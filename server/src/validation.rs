@@ -8,7 +8,8 @@
 //! All scenarios step in lockstep so that the actor runs as one batched forward per step.
 
 use shared::{
-    Ablation, EpisodeMetrics, EvalSummary, Scenario, ScenarioSet, Task, UavIsacEnv, WorldConfig,
+    Ablation, Action, EpisodeMetrics, EvalSummary, Observation, Scenario, ScenarioSet, Task,
+    UavIsacEnv, WorldConfig,
 };
 use tch::{Device, Kind, Tensor};
 
@@ -95,6 +96,42 @@ pub fn evaluate(
     scenarios: usize,
 ) -> Result<EvalSummary, ValidationError> {
     let actor = BatchedActor::new(params)?;
+    let mut flat = Vec::with_capacity(scenarios * shared::OBS_DIM);
+    fly(world, ablation, scenarios, |flying| {
+        flat.clear();
+        for (_, obs) in flying {
+            flat.extend_from_slice(*obs);
+        }
+        let a = actor.mean_action(&flat, flying.len());
+        (0..flying.len())
+            .map(|k| std::array::from_fn(|d| f64::from(a[k * shared::ACT_DIM + d])))
+            .collect()
+    })
+}
+
+/// The project's greedy planner ([`shared::planner::greedy_nearest_action`]) on the same
+/// scenarios: the level a learned actor must beat, drawn beside its curves.
+pub fn evaluate_greedy_planner(
+    world: &WorldConfig,
+    ablation: Ablation,
+    scenarios: usize,
+) -> Result<EvalSummary, ValidationError> {
+    fly(world, ablation, scenarios, |flying| {
+        flying
+            .iter()
+            .map(|(env, _)| shared::planner::greedy_nearest_action(env))
+            .collect()
+    })
+}
+
+/// Steps every validation episode in lockstep; `policy` maps the flying episodes (world and
+/// observation) to their actions, in order.
+fn fly(
+    world: &WorldConfig,
+    ablation: Ablation,
+    scenarios: usize,
+    mut policy: impl FnMut(&[(&UavIsacEnv, &Observation)]) -> Vec<Action>,
+) -> Result<EvalSummary, ValidationError> {
     let world_err = |e: &dyn std::fmt::Display| ValidationError::World(e.to_string());
     let task = Task::final_for(world);
     let mut envs = Vec::with_capacity(scenarios);
@@ -111,22 +148,16 @@ pub fn evaluate(
         let metrics = EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max);
         envs.push((env, metrics));
     }
-    // Indices of the episodes still flying, and their observations in the same order.
+    // Indices of the episodes still flying.
     let mut active: Vec<usize> = (0..scenarios).collect();
     let mut reports = vec![None; scenarios];
-    let mut flat = Vec::with_capacity(scenarios * shared::OBS_DIM);
     while !active.is_empty() {
-        flat.clear();
-        for &i in &active {
-            flat.extend_from_slice(&obs[i]);
-        }
-        let actions = actor.mean_action(&flat, active.len());
+        let flying: Vec<_> = active.iter().map(|&i| (&envs[i].0, &obs[i])).collect();
+        let actions = policy(&flying);
         let mut still = Vec::with_capacity(active.len());
-        for (k, &i) in active.iter().enumerate() {
-            let a: [f64; shared::ACT_DIM] =
-                std::array::from_fn(|d| f64::from(actions[k * shared::ACT_DIM + d]));
+        for (&i, a) in active.iter().zip(&actions) {
             let (env, metrics) = &mut envs[i];
-            let step = env.step(&a).map_err(|e| world_err(&e))?;
+            let step = env.step(a).map_err(|e| world_err(&e))?;
             metrics.observe(&step);
             obs[i] = step.obs;
             if step.terminated {
@@ -185,6 +216,14 @@ mod tests {
         assert_eq!(a.outcomes.iter().sum::<usize>(), 6);
         let b = evaluate(&p, &world, Ablation::None, 6).unwrap();
         assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+
+    #[test]
+    fn the_greedy_planner_completes_validation_missions() {
+        let s =
+            evaluate_greedy_planner(&shared::Preset::Guided.world(), Ablation::None, 5).unwrap();
+        assert_eq!(s.episodes, 5);
+        assert!(s.completion_rate >= 0.8, "{s:?}");
     }
 
     #[test]
