@@ -143,6 +143,16 @@ fn evaluate(
     Ok(wins as f64 / EVAL_EPISODES as f64)
 }
 
+/// The onboard actor of published weights.
+fn policy_of(w: &proto::ActorWeights) -> anyhow::Result<ActorPolicy> {
+    Ok(ActorPolicy::from_parts(
+        &w.arch.layer_sizes,
+        HeadKind::SquashedGaussian,
+        &w.params,
+        w.version,
+    )?)
+}
+
 /// What one learning check measured.
 #[derive(Debug, Clone, Copy)]
 pub struct CheckResult {
@@ -203,13 +213,7 @@ pub fn run(steps: u64, verbose: bool) -> anyhow::Result<CheckResult> {
     }
 
     let mut core = LearnerCore::sac(cfg);
-    let w0 = core.publish_weights()?;
-    let mut initial = ActorPolicy::from_parts(
-        &w0.arch.layer_sizes,
-        HeadKind::SquashedGaussian,
-        &w0.params,
-        w0.version,
-    )?;
+    let mut initial = policy_of(&core.publish_weights()?)?;
     let untrained = evaluate(&mut env, task, Some(&mut initial))?;
     if verbose {
         println!("untrained actor success: {:.1}%", 100.0 * untrained);
@@ -236,12 +240,7 @@ pub fn run(steps: u64, verbose: bool) -> anyhow::Result<CheckResult> {
             let (stats, published) = core.insert_and_learn(&o, &a, r, &o2, d, version)?;
             last_stats = stats.unwrap_or(last_stats);
             if let Some(w) = published {
-                policy = Some(ActorPolicy::from_parts(
-                    &w.arch.layer_sizes,
-                    HeadKind::SquashedGaussian,
-                    &w.params,
-                    w.version,
-                )?);
+                policy = Some(policy_of(&w)?);
             }
         }
         episodes += 1;
@@ -263,13 +262,7 @@ pub fn run(steps: u64, verbose: bool) -> anyhow::Result<CheckResult> {
             );
         }
     }
-    let w = core.publish_weights()?;
-    let mut trained = ActorPolicy::from_parts(
-        &w.arch.layer_sizes,
-        HeadKind::SquashedGaussian,
-        &w.params,
-        w.version,
-    )?;
+    let mut trained = policy_of(&core.publish_weights()?)?;
     let learned = evaluate(&mut env, task, Some(&mut trained))?;
     if verbose {
         println!(

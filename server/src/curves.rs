@@ -105,6 +105,8 @@ struct Panel<'a> {
     y_label: &'a str,
     curves: Vec<(&'a str, Series, RGBColor)>,
     planner: Option<f64>,
+    /// A share in [0, 1]: the axis ends at 1.
+    share: bool,
 }
 
 fn draw_panel(
@@ -114,11 +116,7 @@ fn draw_panel(
     let pts = p.curves.iter().flat_map(|c| c.1.iter());
     let x_max = pts.clone().map(|q| q.0).fold(1e-9, f64::max);
     let mut y_max = pts.map(|q| q.1).fold(p.planner.unwrap_or(0.0), f64::max);
-    y_max = if y_max <= 1.0 && p.y_label.contains('%') {
-        1.0
-    } else {
-        y_max * 1.1 + 1e-9
-    };
+    y_max = if p.share { 1.0 } else { y_max * 1.1 + 1e-9 };
     let mut chart = ChartBuilder::on(area)
         .caption(p.title, ("sans-serif", 20))
         .margin(12)
@@ -210,7 +208,7 @@ pub fn draw(run: &Path) -> Result<PathBuf, CurvesError> {
         Panel {
             title: "completion (final curriculum, mean action)",
             x_label: "wall time (min)",
-            y_label: "completion (%/100)",
+            y_label: "completion (share of missions)",
             curves: vec![
                 (
                     "validation",
@@ -224,6 +222,7 @@ pub fn draw(run: &Path) -> Result<PathBuf, CurvesError> {
                 ),
             ],
             planner: planner.as_ref().map(|s| s.completion_rate),
+            share: true,
         },
         Panel {
             title: "energy efficiency, completed missions",
@@ -242,6 +241,7 @@ pub fn draw(run: &Path) -> Result<PathBuf, CurvesError> {
             planner: planner
                 .as_ref()
                 .and_then(|s| s.mean_ee_completed_mbit_per_j),
+            share: false,
         },
         Panel {
             title: "steps, completed missions",
@@ -253,11 +253,12 @@ pub fn draw(run: &Path) -> Result<PathBuf, CurvesError> {
                 blue,
             )],
             planner: planner.as_ref().and_then(|s| s.mean_steps_completed),
+            share: false,
         },
         Panel {
             title: "completion against data",
             x_label: "environment steps (millions)",
-            y_label: "completion (%/100)",
+            y_label: "completion (share of missions)",
             curves: vec![(
                 "validation",
                 series(
@@ -269,6 +270,7 @@ pub fn draw(run: &Path) -> Result<PathBuf, CurvesError> {
                 blue,
             )],
             planner: planner.as_ref().map(|s| s.completion_rate),
+            share: true,
         },
     ];
     for (cell, p) in cells.iter().zip(&panels) {

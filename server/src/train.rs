@@ -340,8 +340,9 @@ struct BestValidation {
     wall_s: f64,
     env_steps: u64,
     updates: u64,
-    #[serde(skip)]
-    summary: Option<shared::EvalSummary>,
+    /// [`crate::validation::score`] of this validation (what a later one must beat, also
+    /// after a resume).
+    score: [f64; 3],
 }
 
 /// Train until a budget (episodes, environment steps, wall time) is reached, or `stop`.
@@ -488,11 +489,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 path: "<validation>".into(),
                 source: Box::new(e),
             })?;
-        let improved = best.as_ref().is_none_or(|b| {
-            b.summary
-                .as_ref()
-                .is_none_or(|bs| crate::validation::better(&s, bs))
-        });
+        let score = crate::validation::score(&s);
+        let improved = best.as_ref().is_none_or(|b| score > b.score);
         let wall_s = started.elapsed().as_secs_f64();
         let line = serde_json::json!({
             "wall_s": wall_s,
@@ -525,7 +523,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 wall_s,
                 env_steps: core.progress().env_steps,
                 updates: core.learner().updates(),
-                summary: Some(s),
+                score,
             };
             core.extra = serde_json::json!({ "best_validation": b });
             *best = Some(b);

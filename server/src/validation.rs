@@ -176,19 +176,17 @@ fn fly(
     ))
 }
 
-/// Whether validation result `a` is better than `b`: more completed missions first, then
-/// the higher mission energy efficiency (the paper's objective), then fewer steps.
-pub fn better(a: &EvalSummary, b: &EvalSummary) -> bool {
-    let key = |s: &EvalSummary| {
-        (
-            s.completed,
-            s.mean_ee_completed_mbit_per_j
-                .unwrap_or(s.mean_ee_mbit_per_j),
-            -s.mean_steps_completed.unwrap_or(f64::INFINITY),
-        )
-    };
-    let (ka, kb) = (key(a), key(b));
-    ka.0 > kb.0 || (ka.0 == kb.0 && (ka.1, ka.2) > (kb.1, kb.2))
+/// How a validation ranks, best first: more completed missions, then the higher mission
+/// energy efficiency (the paper's objective; on completed missions when there are any),
+/// then fewer steps. Compare with `>` (lexicographic); kept in checkpoints.
+pub fn score(s: &EvalSummary) -> [f64; 3] {
+    [
+        s.completion_rate,
+        s.mean_ee_completed_mbit_per_j
+            .unwrap_or(s.mean_ee_mbit_per_j),
+        // Finite, so that the score survives JSON (checkpoints).
+        -s.mean_steps_completed.unwrap_or(1e9),
+    ]
 }
 
 #[cfg(test)]
@@ -239,12 +237,13 @@ mod tests {
     #[test]
     fn completion_ranks_first() {
         let mut a = EvalSummary::from_reports(&[], 25e6, 1e10);
+        a.mean_ee_mbit_per_j = 0.1;
         let mut b = a.clone();
-        a.completed = 3;
-        b.completed = 2;
+        a.completion_rate = 0.6;
+        b.completion_rate = 0.4;
         b.mean_ee_mbit_per_j = 9.0;
-        assert!(better(&a, &b) && !better(&b, &a));
-        b.completed = 3;
-        assert!(better(&b, &a));
+        assert!(score(&a) > score(&b) && score(&b) <= score(&a));
+        b.completion_rate = 0.6;
+        assert!(score(&b) > score(&a));
     }
 }

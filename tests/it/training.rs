@@ -36,6 +36,25 @@ fn stop(child: std::process::Child) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// `server train` beside a daemon started with `daemon_args`; returns the server's stdout
+/// (after checking it succeeded) and the daemon's exit report.
+fn train_beside_daemon(
+    fleet: &Fleet,
+    daemon_args: &[&str],
+    profile: &std::path::Path,
+    out: &std::path::Path,
+) -> (String, String) {
+    let daemon = onboard_with(fleet, daemon_args);
+    let run = server_train_with(fleet, profile, out, &[]);
+    let report = stop(daemon);
+    assert!(
+        run.status.success(),
+        "server train failed: {}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    (String::from_utf8_lossy(&run.stdout).into_owned(), report)
+}
+
 fn server_train(fleet: &Fleet, out: &std::path::Path, extra: &[&str]) -> std::process::Output {
     server_train_with(
         fleet,
@@ -73,15 +92,9 @@ fn tiny_run_swaps_resumes_and_exports_a_flyable_actor() {
     let dir = tempfile::tempdir().unwrap();
     let run = dir.path().join("run");
 
-    let daemon = onboard(&fleet);
-    let out = server_train(&fleet, &run, &[]);
-    let report = stop(daemon);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "server train failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let smoke = workspace_root().join("deploy/profiles/smoke.toml");
+    let (stdout, report) =
+        train_beside_daemon(&fleet, &["--realtime", "--speedup", "2000"], &smoke, &run);
     assert!(stdout.contains("episodes=12 "), "{stdout}");
     let metrics = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
     assert_eq!(metrics.lines().count(), 12);
@@ -185,15 +198,7 @@ horizon_env_steps = 20000
     )
     .unwrap();
     let run = dir.path().join("run");
-    let daemon = onboard_with(&fleet, &[]);
-    let out = server_train_with(&fleet, &profile, &run, &[]);
-    let report = stop(daemon);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "server train failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let (stdout, report) = train_beside_daemon(&fleet, &[], &profile, &run);
     let lines: Vec<serde_json::Value> = std::fs::read_to_string(run.join("metrics.jsonl"))
         .unwrap()
         .lines()
