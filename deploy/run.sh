@@ -12,7 +12,8 @@
 #
 # Does its own set-up (libtorch, release build); idempotent. Results go to
 # results/runs/<profile>-s<seed>-<time>/ (metrics.jsonl, validation.jsonl, checkpoint/,
-# actor.safetensors = the best validated actor, actor-last.safetensors, eval-*.jsonl).
+# actor.safetensors = the best validated actor, actor-last.safetensors, eval-*.jsonl,
+# planner-hover*.jsonl = the planner frontier on the same scenarios, ee-plane.png).
 # UAV_ISAC_ONBOARD_ARGS adds flags to `onboard train` (e.g. "--realtime --speedup 400").
 set -euo pipefail
 
@@ -64,6 +65,9 @@ eval_n=${eval_n:-200}
 preset=$(sed -n 's/^preset *= *"\([a-z_]*\)".*/\1/p' "$profile_file" | head -n 1)
 preset=${preset:-paper}
 
+# The mission planner's hover settings whose points make the EE–steps frontier.
+planner_hovers="0 5 10 20 30"
+
 # One training run and its evaluation flights; prints the run folder last.
 one_run() {
   local seed=$1 out fleet onboard_pid
@@ -103,6 +107,15 @@ one_run() {
     target/release/onboard fly --weights "$file" --preset "$preset" --scenarios "$eval_n" --json >"$out/eval-$actor.jsonl"
     target/release/onboard fly --weights "$file" --preset "$preset" --scenarios "$eval_n"
   done
+  # The planner frontier on the same scenarios: EE means something only beside steps.
+  for hover in $planner_hovers; do
+    target/release/onboard fly --policy planner --hover "$hover" --preset "$preset" \
+      --scenarios "$eval_n" --json >"$out/planner-hover$hover.jsonl"
+  done
+  echo
+  echo "== trained actor against the planner frontier (EE and steps on completed missions) =="
+  target/release/server frontier --run "$out" ||
+    echo "run.sh: warning: no frontier comparison for $out (see above)" >&2
   echo
   echo "results: $out"
   [ -f "$out/curves.png" ] && echo "curves: $out/curves.png"
@@ -138,6 +151,12 @@ print(f"seeds: n={len(rows)} completion_mean={c_mean:.3f} completion_min={c_min:
       f"ee_completed_mean={fmt(ee_mean, '.3f')} ee_completed_min={fmt(ee_min, '.3f')} "
       f"steps_completed_mean={fmt(st_mean, '.1f')} steps_completed_max={fmt(st_max, '.1f')}")
 PY
+  echo
+  echo "== $name: $seeds seeds against the planner frontier =="
+  run_args=()
+  for r in "${runs[@]}"; do run_args+=(--run "$r"); done
+  target/release/server frontier "${run_args[@]}" --out "results/runs/$name-seeds-$(date +%Y%m%d-%H%M%S)-ee-plane.png" ||
+    echo "run.sh: warning: no frontier comparison (see above)" >&2
 else
   one_run "$seed"
 fi

@@ -106,9 +106,16 @@ pub enum SwapAt {
 
 #[derive(Debug, clap::Args)]
 pub struct FlyArgs {
-    /// Actor weights (safetensors, as `server export` writes them).
+    /// Who flies: an exported actor (--weights) or the non-learned mission planner.
+    #[arg(long, value_enum, default_value_t = PolicyArg::Actor)]
+    pub policy: PolicyArg,
+    /// Actor weights (safetensors, as `server export` writes them); required with
+    /// `--policy actor`.
     #[arg(long)]
-    pub weights: PathBuf,
+    pub weights: Option<PathBuf>,
+    /// With `--policy planner`: steps it hovers over each CU after serving it (0: none).
+    #[arg(long)]
+    pub hover: Option<u32>,
     /// Number of scenarios from the seeded test set (ignored with --scenario-file).
     #[arg(long, default_value_t = 100)]
     pub scenarios: usize,
@@ -118,7 +125,7 @@ pub struct FlyArgs {
     /// Scenarios from a file: one JSON object per line, the `trace` input without `actions`.
     #[arg(long, conflicts_with = "scenarios")]
     pub scenario_file: Option<PathBuf>,
-    /// World preset (paper, finish, finish_tracked, guided). Default: the preset recorded in
+    /// World preset (paper, finish, finish_tracked, guided, efficient, efficient_split). Default: the preset recorded in
     /// the weights file (`server train` records it), else paper.
     #[arg(long)]
     pub preset: Option<String>,
@@ -143,6 +150,12 @@ pub struct FlyArgs {
     /// One JSON line per episode, then one summary line.
     #[arg(long)]
     pub json: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyArg {
+    Actor,
+    Planner,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]

@@ -33,6 +33,8 @@ pub fn preset_from_wire(p: proto::Preset) -> Preset {
         proto::Preset::Paper => Preset::Paper,
         proto::Preset::Finish => Preset::Finish,
         proto::Preset::FinishTracked => Preset::FinishTracked,
+        proto::Preset::Efficient => Preset::Efficient,
+        proto::Preset::EfficientSplit => Preset::EfficientSplit,
         proto::Preset::Guided => Preset::Guided,
     }
 }
@@ -42,6 +44,8 @@ pub fn preset_to_wire(p: Preset) -> proto::Preset {
         Preset::Paper => proto::Preset::Paper,
         Preset::Finish => proto::Preset::Finish,
         Preset::FinishTracked => proto::Preset::FinishTracked,
+        Preset::Efficient => proto::Preset::Efficient,
+        Preset::EfficientSplit => proto::Preset::EfficientSplit,
         Preset::Guided => proto::Preset::Guided,
     }
 }

@@ -1,5 +1,7 @@
 //! `onboard fly`: evaluation episodes with the deterministic mean action (spec §4), on
-//! the seeded test set or on scenarios from a file, with no server present.
+//! the seeded test set or on scenarios from a file, with no server present; or the same
+//! episodes flown by the non-learned mission planner (`--policy planner --hover K`), the
+//! yardstick a learner must beat, through the same loop and metrics.
 
 use crate::actor_loop::{EpisodeRunner, Exploration};
 use crate::latency::LatencyRecorder;
@@ -7,6 +9,7 @@ use crate::policy::{ActorPolicy, PolicyError};
 use crate::trace::{ScenarioSpec, TraceError, scenario_spec};
 use serde::{Deserialize, Serialize};
 use shared::metrics::ArrivalRecord;
+use shared::planner::MissionPlanner;
 use shared::{
     Ablation, ConfigError, EpisodeReport, EvalSummary, Outcome, Preset, Scenario, ScenarioSet, Task,
 };
@@ -60,9 +63,18 @@ pub struct TaskOverrides {
     pub sensing_scale: Option<f64>,
 }
 
+/// Who flies.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FlyPolicy {
+    /// An exported actor, with its mean action.
+    Actor { weights: PathBuf },
+    /// [`shared::planner::MissionPlanner`] with `hover_steps` over each CU after serving it.
+    Planner { hover_steps: u32 },
+}
+
 #[derive(Debug, Clone)]
 pub struct FlyOptions {
-    pub weights: PathBuf,
+    pub policy: FlyPolicy,
     pub source: ScenarioSource,
     /// World preset; `None`: the one recorded in the weights file, else `paper`.
     pub preset: Option<Preset>,
@@ -150,6 +162,11 @@ pub struct EpisodeLine<'a> {
 pub struct FlySummary {
     #[serde(flatten)]
     pub eval: EvalSummary,
+    /// `actor` or `planner`.
+    pub policy: &'static str,
+    /// The planner's hover knob (absent for an actor).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hover_steps: Option<u32>,
     pub weights_version: u64,
     pub kernel: &'static str,
     pub forward_p50_us: f64,
@@ -199,12 +216,31 @@ fn plan(opts: &FlyOptions) -> Result<Vec<(Scenario, Task, Ablation)>, FlyError> 
     }
 }
 
+/// Who decides each step: the actor's mean action, or the planner on the world state.
+enum Pilot<'a> {
+    Actor(&'a mut ActorPolicy),
+    Planner(MissionPlanner),
+}
+
 /// Fly `policy` over the planned scenarios with the mean action.
 pub fn fly_policy(
     policy: &mut ActorPolicy,
     opts: &FlyOptions,
-    mut out: impl Write,
+    out: impl Write,
 ) -> Result<FlyResult, FlyError> {
+    fly_with(Pilot::Actor(policy), opts, out)
+}
+
+/// Fly the mission planner over the planned scenarios.
+pub fn fly_planner(
+    hover_steps: u32,
+    opts: &FlyOptions,
+    out: impl Write,
+) -> Result<FlyResult, FlyError> {
+    fly_with(Pilot::Planner(MissionPlanner::new(hover_steps)), opts, out)
+}
+
+fn fly_with(mut pilot: Pilot, opts: &FlyOptions, mut out: impl Write) -> Result<FlyResult, FlyError> {
     let plan = plan(opts)?;
     let world = opts.preset.unwrap_or_default().world();
     let mut runner = EpisodeRunner::new(world, opts.ablation, 0)?;
@@ -215,7 +251,10 @@ pub fn fly_policy(
         runner.begin(scenario, task, Exploration::Mean)?;
         while runner.is_running() {
             let t0 = Instant::now();
-            let (a, lp) = runner.act(policy);
+            let (a, lp) = match &mut pilot {
+                Pilot::Actor(policy) => runner.act(policy),
+                Pilot::Planner(planner) => (planner.act(runner.env()).map(|x| x as f32), 0.0),
+            };
             latency.record(t0.elapsed());
             runner.apply(a, lp);
         }
@@ -240,10 +279,16 @@ pub fn fly_policy(
     }
     let eval = EvalSummary::from_reports(&reports, opts.rate_threshold_bps, opts.sensing_threshold);
     let lat = latency.summary();
+    let (policy, hover_steps, weights_version, kernel) = match &pilot {
+        Pilot::Actor(p) => ("actor", None, p.version(), p.kernel().as_str()),
+        Pilot::Planner(p) => ("planner", Some(p.hover_steps()), 0, "planner"),
+    };
     let summary = FlySummary {
         eval,
-        weights_version: policy.version(),
-        kernel: policy.kernel().as_str(),
+        policy,
+        hover_steps,
+        weights_version,
+        kernel,
         forward_p50_us: lat.p50_us,
         forward_p99_us: lat.p99_us,
         forward_max_us: lat.max_us,
@@ -259,15 +304,20 @@ pub fn fly_policy(
     Ok(FlyResult { reports, summary })
 }
 
-/// `onboard fly --weights FILE …`.
+/// `onboard fly --weights FILE …` or `onboard fly --policy planner --hover K`.
 /// The actor flies the world its file says it was trained in unless `--preset` says
-/// otherwise (a different one is flown, with a warning: its frames may not match).
+/// otherwise (a different one is flown, with a warning: its frames may not match). The
+/// planner thinks in world axes, so it flies the same missions under every preset.
 pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
+    let weights = match &opts.policy {
+        FlyPolicy::Planner { hover_steps } => return fly_planner(*hover_steps, opts, out),
+        FlyPolicy::Actor { weights } => weights,
+    };
     let err = |source| FlyError::Weights {
-        path: opts.weights.display().to_string(),
+        path: weights.display().to_string(),
         source,
     };
-    let file = crate::policy::read_safetensors_file(&opts.weights).map_err(err)?;
+    let file = crate::policy::read_safetensors_file(weights).map_err(err)?;
     let trained_in = file.preset;
     let mut policy = file.into_policy(None).map_err(err)?;
     let mut opts = opts.clone();
@@ -293,7 +343,12 @@ fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
 /// The terminal table of a fly run.
 pub fn render_summary(s: &FlySummary) -> String {
     let e = &s.eval;
+    let policy = match s.hover_steps {
+        Some(h) => format!("{} (hover {h} steps per CU)", s.policy),
+        None => s.policy.to_string(),
+    };
     let rows = [
+        ("policy", policy),
         ("episodes", e.episodes.to_string()),
         ("completion", format!("{:.1} %", 100.0 * e.completion_rate)),
         (
@@ -379,7 +434,7 @@ mod tests {
 
     fn opts(weights: PathBuf, source: ScenarioSource) -> FlyOptions {
         FlyOptions {
-            weights,
+            policy: FlyPolicy::Actor { weights },
             source,
             preset: Some(Preset::Paper),
             ablation: Ablation::None,
@@ -429,6 +484,8 @@ mod tests {
         let s = &lines[3]["summary"];
         assert_eq!(s["episodes"], 3);
         assert_eq!(s["weights_version"], 3);
+        assert_eq!(s["policy"], "actor");
+        assert!(s.get("hover_steps").is_none());
         assert!(s["forward_p50_us"].as_f64().unwrap() > 0.0);
         assert_eq!(res.reports.len(), 3);
         // deterministic: flying again gives the same episodes
@@ -444,6 +501,40 @@ mod tests {
         )
         .unwrap();
         assert_eq!(again.reports, res.reports);
+    }
+
+    #[test]
+    fn planner_flies_the_same_loop_without_weights() {
+        let mut o = opts(
+            PathBuf::from("unused"),
+            ScenarioSource::Set {
+                set: ScenarioSet::Test,
+                count: 4,
+            },
+        );
+        let mut lines = |hover: u32| {
+            o.policy = FlyPolicy::Planner { hover_steps: hover };
+            let mut out = Vec::new();
+            let res = fly(&o, &mut out).unwrap();
+            let text = String::from_utf8(out).unwrap();
+            let last: serde_json::Value =
+                serde_json::from_str(text.lines().last().unwrap()).unwrap();
+            (res, last["summary"].clone())
+        };
+        let (none, s0) = lines(0);
+        let (hover, s10) = lines(10);
+        assert_eq!(s0["policy"], "planner");
+        assert_eq!(s0["hover_steps"], 0);
+        assert_eq!(s10["hover_steps"], 10);
+        assert_eq!(s0["kernel"], "planner");
+        for r in none.reports.iter().chain(&hover.reports) {
+            assert_eq!(r.outcome, Outcome::Success);
+        }
+        assert!(
+            hover.summary.eval.mean_steps_completed.unwrap()
+                > none.summary.eval.mean_steps_completed.unwrap() + 20.0
+        );
+        assert!(render_summary(&hover.summary).contains("planner (hover 10 steps per CU)"));
     }
 
     #[test]

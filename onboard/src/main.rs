@@ -36,14 +36,30 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Fly(a) => {
-            use onboard::fly::{FlyOptions, ScenarioSource, TaskOverrides};
+            use onboard::cli::PolicyArg;
+            use onboard::fly::{FlyOptions, FlyPolicy, ScenarioSource, TaskOverrides};
+            let policy = match (a.policy, a.weights, a.hover) {
+                (PolicyArg::Actor, Some(weights), None) => FlyPolicy::Actor { weights },
+                (PolicyArg::Actor, None, _) => {
+                    anyhow::bail!("--weights FILE is required with --policy actor (the default)")
+                }
+                (PolicyArg::Actor, Some(_), Some(_)) => {
+                    anyhow::bail!("--hover applies to --policy planner only")
+                }
+                (PolicyArg::Planner, None, hover) => FlyPolicy::Planner {
+                    hover_steps: hover.unwrap_or(0),
+                },
+                (PolicyArg::Planner, Some(_), _) => {
+                    anyhow::bail!("--weights applies to --policy actor only")
+                }
+            };
             let set = match a.set {
                 SetArg::Test => shared::ScenarioSet::Test,
                 SetArg::Ablation => shared::ScenarioSet::Ablation,
                 SetArg::Train => shared::ScenarioSet::Train,
             };
             let opts = FlyOptions {
-                weights: a.weights,
+                policy,
                 source: match a.scenario_file {
                     Some(f) => ScenarioSource::File(f),
                     None => ScenarioSource::Set {

@@ -53,6 +53,10 @@ pub enum Preset {
     FinishTracked,
     /// `finish` in the tracked node's frame with λ_nav = 40 (schema 3).
     Guided,
+    /// `guided` with the EE term as bits minus priced energy (schema 5).
+    Efficient,
+    /// `efficient` with the sensing power on a logarithmic scale of a3 (schema 5).
+    EfficientSplit,
 }
 
 /// Reward ablation (spec §3.8): one term set to zero.

@@ -5,7 +5,9 @@
 //! edge link, so a variant can be judged in minutes before it goes into a profile.
 //!
 //! `cargo run --release -p server --example learn_mission` — settings by environment:
-//! `LM_PRESET` (guided), `LM_NAV` (λ_nav override), `LM_RSCALE` (reward scale for the
+//! `LM_PRESET` (guided), `LM_NAV` (λ_nav override), `LM_EE` (λ_EE override), `LM_EE_PRICE`
+//! (η* of the `bits_minus_energy` EE form, bit/J), `LM_KB` (κ_β, the user
+//! allocation's softmax sharpness), `LM_RSCALE` (reward scale for the
 //! learner, 1), `LM_TRUNC` (training episodes cut after this many steps, bootstrapped; 0 = off),
 //! `LM_TIME` (training seconds, 300), `LM_HORIZON` (curriculum horizon episodes, 300),
 //! `LM_THREADS` (1), `LM_BATCH` (256), `LM_WARMUP` (5000), `LM_EVAL` (held-out scenarios, 100),
@@ -113,6 +115,15 @@ fn main() -> anyhow::Result<()> {
     let mut world: WorldConfig = preset.world();
     if let Ok(v) = std::env::var("LM_NAV") {
         world.reward.lambda_nav = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("LM_EE") {
+        world.reward.lambda_ee = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("LM_KB") {
+        world.power.beta_softmax_sharpness = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("LM_EE_PRICE") {
+        world.reward.ee_price_bit_per_j = v.parse()?;
     }
     let cut = env_f("LM_TRUNC", 0.0) as u32;
     let budget_s = env_f("LM_TIME", 300.0);

@@ -27,11 +27,22 @@ pub enum Command {
     /// Train CG-SAC from the transitions of live `onboard train` daemons of a fleet.
     Train(TrainArgs),
     /// Draw the learning curves of a training run (`RUN/curves.png`) from its
-    /// `validation.jsonl` and `metrics.jsonl`, with the greedy planner's level.
+    /// `validation.jsonl` and `metrics.jsonl`, with the mission planner's level (no hover).
     Curves {
         /// Run folder (as written by `server train --out`).
         #[arg(long)]
         run: PathBuf,
+    },
+    /// The trained actors of runs against the planner frontier in the EE–steps plane (each
+    /// run folder's `eval-trained.jsonl` and `planner-hover*.jsonl`, as `deploy/run.sh`
+    /// writes them): a table, `frontier:` lines with each margin, and a PNG.
+    Frontier {
+        /// Run folder; repeat for several seeds.
+        #[arg(long = "run", required = true)]
+        runs: Vec<PathBuf>,
+        /// Picture to write. Default: `ee-plane.png` in the first run folder.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Write the actor of a checkpoint as the safetensors file `onboard fly --weights` reads.
     Export {

@@ -1,8 +1,8 @@
 //! `server curves --run DIR`: the learning-curve picture of a training run,
 //! `DIR/curves.png`. Validation completion, energy efficiency and steps (from
 //! `validation.jsonl`) against wall time, completion also against environment steps, the
-//! training window's completion (from `metrics.jsonl`) beside it, and the project's greedy
-//! planner on the same validation scenarios as a dashed line.
+//! training window's completion (from `metrics.jsonl`) beside it, and the project's mission
+//! planner (no hover) on the same validation scenarios as a dashed line.
 
 use std::path::{Path, PathBuf};
 
@@ -31,6 +31,9 @@ pub enum CurvesError {
     /// Nothing to draw.
     #[error("`{path}` holds no validation: was the run trained with `validation_every_s` > 0?")]
     Empty { path: String },
+    /// A file or set of files lacks what a picture needs.
+    #[error("`{path}` holds no {what}")]
+    Missing { path: String, what: &'static str },
     /// No font for the labels.
     #[error(
         "no TrueType font for the labels: none of {tried} exists (set UAV_ISAC_FONT to a .ttf file)"
@@ -47,7 +50,7 @@ const FONTS: [&str; 3] = [
     "/usr/share/fonts/TTF/DejaVuSans.ttf",
 ];
 
-fn register_font() -> Result<(), CurvesError> {
+pub(crate) fn register_font() -> Result<(), CurvesError> {
     let candidates: Vec<PathBuf> = std::env::var_os("UAV_ISAC_FONT")
         .map(PathBuf::from)
         .into_iter()
@@ -71,7 +74,7 @@ fn register_font() -> Result<(), CurvesError> {
     })
 }
 
-fn read_jsonl(path: &Path) -> Result<Vec<Value>, CurvesError> {
+pub(crate) fn read_jsonl(path: &Path) -> Result<Vec<Value>, CurvesError> {
     let text = std::fs::read_to_string(path).map_err(|source| CurvesError::Read {
         path: path.display().to_string(),
         source,
@@ -150,7 +153,7 @@ fn draw_panel(
         chart
             .draw_series(dashes)
             .map_err(|e| e.to_string())?
-            .label("greedy planner")
+            .label("mission planner, no hover")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(1)));
     }
     chart
@@ -183,7 +186,7 @@ pub fn draw(run: &Path) -> Result<PathBuf, CurvesError> {
             let mut world = preset.world();
             world.task = p.task.clone();
             let n = validation[0]["validation/scenarios"].as_u64()? as usize;
-            crate::validation::evaluate_greedy_planner(&world, ablation, n).ok()
+            crate::validation::evaluate_planner(&world, ablation, n, 0).ok()
         });
     register_font()?;
     let out = run.join("curves.png");

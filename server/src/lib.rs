@@ -18,6 +18,7 @@ pub mod config;
 pub mod core;
 pub mod curves;
 pub mod doctor;
+pub mod frontier;
 pub mod learner;
 pub mod nets;
 pub mod optim;

@@ -107,6 +107,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 s.checkpoint_dir.display()
             );
         }
+        Command::Frontier { runs, out } => {
+            let out = out.unwrap_or_else(|| runs[0].join("ee-plane.png"));
+            let (frontier, margins) = server::frontier::compare(&runs, &out)
+                .context("comparing the runs with the planner frontier")?;
+            print!("{}", server::frontier::render(&frontier, &margins));
+            println!("ee-plane: {}", out.display());
+        }
         Command::Curves { run } => {
             let path = server::curves::draw(&run)
                 .with_context(|| format!("drawing the curves of {}", run.display()))?;

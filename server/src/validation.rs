@@ -99,7 +99,7 @@ pub fn evaluate(
     let mut flat = Vec::with_capacity(scenarios * shared::OBS_DIM);
     fly(world, ablation, scenarios, |flying| {
         flat.clear();
-        for (_, obs) in flying {
+        for (_, _, obs) in flying {
             flat.extend_from_slice(*obs);
         }
         let a = actor.mean_action(&flat, flying.len());
@@ -109,28 +109,31 @@ pub fn evaluate(
     })
 }
 
-/// The project's greedy planner ([`shared::planner::greedy_nearest_action`]) on the same
-/// scenarios: the level a learned actor must beat, drawn beside its curves.
-pub fn evaluate_greedy_planner(
+/// The project's mission planner ([`shared::planner::MissionPlanner`], no hover: the
+/// frontier's fastest point) on the same scenarios: the level a learned actor must beat,
+/// drawn beside its curves.
+pub fn evaluate_planner(
     world: &WorldConfig,
     ablation: Ablation,
     scenarios: usize,
+    hover_steps: u32,
 ) -> Result<EvalSummary, ValidationError> {
+    let mut planners = vec![shared::planner::MissionPlanner::new(hover_steps); scenarios];
     fly(world, ablation, scenarios, |flying| {
         flying
             .iter()
-            .map(|(env, _)| shared::planner::greedy_nearest_action(env))
+            .map(|&(i, env, _)| planners[i].act(env))
             .collect()
     })
 }
 
-/// Steps every validation episode in lockstep; `policy` maps the flying episodes (world and
-/// observation) to their actions, in order.
+/// Steps every validation episode in lockstep; `policy` maps the flying episodes (index,
+/// world and observation) to their actions, in order.
 fn fly(
     world: &WorldConfig,
     ablation: Ablation,
     scenarios: usize,
-    mut policy: impl FnMut(&[(&UavIsacEnv, &Observation)]) -> Vec<Action>,
+    mut policy: impl FnMut(&[(usize, &UavIsacEnv, &Observation)]) -> Vec<Action>,
 ) -> Result<EvalSummary, ValidationError> {
     let world_err = |e: &dyn std::fmt::Display| ValidationError::World(e.to_string());
     let task = Task::final_for(world);
@@ -152,7 +155,7 @@ fn fly(
     let mut active: Vec<usize> = (0..scenarios).collect();
     let mut reports = vec![None; scenarios];
     while !active.is_empty() {
-        let flying: Vec<_> = active.iter().map(|&i| (&envs[i].0, &obs[i])).collect();
+        let flying: Vec<_> = active.iter().map(|&i| (i, &envs[i].0, &obs[i])).collect();
         let actions = policy(&flying);
         let mut still = Vec::with_capacity(active.len());
         for (&i, a) in active.iter().zip(&actions) {
@@ -217,11 +220,13 @@ mod tests {
     }
 
     #[test]
-    fn the_greedy_planner_completes_validation_missions() {
-        let s =
-            evaluate_greedy_planner(&shared::Preset::Guided.world(), Ablation::None, 5).unwrap();
+    fn the_planner_completes_validation_missions_and_hover_costs_steps() {
+        let world = shared::Preset::Guided.world();
+        let s = evaluate_planner(&world, Ablation::None, 5, 0).unwrap();
         assert_eq!(s.episodes, 5);
-        assert!(s.completion_rate >= 0.8, "{s:?}");
+        assert_eq!(s.completion_rate, 1.0, "{s:?}");
+        let h = evaluate_planner(&world, Ablation::None, 5, 10).unwrap();
+        assert!(h.mean_steps_completed > s.mean_steps_completed, "{h:?}");
     }
 
     #[test]

@@ -2,13 +2,19 @@
 //! state of a non-learned planner that completes the mission, against a loiterer that
 //! circles at V_eco until the step cap and a policy that flies straight out of the area, on the first N test scenarios, paper preset, final
 //! curriculum values, for the `paper` preset and the project's `finish` preset.
-//! The `guided` preset too; a second argument sets γ (the `default` profile learns with 0.95).
+//! The `guided` and `efficient` presets too; a second argument sets γ (the `default` profile
+//! learns with 0.95). The mission planner's rows (and its path with a worse power split or
+//! at 1.3 × the speed) show what each weighted term (discounted, right-hand columns) pays
+//! for the power split and for V_eco.
 //! `cargo run --release -p shared --example reward_analysis [N] [GAMMA]`
 
-use shared::planner::{greedy_nearest_action, loiter_action};
+use shared::planner::{MissionPlanner, greedy_nearest_action, loiter_action};
+use std::cell::RefCell;
 use shared::{Ablation, EpisodeMetrics, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
 
 struct Row {
+    /// Discounted sums of the weighted terms: nav, visit, EE, speed, penalties, terminal.
+    terms: [f64; 6],
     discounted: f64,
     undiscounted: f64,
     completed: bool,
@@ -26,10 +32,27 @@ fn run(
     env.reset_with(sc, Task::final_for(&cfg)).unwrap();
     let mut m = EpisodeMetrics::new(cfg.kinematics.dt_s, cfg.kinematics.n_max);
     let (mut disc, mut g) = (0.0, 1.0);
+    let mut terms = [0.0; 6];
+    let w = &cfg.reward;
+    let w_pen = Task::final_for(&cfg).w_pen;
     loop {
         let a = policy(env);
         let s = env.step(&a).unwrap();
         m.observe(&s);
+        let p = &s.reward;
+        let parts = [
+            w.lambda_nav * p.nav,
+            w.lambda_visit * p.visit,
+            0.0,
+            w.lambda_spd * (p.spd - w.spd_baseline),
+            -w_pen * (p.pen_rate + p.pen_sens),
+            p.term,
+        ];
+        // The EE term is what the total holds beyond the others (its form is the preset's).
+        let ee = p.total - parts.iter().sum::<f64>();
+        for (i, x) in parts.iter().enumerate() {
+            terms[i] += g * if i == 2 { ee } else { *x };
+        }
         disc += g * s.reward.total;
         g *= gamma;
         if s.terminated {
@@ -38,6 +61,7 @@ fn run(
     }
     let r = m.report();
     Row {
+        terms,
         discounted: disc,
         undiscounted: r.episode_return,
         completed: r.outcome == Outcome::Success,
@@ -56,10 +80,14 @@ fn main() {
         .nth(2)
         .and_then(|s| s.parse().ok())
         .unwrap_or(0.99);
-    for preset in [Preset::Paper, Preset::Finish, Preset::Guided] {
+    for preset in [Preset::Paper, Preset::Finish, Preset::Guided, Preset::Efficient] {
         let cfg = preset.world();
         let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
-        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 3] = [
+        let planner = |hover: u32| {
+            let p = RefCell::new(MissionPlanner::new(hover));
+            move |e: &UavIsacEnv| p.borrow_mut().act(e)
+        };
+        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 7] = [
             (
                 "greedy planner (completes)",
                 Box::new(greedy_nearest_action),
@@ -67,6 +95,35 @@ fn main() {
             (
                 "loiter at V_eco until the cap",
                 Box::new(|e: &UavIsacEnv| loiter_action(e, 150.0)),
+            ),
+            ("mission planner, no hover", Box::new(planner(0))),
+            ("mission planner, hover 10", Box::new(planner(10))),
+            (
+                // The same path with 20 % of the RF power for communication: what the
+                // reward pays for the power split.
+                "planner, comm share 20 %",
+                Box::new({
+                    let p = planner(0);
+                    move |e: &UavIsacEnv| {
+                        let mut a = p(e);
+                        a[3] = a[3].min(-0.6);
+                        a
+                    }
+                }),
+            ),
+            (
+                // The same path at 1.3 × the speed (32 m/s cruise instead of V_eco):
+                // what the reward pays for V_eco. Frame-independent: a scale of (a0, a1).
+                "planner at 1.3 x speed",
+                Box::new({
+                    let p = planner(0);
+                    move |e: &UavIsacEnv| {
+                        let mut a = p(e);
+                        a[0] *= 1.3;
+                        a[1] *= 1.3;
+                        a
+                    }
+                }),
             ),
             (
                 "leave the area at full speed",
@@ -80,8 +137,9 @@ fn main() {
             preset.name()
         );
         println!(
-            "{:<32} {:>12} {:>14} {:>11} {:>8} {:>9}",
-            "policy", "disc. return", "undisc. return", "completion", "steps", "EE Mbit/J"
+            "{:<32} {:>12} {:>14} {:>11} {:>8} {:>9} | {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}",
+            "policy", "disc. return", "undisc. return", "completion", "steps", "EE Mbit/J",
+            "nav", "visit", "EE", "speed", "pen", "term"
         );
         for (name, p) in &policies {
             let rows: Vec<Row> = (0..n)
@@ -97,19 +155,22 @@ fn main() {
             let mean =
                 |f: &dyn Fn(&Row) -> f64| rows.iter().map(f).sum::<f64>() / rows.len() as f64;
             let disc = mean(&|r| r.discounted);
+            let t: Vec<f64> = (0..6).map(|i| mean(&|r| r.terms[i])).collect();
             println!(
-                "{:<32} {:>12.1} {:>14.1} {:>10.0}% {:>8.1} {:>9.3}",
+                "{:<32} {:>12.1} {:>14.1} {:>10.0}% {:>8.1} {:>9.3} | {:>7.0} {:>7.0} {:>7.0} {:>7.0} {:>7.0} {:>7.0}",
                 name,
                 disc,
                 mean(&|r| r.undiscounted),
                 100.0 * mean(&|r| f64::from(u8::from(r.completed))),
                 mean(&|r| f64::from(r.steps)),
-                mean(&|r| r.ee)
+                mean(&|r| r.ee),
+                t[0], t[1], t[2], t[3], t[4], t[5]
             );
             line.push(format!(
                 "{}_{}={disc:.1}",
                 preset.name(),
-                ["planner", "loiter", "leave"][line.len() % 3]
+                ["planner", "loiter", "mission", "mission_hover10", "split20", "fast", "leave"]
+                    [line.len() % 7]
             ));
         }
     }

@@ -26,7 +26,7 @@ pub enum ConfigError {
     Invalid { field: &'static str, reason: String },
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
-    #[error("unknown preset `{0}` (known: paper, finish, finish_tracked, guided)")]
+    #[error("unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_split)")]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
     UnknownAblation(String),
@@ -84,14 +84,30 @@ pub enum Preset {
     /// (λ_nav · V_eco / V_max ≈ 24.7 against λ_EE ≈ 20): the learning signal is dense instead
     /// of waiting for a service event. Measured with `server --example learn_mission`.
     Guided,
+    /// `guided` with the EE term as bits minus priced energy (EeForm::BitsMinusEnergy,
+    /// η* = 0.9 Mbit/J, 100 Mbps a unit, λ_EE = 40): the mission's EE is a ratio of sums,
+    /// and under `guided` the full communication share is worth ≈ 1.7 a step and flying at
+    /// 32 m/s instead of V_eco nothing through the EE term. Here the full share is worth
+    /// ≈ 9 a step and 32 m/s costs ≈ 17 a step more than V_eco; η* is above what a step in
+    /// transit or circling achieves, so every step still costs and finishing still pays
+    /// (`examples/reward_analysis.rs`).
+    Efficient,
+    /// `efficient` with the sensing power on a logarithmic scale of a3
+    /// (SensingSplit::Logarithmic, 3 decades): measured in transit, `efficient`'s actor still
+    /// gave sensing 10–85 % of the RF budget far from any target, where the linear split
+    /// puts a3 ≈ 0 at half the budget; here a3 ≈ 0 is 0.16 W, and the 0.5–1.2 W a service
+    /// needs sits at a3 ≈ −0.4 … −0.6.
+    EfficientSplit,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 4] = [
+    pub const ALL: [Preset; 6] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
         Preset::Guided,
+        Preset::Efficient,
+        Preset::EfficientSplit,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -100,6 +116,8 @@ impl Preset {
             "finish" => Ok(Preset::Finish),
             "finish_tracked" => Ok(Preset::FinishTracked),
             "guided" => Ok(Preset::Guided),
+            "efficient" => Ok(Preset::Efficient),
+            "efficient_split" => Ok(Preset::EfficientSplit),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -110,6 +128,8 @@ impl Preset {
             Preset::Finish => "finish",
             Preset::FinishTracked => "finish_tracked",
             Preset::Guided => "guided",
+            Preset::Efficient => "efficient",
+            Preset::EfficientSplit => "efficient_split",
         }
     }
 
@@ -117,7 +137,11 @@ impl Preset {
         let mut w = WorldConfig::default();
         if matches!(
             self,
-            Preset::Finish | Preset::FinishTracked | Preset::Guided
+            Preset::Finish
+                | Preset::FinishTracked
+                | Preset::Guided
+                | Preset::Efficient
+                | Preset::EfficientSplit
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -129,9 +153,22 @@ impl Preset {
         if self == Preset::FinishTracked {
             w.observation = ObservationMode::TrackedNode;
         }
-        if self == Preset::Guided {
+        if matches!(
+            self,
+            Preset::Guided | Preset::Efficient | Preset::EfficientSplit
+        ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
+        }
+        if matches!(self, Preset::Efficient | Preset::EfficientSplit) {
+            w.reward.ee_form = EeForm::BitsMinusEnergy;
+            w.reward.ee_price_bit_per_j = 0.9e6;
+            w.reward.ee_bits_scale_bps = 1.0e8;
+            w.reward.lambda_ee = 40.0;
+        }
+        if self == Preset::EfficientSplit {
+            w.power.sensing_split = SensingSplit::Logarithmic;
+            w.power.sensing_split_decades = 3.0;
         }
         w
     }
@@ -294,6 +331,24 @@ pub struct PowerConfig {
     pub p_elec_w: f64,
     /// κ_β **[choice]**: softmax sharpness of the per-user power allocation.
     pub beta_softmax_sharpness: f64,
+    /// How a3 sets the sensing share (spec §3.1: linear).
+    pub sensing_split: SensingSplit,
+    /// Decades of sensing power that a3 spans under `sensing_split = "logarithmic"`.
+    pub sensing_split_decades: f64,
+}
+
+/// How the action's a3 splits P_max between communication and sensing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensingSplit {
+    /// Spec §3.1: ω = (a3 + 1)/2, P_sens = (1 − ω) P_max.
+    #[default]
+    Linear,
+    /// P_sens = P_max · 10^(−decades · (a3 + 1)/2), ω = 1 − P_sens / P_max: a3 = −1 gives all
+    /// the power to sensing as in the spec, a3 = +1 leaves it P_max · 10^−decades. Sensing
+    /// needs about 0.5–1.2 W of the 5 W, and only within d_th of a target; on the linear
+    /// scale a policy whose a3 sits near 0 spends half the budget on it everywhere.
+    Logarithmic,
 }
 
 impl Default for PowerConfig {
@@ -305,6 +360,8 @@ impl Default for PowerConfig {
             p_max_w: 5.0,
             p_elec_w: 10.0,
             beta_softmax_sharpness: 3.0,
+            sensing_split: SensingSplit::Linear,
+            sensing_split_decades: 3.0,
         }
     }
 }
@@ -399,8 +456,31 @@ pub struct RewardConfig {
     pub eta_ref_bit_per_j: f64,
     /// Subtracted from R_spd in the total (0 in the paper; 1 in `finish`).
     pub spd_baseline: f64,
-    /// Subtracted from η̂ in the total (0 in the paper; 1 in `finish`).
+    /// Subtracted from η̂ in the total (0 in the paper; 1 in `finish`). Used by
+    /// `ee_form = "normalised"` only.
     pub ee_baseline: f64,
+    /// How the EE term enters the total (the reported part `ee` is η̂ either way).
+    pub ee_form: EeForm,
+    /// η*, the price of energy in bit/J for `ee_form = "bits_minus_energy"`: a step pays
+    /// only where its own efficiency Σ R_m / P_total beats η*.
+    pub ee_price_bit_per_j: f64,
+    /// Bit rate that counts as one unit of the `bits_minus_energy` term.
+    pub ee_bits_scale_bps: f64,
+}
+
+/// How the per-step EE term enters the reward total.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EeForm {
+    /// Spec §3.8: λ_EE · (η̂ − ee_baseline), η̂ = clip(Σ R_m / P_total / η_ref, 0, 1).
+    #[default]
+    Normalised,
+    /// λ_EE · (Σ R_m − η* · P_total) / ee_bits_scale: the mission's bits minus the priced
+    /// energy, summed over the steps (Dinkelbach's linearisation of a ratio objective).
+    /// The mission EE is bits / energy, a ratio of sums, so what raises it is any step
+    /// whose own ratio beats η*; η̂ (a per-step ratio, clipped and averaged) moves by a
+    /// tenth of a unit for the full power split and is blind to the energy of speed.
+    BitsMinusEnergy,
 }
 
 impl Default for RewardConfig {
@@ -418,6 +498,9 @@ impl Default for RewardConfig {
             eta_ref_bit_per_j: 2.0e6,
             spd_baseline: 0.0,
             ee_baseline: 0.0,
+            ee_form: EeForm::Normalised,
+            ee_price_bit_per_j: 0.9e6,
+            ee_bits_scale_bps: 1.0e8,
         }
     }
 }
@@ -565,6 +648,7 @@ impl WorldConfig {
         positive("power.p_max_w", p.p_max_w)?;
         non_negative("power.p_elec_w", p.p_elec_w)?;
         non_negative("power.beta_softmax_sharpness", p.beta_softmax_sharpness)?;
+        positive("power.sensing_split_decades", p.sensing_split_decades)?;
         let c = &self.channel;
         positive("channel.bandwidth_hz", c.bandwidth_hz)?;
         positive("channel.noise_w", c.noise_w)?;
@@ -597,6 +681,8 @@ impl WorldConfig {
         non_negative("reward.spd_baseline", r.spd_baseline)?;
         non_negative("reward.ee_baseline", r.ee_baseline)?;
         positive("reward.eta_ref_bit_per_j", r.eta_ref_bit_per_j)?;
+        non_negative("reward.ee_price_bit_per_j", r.ee_price_bit_per_j)?;
+        positive("reward.ee_bits_scale_bps", r.ee_bits_scale_bps)?;
         let sc = &self.scenario;
         non_negative("scenario.node_margin_m", sc.node_margin_m)?;
         non_negative("scenario.min_node_separation_m", sc.min_node_separation_m)?;

@@ -3,7 +3,7 @@
 //! observations in f32. No I/O, no clock, no allocation per step.
 
 use crate::config::{
-    ACT_DIM, Ablation, ConfigError, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, ObservationMode,
+    ACT_DIM, Ablation, ConfigError, EeForm, SensingSplit, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, ObservationMode,
     Task, WorldConfig,
 };
 use crate::physics::{self, Derived};
@@ -403,7 +403,7 @@ impl UavIsacEnv {
             v_cmd[0] *= s;
             v_cmd[1] *= s;
         }
-        let comm_share = (a[3] + 1.0) * 0.5;
+        let comm_share = self.comm_share_of(a[3]);
         let kb = self.cfg.power.beta_softmax_sharpness;
         let logits = [kb * a[4], kb * a[5], kb * a[6]];
         // Shift by the largest logit (exp cannot overflow for any configured sharpness);
@@ -433,6 +433,32 @@ impl UavIsacEnv {
             p_comm_w: p_comm,
             p_sens_w: p_sens,
             p_cu_w: [beta[0] * p_comm, beta[1] * p_comm, beta[2] * p_comm],
+        }
+    }
+
+    /// ω for a (saturated) a3, per the configured sensing split.
+    #[inline]
+    fn comm_share_of(&self, a3: f64) -> f64 {
+        let p = &self.cfg.power;
+        match p.sensing_split {
+            SensingSplit::Linear => (a3 + 1.0) * 0.5,
+            SensingSplit::Logarithmic => {
+                1.0 - 10f64.powf(-p.sensing_split_decades * (a3 + 1.0) * 0.5)
+            }
+        }
+    }
+
+    /// The a3 that gives sensing `p_sens_w` (clamped to what a3 can reach) under this
+    /// world's sensing split: non-learned policies set the split through it.
+    pub fn split_action_for_sensing_power(&self, p_sens_w: f64) -> f64 {
+        let p = &self.cfg.power;
+        let share = (p_sens_w / p.p_max_w).clamp(0.0, 1.0);
+        match p.sensing_split {
+            SensingSplit::Linear => 1.0 - 2.0 * share,
+            SensingSplit::Logarithmic if share > 0.0 => {
+                (-2.0 * share.log10() / p.sensing_split_decades - 1.0).clamp(-1.0, 1.0)
+            }
+            SensingSplit::Logarithmic => 1.0,
         }
     }
 
@@ -602,6 +628,13 @@ impl UavIsacEnv {
         let rw = &cfg.reward;
         let ee =
             ((rates[0] + rates[1] + rates[2]) / p_total / rw.eta_ref_bit_per_j).clamp(0.0, 1.0);
+        let ee_term = match rw.ee_form {
+            EeForm::Normalised => ee - rw.ee_baseline,
+            EeForm::BitsMinusEnergy => {
+                (rates[0] + rates[1] + rates[2] - rw.ee_price_bit_per_j * p_total)
+                    / rw.ee_bits_scale_bps
+            }
+        };
         let spd = 1.0 - (speed_xy - d.v_eco).abs() / k.v_max_mps;
         let mut pen_rate = 0.0;
         for r in rates {
@@ -668,7 +701,7 @@ impl UavIsacEnv {
         };
         let total = w_nav * nav
             + rw.lambda_visit * visit
-            + w_ee * (ee - rw.ee_baseline)
+            + w_ee * ee_term
             + rw.lambda_spd * (spd - rw.spd_baseline)
             - w_rate * pen_rate
             - w_sens * pen_sens

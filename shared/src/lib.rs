@@ -24,7 +24,7 @@ pub mod planner;
 pub mod scenario;
 
 pub use config::{
-    ACT_DIM, Ablation, ConfigError, Interference, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, Preset,
+    ACT_DIM, Ablation, ConfigError, EeForm, Interference, SensingSplit, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, Preset,
     Task, WorldConfig,
 };
 pub use curriculum::{CurriculumConfig, CurriculumValues};

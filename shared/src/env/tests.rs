@@ -355,6 +355,54 @@ fn finish_preset_shifts_speed_and_ee_terms_by_their_weights() {
 }
 
 #[test]
+fn efficient_preset_prices_energy_in_the_total_and_keeps_the_reported_ee_part() {
+    // Same step under `guided` and `efficient` (same frame, same λ_nav): the parts are equal
+    // and the totals differ exactly by the EE term's two forms.
+    let a = [0.5, 1.0, -0.4, 0.2, 1.0, -1.0, 0.3];
+    let step = |preset: Preset| {
+        let mut env = UavIsacEnv::new(preset.world(), Ablation::None).unwrap();
+        env.reset_with(hand_scenario(), Task::default()).unwrap();
+        env.step(&a).unwrap()
+    };
+    let (g, e) = (step(Preset::Guided), step(Preset::Efficient));
+    assert_eq!(e.reward.ee, g.reward.ee);
+    assert_eq!(e.obs, g.obs);
+    let w = Preset::Efficient.world().reward;
+    let sum: f64 = e.rates_bps.iter().sum();
+    let priced = w.lambda_ee * (sum - 0.9e6 * e.p_total_w) / 1.0e8;
+    let normalised = 20.0 * (g.reward.ee - 1.0);
+    assert!((e.reward.total - g.reward.total - (priced - normalised)).abs() < 1e-9);
+    // A step in transit is below the price: it costs.
+    assert!(priced < 0.0, "{priced}");
+    // Ablation no_ee removes the priced term too.
+    let mut env = UavIsacEnv::new(Preset::Efficient.world(), Ablation::NoEe).unwrap();
+    env.reset_with(hand_scenario(), Task::default()).unwrap();
+    let no_ee = env.step(&a).unwrap();
+    assert!((e.reward.total - no_ee.reward.total - priced).abs() < 1e-9);
+}
+
+#[test]
+fn logarithmic_sensing_split_spans_its_decades_and_inverts() {
+    let env = UavIsacEnv::new(Preset::EfficientSplit.world(), Ablation::None).unwrap();
+    let p_sens = |a3: f64| env.decode_action(&[0.0, 0.0, 0.0, a3, 0.0, 0.0, 0.0]).p_sens_w;
+    assert!((p_sens(-1.0) - 5.0).abs() < 1e-12);
+    assert!((p_sens(1.0) - 5.0e-3).abs() < 1e-12);
+    assert!((p_sens(0.0) - 5.0 * 10f64.powf(-1.5)).abs() < 1e-12);
+    for p in [5.0, 1.0, 0.3, 0.01, 0.005] {
+        let a3 = env.split_action_for_sensing_power(p);
+        assert!((p_sens(a3) - p).abs() < 1e-9 * p.max(1.0), "{p} → {a3}");
+    }
+    // Below the floor: a3 = +1, the least sensing the scale reaches.
+    assert_eq!(env.split_action_for_sensing_power(0.0), 1.0);
+    let d = env.decode_action(&[0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0]);
+    assert!((d.p_comm_w + d.p_sens_w - 5.0).abs() < 1e-12);
+    // The spec's linear split inverts too.
+    let paper = UavIsacEnv::new(Preset::Paper.world(), Ablation::None).unwrap();
+    assert_eq!(paper.split_action_for_sensing_power(1.25), 0.5);
+    assert_eq!(paper.split_action_for_sensing_power(0.0), 1.0);
+}
+
+#[test]
 fn tracked_node_observation_points_at_the_nearest_unserved_node() {
     // From (500, 500, 100) the nearest node in 3-D is CU0 at (500, 600): offset (0, 0.1), kind +1.
     let mut env = UavIsacEnv::new(Preset::FinishTracked.world(), Ablation::None).unwrap();

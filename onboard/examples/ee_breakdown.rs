@@ -1,0 +1,145 @@
+//! Where a policy's energy efficiency goes: an exported actor (mean action) beside the mission
+//! planner on the same test scenarios, step by step: the sensing power far from and near a
+//! target (a service needs ≈ 1 W and only within d_th), the share of the communication power
+//! that reaches the CU with the best channel, speed, altitude and hover time.
+//!
+//! `cargo run --release -p onboard --example ee_breakdown -- ACTOR.safetensors [N] [PRESET]`
+//! (N test scenarios, 200; PRESET: the one the file records, else `paper`).
+
+use anyhow::Context;
+use onboard::policy::{ActorPolicy, read_safetensors_file};
+use shared::physics;
+use shared::planner::MissionPlanner;
+use shared::{
+    Ablation, NUM_CUS, NUM_NODES, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv,
+};
+
+#[derive(Default)]
+struct Acc {
+    episodes: f64,
+    completed: f64,
+    steps: f64,
+    bits: f64,
+    energy_j: f64,
+    far_steps: f64,
+    far_p_sens_w: f64,
+    near_steps: f64,
+    near_p_sens_w: f64,
+    best_cu_share: f64,
+    speed_mps: f64,
+    altitude_m: f64,
+    slow_steps: f64,
+}
+
+enum Pilot {
+    Actor(Box<ActorPolicy>),
+    Planner(MissionPlanner),
+}
+
+fn fly(pilot: &mut Pilot, preset: Preset, n: u64) -> anyhow::Result<Acc> {
+    let cfg = preset.world();
+    let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None)?;
+    let task = Task::final_for(&cfg);
+    let mut acc = Acc::default();
+    for i in 0..n {
+        let sc = Scenario::from_set(ScenarioSet::Test, i, &cfg.area, &cfg.scenario);
+        let mut obs = env.reset_with(sc, task)?;
+        acc.episodes += 1.0;
+        loop {
+            let a: [f64; 7] = match pilot {
+                Pilot::Actor(p) => p.mean_action(&obs).map(f64::from),
+                Pilot::Planner(p) => p.act(&env),
+            };
+            let dec = env.decode_action(&a);
+            let s = env.step(&a)?;
+            let q = s.position_m;
+            // Best channel at the new position (where the rates are computed).
+            let d = env.derived();
+            let mut best = (0, f64::NEG_INFINITY);
+            for m in 0..NUM_CUS {
+                let n = sc.cus[m];
+                let r = ((q[0] - n[0]).powi(2) + (q[1] - n[1]).powi(2)).sqrt();
+                let dist = (r * r + q[2] * q[2]).sqrt();
+                let p_los = physics::los_probability(&cfg, (q[2] / r).atan().to_degrees());
+                let g = physics::channel_gain(d, dist, p_los);
+                if g > best.1 {
+                    best = (m, g);
+                }
+            }
+            acc.best_cu_share += dec.beta[best.0];
+            let near = s.tracked.is_some_and(|k| {
+                let t = sc.targets[k as usize];
+                let r2 = (q[0] - t[0]).powi(2) + (q[1] - t[1]).powi(2) + q[2] * q[2];
+                r2.sqrt() <= task.d_th_m
+            });
+            if near {
+                acc.near_steps += 1.0;
+                acc.near_p_sens_w += dec.p_sens_w;
+            } else {
+                acc.far_steps += 1.0;
+                acc.far_p_sens_w += dec.p_sens_w;
+            }
+            acc.speed_mps += s.speed_xy_mps;
+            acc.altitude_m += q[2];
+            if s.speed_xy_mps < 3.0 {
+                acc.slow_steps += 1.0;
+            }
+            acc.steps += 1.0;
+            acc.bits += s.rates_bps.iter().sum::<f64>() * cfg.kinematics.dt_s;
+            acc.energy_j += s.p_total_w * cfg.kinematics.dt_s;
+            obs = s.obs;
+            if s.terminated {
+                if s.outcome == Outcome::Success && s.served.iter().filter(|&&b| b).count() == NUM_NODES
+                {
+                    acc.completed += 1.0;
+                }
+                break;
+            }
+        }
+    }
+    Ok(acc)
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().collect();
+    let path = args
+        .get(1)
+        .context("usage: ee_breakdown ACTOR.safetensors [N] [PRESET]")?;
+    let n: u64 = args.get(2).map_or(Ok(200), |s| s.parse())?;
+    let file = read_safetensors_file(path).with_context(|| format!("reading {path}"))?;
+    let preset = match args.get(3) {
+        Some(p) => Preset::parse(p)?,
+        None => file.preset.unwrap_or_default(),
+    };
+    let policy = file.into_policy(None)?;
+    println!("{n} test scenarios, {} preset, all steps of all episodes", preset.name());
+    println!(
+        "{:<20} {:>7} {:>7} {:>9} {:>10} {:>10} {:>9} {:>8} {:>8} {:>8}",
+        "policy", "done", "steps", "EE pooled", "P_sens far", "P_sens near", "best CU", "speed", "alt", "hover"
+    );
+    for (name, mut pilot) in [
+        ("actor", Pilot::Actor(Box::new(policy))),
+        ("planner, hover 0", Pilot::Planner(MissionPlanner::new(0))),
+    ] {
+        let a = fly(&mut pilot, preset, n)?;
+        println!(
+            "{:<20} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1}% {:>8.1} {:>8.1} {:>7.1}%",
+            name,
+            100.0 * a.completed / a.episodes,
+            a.steps / a.episodes,
+            a.bits / a.energy_j / 1e6,
+            a.far_p_sens_w / a.far_steps.max(1.0),
+            a.near_p_sens_w / a.near_steps.max(1.0),
+            100.0 * a.best_cu_share / a.steps,
+            a.speed_mps / a.steps,
+            a.altitude_m / a.steps,
+            100.0 * a.slow_steps / a.steps
+        );
+    }
+    println!(
+        "P_sens far/near: mean sensing power away from / within d_th of the tracked target; best CU: \
+         mean share of the communication power given to the CU with the best channel; speed: mean \
+         horizontal m/s; alt: mean altitude m; hover: steps below 3 m/s"
+    );
+    Ok(())
+}

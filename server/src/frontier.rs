@@ -1,0 +1,352 @@
+//! `server frontier --run DIR…`: the trained actors against the planner frontier in the
+//! EE–steps plane. Energy efficiency can be bought with time (hovering over a user raises
+//! the mission average), so a learner's EE means something only beside its steps: the
+//! frontier is the mission planner over its hover knob (`onboard fly --policy planner
+//! --hover K`, flown on the same test scenarios by `deploy/run.sh`), and a learner's margin
+//! is its EE on completed missions minus the frontier's EE at the learner's own step count.
+//! Prints a table and `frontier:` lines, draws `ee-plane.png`.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use serde_json::Value;
+
+use crate::curves::{CurvesError, read_jsonl, register_font};
+
+/// The paper's headline (steps, EE on completed missions), drawn as a quoted reference.
+const PAPER_POINT: (f64, f64) = (107.6, 0.72);
+
+/// One point of the plane: mean steps and mean EE over completed missions.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanePoint {
+    pub steps: f64,
+    pub ee_mbit_per_j: f64,
+    pub completion: f64,
+}
+
+/// A planner point, with its hover knob.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrontierPoint {
+    pub hover_steps: u32,
+    pub point: PlanePoint,
+}
+
+/// The frontier's EE at `steps`: linear between the planner's points (sorted by steps),
+/// flat beyond its ends, so a learner faster than the fastest planner point is held to that
+/// point's EE (the planner has no faster setting to compare with).
+pub fn frontier_ee(points: &[FrontierPoint], steps: f64) -> Option<f64> {
+    let mut p: Vec<PlanePoint> = points.iter().map(|f| f.point).collect();
+    p.sort_by(|a, b| a.steps.total_cmp(&b.steps));
+    let (first, last) = (p.first()?, p.last()?);
+    if steps <= first.steps {
+        return Some(first.ee_mbit_per_j);
+    }
+    if steps >= last.steps {
+        return Some(last.ee_mbit_per_j);
+    }
+    p.windows(2).find_map(|w| {
+        (steps >= w[0].steps && steps <= w[1].steps).then(|| {
+            let span = w[1].steps - w[0].steps;
+            let f = if span > 0.0 { (steps - w[0].steps) / span } else { 0.0 };
+            w[0].ee_mbit_per_j + f * (w[1].ee_mbit_per_j - w[0].ee_mbit_per_j)
+        })
+    })
+}
+
+/// The summary object of an `onboard fly --json` file (its last `{"summary": …}` line).
+fn fly_summary(path: &Path) -> Result<Value, CurvesError> {
+    read_jsonl(path)?
+        .into_iter()
+        .rev()
+        .find_map(|l| l.get("summary").cloned())
+        .ok_or_else(|| CurvesError::Missing {
+            path: path.display().to_string(),
+            what: "`{\"summary\": …}` line (is it an `onboard fly --json` output?)",
+        })
+}
+
+fn plane_point(s: &Value) -> Option<PlanePoint> {
+    Some(PlanePoint {
+        steps: s["mean_steps_completed"].as_f64()?,
+        ee_mbit_per_j: s["mean_ee_completed_mbit_per_j"].as_f64()?,
+        completion: s["completion_rate"].as_f64()?,
+    })
+}
+
+/// The planner points a run folder holds (`planner-hover<K>.jsonl`).
+pub fn read_frontier(run: &Path) -> Result<Vec<FrontierPoint>, CurvesError> {
+    let dir = std::fs::read_dir(run).map_err(|source| CurvesError::Read {
+        path: run.display().to_string(),
+        source,
+    })?;
+    let mut out = Vec::new();
+    for entry in dir.flatten() {
+        let name = entry.file_name().to_string_lossy().to_string();
+        let Some(k) = name
+            .strip_prefix("planner-hover")
+            .and_then(|r| r.strip_suffix(".jsonl"))
+            .and_then(|k| k.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if let Some(point) = plane_point(&fly_summary(&entry.path())?) {
+            out.push(FrontierPoint {
+                hover_steps: k,
+                point,
+            });
+        }
+    }
+    out.sort_by_key(|f| f.hover_steps);
+    if out.is_empty() {
+        return Err(CurvesError::Missing {
+            path: format!("{}/planner-hover*.jsonl", run.display()),
+            what: "planner points (deploy/run.sh writes them with `onboard fly --policy planner`)",
+        });
+    }
+    Ok(out)
+}
+
+/// One trained actor against the frontier.
+#[derive(Debug, Clone)]
+pub struct Margin {
+    pub run: PathBuf,
+    pub learner: Option<PlanePoint>,
+    pub frontier_ee: Option<f64>,
+}
+
+impl Margin {
+    pub fn margin(&self) -> Option<f64> {
+        Some(self.learner?.ee_mbit_per_j - self.frontier_ee?)
+    }
+}
+
+/// Reads every run's trained-actor evaluation and planner points, draws the plane to `out`
+/// and returns the margins (and the first run's frontier).
+pub fn compare(runs: &[PathBuf], out: &Path) -> Result<(Vec<FrontierPoint>, Vec<Margin>), CurvesError> {
+    let mut margins = Vec::new();
+    let mut frontier = Vec::new();
+    for run in runs {
+        let f = read_frontier(run)?;
+        let learner = plane_point(&fly_summary(&run.join("eval-trained.jsonl"))?);
+        margins.push(Margin {
+            run: run.clone(),
+            learner,
+            frontier_ee: learner.and_then(|l| frontier_ee(&f, l.steps)),
+        });
+        if frontier.is_empty() {
+            frontier = f;
+        }
+    }
+    draw(&frontier, &margins, out)?;
+    Ok((frontier, margins))
+}
+
+fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<(), CurvesError> {
+    register_font()?;
+    let err = |reason: String| CurvesError::Draw {
+        path: out.display().to_string(),
+        reason,
+    };
+    let pts: Vec<PlanePoint> = frontier
+        .iter()
+        .map(|f| f.point)
+        .chain(margins.iter().filter_map(|m| m.learner))
+        .collect();
+    let x_max = pts.iter().map(|p| p.steps).fold(1.0, f64::max) * 1.1;
+    let x_min = pts.iter().map(|p| p.steps).fold(f64::INFINITY, f64::min) * 0.9;
+    let y_max = pts
+        .iter()
+        .map(|p| p.ee_mbit_per_j)
+        .fold(PAPER_POINT.1, f64::max)
+        * 1.15;
+    let root = BitMapBackend::new(out, (1000, 700)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "EE against steps, completed missions (test set, mean action)",
+            ("sans-serif", 22),
+        )
+        .margin(16)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x_min.min(x_max - 1.0)..x_max, 0.0..y_max)
+        .map_err(|e| err(e.to_string()))?;
+    chart
+        .configure_mesh()
+        .x_desc("steps (mean over completed missions)")
+        .y_desc("EE (Mbit/J, mean over completed missions)")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    let line: Vec<(f64, f64)> = frontier
+        .iter()
+        .map(|f| (f.point.steps, f.point.ee_mbit_per_j))
+        .collect();
+    chart
+        .draw_series(LineSeries::new(line.clone(), BLACK.stroke_width(2)))
+        .map_err(|e| err(e.to_string()))?
+        .label("mission planner over its hover knob (the frontier)")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2)));
+    chart
+        .draw_series(frontier.iter().map(|f| {
+            EmptyElement::at((f.point.steps, f.point.ee_mbit_per_j))
+                + Circle::new((0, 0), 4, BLACK.filled())
+                + Text::new(
+                    format!("hover {}", f.hover_steps),
+                    (6, 6),
+                    ("sans-serif", 13),
+                )
+        }))
+        .map_err(|e| err(e.to_string()))?;
+    let red = RGBColor(214, 39, 40);
+    chart
+        .draw_series(margins.iter().enumerate().filter_map(|(i, m)| {
+            let l = m.learner?;
+            Some(
+                EmptyElement::at((l.steps, l.ee_mbit_per_j))
+                    + Cross::new((0, 0), 6, red.stroke_width(2))
+                    + Text::new(
+                        format!("#{} ({:.1} %)", i + 1, 100.0 * l.completion),
+                        (8, -6 - 14 * (i as i32 % 3)),
+                        ("sans-serif", 12),
+                    ),
+            )
+        }))
+        .map_err(|e| err(e.to_string()))?
+        .label("trained actor of run #k (its completion), see the table")
+        .legend(move |(x, y)| Cross::new((x + 9, y), 5, red.stroke_width(2)));
+    let grey = RGBColor(120, 120, 120);
+    chart
+        .draw_series(std::iter::once(
+            EmptyElement::at(PAPER_POINT)
+                + TriangleMarker::new((0, 0), 6, grey.filled())
+                + Text::new("paper (quoted)", (8, -6), ("sans-serif", 12)),
+        ))
+        .map_err(|e| err(e.to_string()))?
+        .label("the paper's CG-SAC, 0.72 Mbit/J at 107.6 steps (quoted, not ours)")
+        .legend(move |(x, y)| TriangleMarker::new((x + 9, y), 5, grey.filled()));
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .position(SeriesLabelPosition::LowerRight)
+        .draw()
+        .map_err(|e| err(e.to_string()))?;
+    root.present().map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// The terminal report: planner points, one row per run, `frontier:` key=value lines.
+pub fn render(frontier: &[FrontierPoint], margins: &[Margin]) -> String {
+    let f = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |x| format!("{x:.d$}"));
+    let mut t = String::new();
+    t.push_str(&format!(
+        "{:<44} {:>10} {:>8} {:>13} {:>12} {:>8}\n",
+        "policy", "completion", "steps", "EE completed", "frontier EE", "margin"
+    ));
+    for p in frontier {
+        t.push_str(&format!(
+            "{:<44} {:>9.1}% {:>8.1} {:>13.3} {:>12} {:>8}\n",
+            format!("planner, hover {}", p.hover_steps),
+            100.0 * p.point.completion,
+            p.point.steps,
+            p.point.ee_mbit_per_j,
+            "",
+            ""
+        ));
+    }
+    for (i, m) in margins.iter().enumerate() {
+        let name = format!("#{} {}", i + 1, m.run.display());
+        t.push_str(&format!(
+            "{:<44} {:>9}% {:>8} {:>13} {:>12} {:>8}\n",
+            name,
+            f(m.learner.map(|l| 100.0 * l.completion), 1),
+            f(m.learner.map(|l| l.steps), 1),
+            f(m.learner.map(|l| l.ee_mbit_per_j), 3),
+            f(m.frontier_ee, 3),
+            f(m.margin(), 3)
+        ));
+    }
+    for m in margins {
+        t.push_str(&format!(
+            "frontier: run={} completion={} steps={} ee_completed={} frontier_ee={} margin={}\n",
+            m.run.display(),
+            f(m.learner.map(|l| l.completion), 3),
+            f(m.learner.map(|l| l.steps), 1),
+            f(m.learner.map(|l| l.ee_mbit_per_j), 3),
+            f(m.frontier_ee, 3),
+            f(m.margin(), 3)
+        ));
+    }
+    let ms: Vec<f64> = margins.iter().filter_map(Margin::margin).collect();
+    if !ms.is_empty() {
+        t.push_str(&format!(
+            "frontier_seeds: n={} margin_mean={:.3} margin_min={:.3}\n",
+            ms.len(),
+            ms.iter().sum::<f64>() / ms.len() as f64,
+            ms.iter().copied().fold(f64::INFINITY, f64::min)
+        ));
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pt(hover: u32, steps: f64, ee: f64) -> FrontierPoint {
+        FrontierPoint {
+            hover_steps: hover,
+            point: PlanePoint {
+                steps,
+                ee_mbit_per_j: ee,
+                completion: 1.0,
+            },
+        }
+    }
+
+    #[test]
+    fn frontier_interpolates_and_is_flat_beyond_its_ends() {
+        let f = [pt(10, 110.0, 0.6), pt(0, 85.0, 0.4), pt(30, 160.0, 0.8)];
+        assert_eq!(frontier_ee(&f, 85.0), Some(0.4));
+        assert!((frontier_ee(&f, 97.5).unwrap() - 0.5).abs() < 1e-12);
+        assert!((frontier_ee(&f, 135.0).unwrap() - 0.7).abs() < 1e-12);
+        assert_eq!(frontier_ee(&f, 60.0), Some(0.4));
+        assert_eq!(frontier_ee(&f, 400.0), Some(0.8));
+        assert_eq!(frontier_ee(&[], 100.0), None);
+    }
+
+    #[test]
+    fn compare_reads_runs_draws_and_reports_margins() {
+        if register_font().is_err() {
+            eprintln!("no font on this machine: drawing not tested");
+            return;
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("run-a");
+        std::fs::create_dir(&run).unwrap();
+        let summary = |steps: f64, ee: f64, c: f64| {
+            format!(
+                "{{\"episode\": 0}}\n{{\"summary\": {{\"mean_steps_completed\": {steps}, \
+                 \"mean_ee_completed_mbit_per_j\": {ee}, \"completion_rate\": {c}}}}}\n"
+            )
+        };
+        std::fs::write(run.join("planner-hover0.jsonl"), summary(85.0, 0.5, 1.0)).unwrap();
+        std::fs::write(run.join("planner-hover10.jsonl"), summary(107.0, 0.7, 1.0)).unwrap();
+        std::fs::write(run.join("eval-trained.jsonl"), summary(96.0, 0.55, 0.97)).unwrap();
+        let out = dir.path().join("plane.png");
+        let (f, m) = compare(std::slice::from_ref(&run), &out).unwrap();
+        assert_eq!(f.len(), 2);
+        assert!((m[0].margin().unwrap() - (0.55 - 0.6)).abs() < 1e-12);
+        assert!(std::fs::metadata(&out).unwrap().len() > 1000);
+        let text = render(&f, &m);
+        assert!(text.contains("margin=-0.050"), "{text}");
+        assert!(text.contains("frontier_seeds: n=1 margin_mean=-0.050"), "{text}");
+        // A run without planner points is an error that names the files.
+        std::fs::remove_file(run.join("planner-hover0.jsonl")).unwrap();
+        std::fs::remove_file(run.join("planner-hover10.jsonl")).unwrap();
+        let e = compare(&[run], &out).unwrap_err().to_string();
+        assert!(e.contains("planner-hover"), "{e}");
+    }
+}
