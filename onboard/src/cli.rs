@@ -125,7 +125,7 @@ pub struct FlyArgs {
     /// Scenarios from a file: one JSON object per line, the `trace` input without `actions`.
     #[arg(long, conflicts_with = "scenarios")]
     pub scenario_file: Option<PathBuf>,
-    /// World preset (paper, finish, finish_tracked, guided, efficient, efficient_split). Default: the preset recorded in
+    /// World preset (paper, finish, finish_tracked, guided, efficient, efficient_radio). Default: the preset recorded in
     /// the weights file (`server train` records it), else paper.
     #[arg(long)]
     pub preset: Option<String>,

@@ -34,7 +34,7 @@ pub fn preset_from_wire(p: proto::Preset) -> Preset {
         proto::Preset::Finish => Preset::Finish,
         proto::Preset::FinishTracked => Preset::FinishTracked,
         proto::Preset::Efficient => Preset::Efficient,
-        proto::Preset::EfficientSplit => Preset::EfficientSplit,
+        proto::Preset::EfficientRadio => Preset::EfficientRadio,
         proto::Preset::Guided => Preset::Guided,
     }
 }
@@ -45,7 +45,7 @@ pub fn preset_to_wire(p: Preset) -> proto::Preset {
         Preset::Finish => proto::Preset::Finish,
         Preset::FinishTracked => proto::Preset::FinishTracked,
         Preset::Efficient => proto::Preset::Efficient,
-        Preset::EfficientSplit => proto::Preset::EfficientSplit,
+        Preset::EfficientRadio => proto::Preset::EfficientRadio,
         Preset::Guided => proto::Preset::Guided,
     }
 }

@@ -42,6 +42,8 @@ pub enum FlyError {
     Empty(String),
     #[error("world model refused the settings")]
     Config(#[from] ConfigError),
+    #[error("{0}")]
+    Usage(&'static str),
     #[error("writing results failed")]
     Write(#[from] std::io::Error),
 }
@@ -86,6 +88,55 @@ pub struct FlyOptions {
     pub rate_threshold_bps: f64,
     /// Sensing threshold for the satisfaction share (1e10 in the paper).
     pub sensing_threshold: f64,
+}
+
+impl FlyOptions {
+    /// The options `onboard fly`'s flags describe; flags that do not go together are named.
+    pub fn from_args(a: crate::cli::FlyArgs) -> Result<Self, FlyError> {
+        use crate::cli::{PolicyArg, SetArg};
+        let policy = match (a.policy, a.weights, a.hover) {
+            (PolicyArg::Actor, Some(weights), None) => FlyPolicy::Actor { weights },
+            (PolicyArg::Actor, None, _) => {
+                return Err(FlyError::Usage(
+                    "--weights FILE is required with --policy actor (the default)",
+                ));
+            }
+            (PolicyArg::Actor, Some(_), Some(_)) => {
+                return Err(FlyError::Usage("--hover applies to --policy planner only"));
+            }
+            (PolicyArg::Planner, None, hover) => FlyPolicy::Planner {
+                hover_steps: hover.unwrap_or(0),
+            },
+            (PolicyArg::Planner, Some(_), _) => {
+                return Err(FlyError::Usage("--weights applies to --policy actor only"));
+            }
+        };
+        let set = match a.set {
+            SetArg::Test => ScenarioSet::Test,
+            SetArg::Ablation => ScenarioSet::Ablation,
+            SetArg::Train => ScenarioSet::Train,
+        };
+        Ok(FlyOptions {
+            policy,
+            source: match a.scenario_file {
+                Some(f) => ScenarioSource::File(f),
+                None => ScenarioSource::Set {
+                    set,
+                    count: a.scenarios,
+                },
+            },
+            preset: a.preset.as_deref().map(Preset::parse).transpose()?,
+            ablation: Ablation::parse(&a.ablation)?,
+            overrides: TaskOverrides {
+                enforce_energy: a.enforce_energy.then_some(true),
+                e_max_j: a.e_max_j,
+                sensing_scale: a.sensing_scale,
+            },
+            json: a.json,
+            rate_threshold_bps: a.rate_threshold_bps,
+            sensing_threshold: a.sensing_threshold,
+        })
+    }
 }
 
 /// One line of `fly --scenario-file`.
@@ -501,6 +552,35 @@ mod tests {
         )
         .unwrap();
         assert_eq!(again.reports, res.reports);
+    }
+
+    #[test]
+    fn flags_that_do_not_go_together_are_named() {
+        use clap::Parser;
+        let parse = |args: &[&str]| {
+            let cli = crate::cli::Cli::try_parse_from(
+                ["onboard", "fly"].iter().chain(args).copied(),
+            )
+            .unwrap();
+            let crate::cli::Command::Fly(a) = cli.command else {
+                panic!("not fly")
+            };
+            FlyOptions::from_args(a)
+        };
+        let err = |args: &[&str]| parse(args).unwrap_err().to_string();
+        assert!(err(&[]).contains("--weights FILE is required"));
+        assert!(err(&["--weights", "a", "--hover", "3"]).contains("--hover applies"));
+        assert!(err(&["--policy", "planner", "--weights", "a"]).contains("--weights applies"));
+        assert!(err(&["--policy", "planner", "--preset", "nope"]).contains("settings"));
+        let o = parse(&["--policy", "planner", "--hover", "5", "--scenarios", "7"]).unwrap();
+        assert_eq!(o.policy, FlyPolicy::Planner { hover_steps: 5 });
+        let o = parse(&["--weights", "w.safetensors"]).unwrap();
+        assert_eq!(
+            o.policy,
+            FlyPolicy::Actor {
+                weights: PathBuf::from("w.safetensors")
+            }
+        );
     }
 
     #[test]

@@ -4,7 +4,7 @@ use anyhow::Result;
 use clap::Parser;
 use std::process::ExitCode;
 
-use onboard::cli::{Cli, Command, SetArg, SwapAt};
+use onboard::cli::{Cli, Command, SwapAt};
 
 fn init_tracing() {
     let filter =
@@ -36,48 +36,7 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::Fly(a) => {
-            use onboard::cli::PolicyArg;
-            use onboard::fly::{FlyOptions, FlyPolicy, ScenarioSource, TaskOverrides};
-            let policy = match (a.policy, a.weights, a.hover) {
-                (PolicyArg::Actor, Some(weights), None) => FlyPolicy::Actor { weights },
-                (PolicyArg::Actor, None, _) => {
-                    anyhow::bail!("--weights FILE is required with --policy actor (the default)")
-                }
-                (PolicyArg::Actor, Some(_), Some(_)) => {
-                    anyhow::bail!("--hover applies to --policy planner only")
-                }
-                (PolicyArg::Planner, None, hover) => FlyPolicy::Planner {
-                    hover_steps: hover.unwrap_or(0),
-                },
-                (PolicyArg::Planner, Some(_), _) => {
-                    anyhow::bail!("--weights applies to --policy actor only")
-                }
-            };
-            let set = match a.set {
-                SetArg::Test => shared::ScenarioSet::Test,
-                SetArg::Ablation => shared::ScenarioSet::Ablation,
-                SetArg::Train => shared::ScenarioSet::Train,
-            };
-            let opts = FlyOptions {
-                policy,
-                source: match a.scenario_file {
-                    Some(f) => ScenarioSource::File(f),
-                    None => ScenarioSource::Set {
-                        set,
-                        count: a.scenarios,
-                    },
-                },
-                preset: a.preset.as_deref().map(shared::Preset::parse).transpose()?,
-                ablation: shared::Ablation::parse(&a.ablation)?,
-                overrides: TaskOverrides {
-                    enforce_energy: a.enforce_energy.then_some(true),
-                    e_max_j: a.e_max_j,
-                    sensing_scale: a.sensing_scale,
-                },
-                json: a.json,
-                rate_threshold_bps: a.rate_threshold_bps,
-                sensing_threshold: a.sensing_threshold,
-            };
+            let opts = onboard::fly::FlyOptions::from_args(a)?;
             let stdout = std::io::stdout();
             onboard::fly::fly(&opts, std::io::BufWriter::new(stdout.lock()))?;
             Ok(())

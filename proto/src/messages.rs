@@ -55,8 +55,8 @@ pub enum Preset {
     Guided,
     /// `guided` with the EE term as bits minus priced energy (schema 5).
     Efficient,
-    /// `efficient` with the sensing power on a logarithmic scale of a3 (schema 5).
-    EfficientSplit,
+    /// `efficient` with the sensing power on a log scale and κ_β = 10 (schema 5).
+    EfficientRadio,
 }
 
 /// Reward ablation (spec §3.8): one term set to zero.

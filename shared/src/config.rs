@@ -26,7 +26,7 @@ pub enum ConfigError {
     Invalid { field: &'static str, reason: String },
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
-    #[error("unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_split)")]
+    #[error("unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio)")]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
     UnknownAblation(String),
@@ -92,12 +92,15 @@ pub enum Preset {
     /// transit or circling achieves, so every step still costs and finishing still pays
     /// (`examples/reward_analysis.rs`).
     Efficient,
-    /// `efficient` with the sensing power on a logarithmic scale of a3
-    /// (SensingSplit::Logarithmic, 3 decades): measured in transit, `efficient`'s actor still
-    /// gave sensing 10–85 % of the RF budget far from any target, where the linear split
-    /// puts a3 ≈ 0 at half the budget; here a3 ≈ 0 is 0.16 W, and the 0.5–1.2 W a service
-    /// needs sits at a3 ≈ −0.4 … −0.6.
-    EfficientSplit,
+    /// `efficient` with the radio actions reparametrised: the sensing power on a logarithmic
+    /// scale of a3 (SensingSplit::Logarithmic, 3 decades) and a sharper user allocation
+    /// (κ_β = 10). Measured on `efficient`'s actors (`onboard --example ee_breakdown`): the
+    /// best-channel CU got 70 % of the communication power (the rest is interference under
+    /// the paper's SINR) and sensing 1.5 W of the 5 W far from any target. With κ_β = 3 a
+    /// near-argmax allocation needs logits ±1, where tanh saturates; with 10 a third of that.
+    /// On the linear split a3 ≈ 0 is half the budget for sensing; here it is 0.16 W, and the
+    /// 0.5–1.2 W a service needs sits at a3 ≈ −0.4 … −0.6.
+    EfficientRadio,
 }
 
 impl Preset {
@@ -107,7 +110,7 @@ impl Preset {
         Preset::FinishTracked,
         Preset::Guided,
         Preset::Efficient,
-        Preset::EfficientSplit,
+        Preset::EfficientRadio,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -117,7 +120,7 @@ impl Preset {
             "finish_tracked" => Ok(Preset::FinishTracked),
             "guided" => Ok(Preset::Guided),
             "efficient" => Ok(Preset::Efficient),
-            "efficient_split" => Ok(Preset::EfficientSplit),
+            "efficient_radio" => Ok(Preset::EfficientRadio),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -129,7 +132,7 @@ impl Preset {
             Preset::FinishTracked => "finish_tracked",
             Preset::Guided => "guided",
             Preset::Efficient => "efficient",
-            Preset::EfficientSplit => "efficient_split",
+            Preset::EfficientRadio => "efficient_radio",
         }
     }
 
@@ -141,7 +144,7 @@ impl Preset {
                 | Preset::FinishTracked
                 | Preset::Guided
                 | Preset::Efficient
-                | Preset::EfficientSplit
+                | Preset::EfficientRadio
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -155,20 +158,21 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::Guided | Preset::Efficient | Preset::EfficientSplit
+            Preset::Guided | Preset::Efficient | Preset::EfficientRadio
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
         }
-        if matches!(self, Preset::Efficient | Preset::EfficientSplit) {
+        if matches!(self, Preset::Efficient | Preset::EfficientRadio) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
             w.reward.ee_bits_scale_bps = 1.0e8;
             w.reward.lambda_ee = 40.0;
         }
-        if self == Preset::EfficientSplit {
+        if self == Preset::EfficientRadio {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
+            w.power.beta_softmax_sharpness = 10.0;
         }
         w
     }
@@ -795,6 +799,27 @@ mod tests {
         let partial = WorldConfig::from_toml_str("[kinematics]\na_max_mps2 = 3.0\n").unwrap();
         assert_eq!(partial.kinematics.a_max_mps2, 3.0);
         assert_eq!(partial.kinematics.v_max_mps, 40.0);
+    }
+
+    #[test]
+    fn every_preset_round_trips_through_toml_and_the_new_forms_parse() {
+        for p in Preset::ALL {
+            let w = p.world();
+            assert_eq!(WorldConfig::from_toml_str(&w.to_toml_string()).unwrap(), w, "{p:?}");
+            assert_eq!(Preset::parse(p.name()).unwrap(), p);
+            w.validate().unwrap();
+        }
+        let w = WorldConfig::from_toml_str(
+            "[reward]\nee_form = \"bits_minus_energy\"\n[power]\nsensing_split = \"logarithmic\"\n",
+        )
+        .unwrap();
+        assert_eq!(w.reward.ee_form, EeForm::BitsMinusEnergy);
+        assert_eq!(w.power.sensing_split, SensingSplit::Logarithmic);
+        let err = WorldConfig::from_toml_str("[reward]\nee_form = \"ratio\"\n").unwrap_err();
+        assert!(err.to_string().contains("ratio"), "{err}");
+        let mut bad = WorldConfig::default();
+        bad.power.sensing_split_decades = 0.0;
+        assert!(bad.validate().unwrap_err().to_string().contains("sensing_split_decades"));
     }
 
     #[test]

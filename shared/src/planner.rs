@@ -330,13 +330,14 @@ mod tests {
         );
         assert!(e10 > e0 + 0.1, "{e0} → {e10}");
         // The spec's world frame and the tracked frame fly the same missions, and so does
-        // the logarithmic sensing split (the planner sets powers through the world's scale).
+        // `efficient_radio` (the planner sets powers through the world's scales).
         let guided = fly(Preset::Guided, 0, 20);
         assert_eq!(guided.mean_steps_completed, none.mean_steps_completed);
-        let split = fly(Preset::EfficientSplit, 0, 20);
+        let split = fly(Preset::EfficientRadio, 0, 20);
         assert_eq!(split.mean_steps_completed, none.mean_steps_completed);
         assert_eq!(split.sensing_satisfaction, Some(1.0));
         let ee = split.mean_ee_completed_mbit_per_j.unwrap();
-        assert!((ee - e0).abs() < 0.01 * e0, "{e0} vs {ee}");
+        // Its 5 mW sensing floor costs under 1 %; its sharper allocation (κ_β = 10) gains.
+        assert!(ee > 0.99 * e0 && ee < 1.05 * e0, "{e0} vs {ee}");
     }
 }
