@@ -89,7 +89,8 @@ fn fly(pilot: &mut Pilot, preset: Preset, n: u64) -> anyhow::Result<Acc> {
             acc.energy_j += s.p_total_w * cfg.kinematics.dt_s;
             obs = s.obs;
             if s.terminated {
-                if s.outcome == Outcome::Success && s.served.iter().filter(|&&b| b).count() == NUM_NODES
+                if s.outcome == Outcome::Success
+                    && s.served.iter().filter(|&&b| b).count() == NUM_NODES
                 {
                     acc.completed += 1.0;
                 }
@@ -112,10 +113,22 @@ fn main() -> anyhow::Result<()> {
         None => file.preset.unwrap_or_default(),
     };
     let policy = file.into_policy(None)?;
-    println!("{n} test scenarios, {} preset, all steps of all episodes", preset.name());
+    println!(
+        "{n} test scenarios, {} preset, all steps of all episodes",
+        preset.name()
+    );
     println!(
         "{:<20} {:>7} {:>7} {:>9} {:>10} {:>10} {:>9} {:>8} {:>8} {:>8}",
-        "policy", "done", "steps", "EE pooled", "P_sens far", "P_sens near", "best CU", "speed", "alt", "hover"
+        "policy",
+        "done",
+        "steps",
+        "EE pooled",
+        "P_sens far",
+        "P_sens near",
+        "best CU",
+        "speed",
+        "alt",
+        "hover"
     );
     for (name, mut pilot) in [
         ("actor", Pilot::Actor(Box::new(policy))),

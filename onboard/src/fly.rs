@@ -291,7 +291,11 @@ pub fn fly_planner(
     fly_with(Pilot::Planner(MissionPlanner::new(hover_steps)), opts, out)
 }
 
-fn fly_with(mut pilot: Pilot, opts: &FlyOptions, mut out: impl Write) -> Result<FlyResult, FlyError> {
+fn fly_with(
+    mut pilot: Pilot,
+    opts: &FlyOptions,
+    mut out: impl Write,
+) -> Result<FlyResult, FlyError> {
     let plan = plan(opts)?;
     let world = opts.preset.unwrap_or_default().world();
     let mut runner = EpisodeRunner::new(world, opts.ablation, 0)?;
@@ -558,10 +562,9 @@ mod tests {
     fn flags_that_do_not_go_together_are_named() {
         use clap::Parser;
         let parse = |args: &[&str]| {
-            let cli = crate::cli::Cli::try_parse_from(
-                ["onboard", "fly"].iter().chain(args).copied(),
-            )
-            .unwrap();
+            let cli =
+                crate::cli::Cli::try_parse_from(["onboard", "fly"].iter().chain(args).copied())
+                    .unwrap();
             let crate::cli::Command::Fly(a) = cli.command else {
                 panic!("not fly")
             };

@@ -47,7 +47,11 @@ pub fn frontier_ee(points: &[FrontierPoint], steps: f64) -> Option<f64> {
     p.windows(2).find_map(|w| {
         (steps >= w[0].steps && steps <= w[1].steps).then(|| {
             let span = w[1].steps - w[0].steps;
-            let f = if span > 0.0 { (steps - w[0].steps) / span } else { 0.0 };
+            let f = if span > 0.0 {
+                (steps - w[0].steps) / span
+            } else {
+                0.0
+            };
             w[0].ee_mbit_per_j + f * (w[1].ee_mbit_per_j - w[0].ee_mbit_per_j)
         })
     })
@@ -122,7 +126,10 @@ impl Margin {
 
 /// Reads every run's trained-actor evaluation and planner points, draws the plane to `out`
 /// and returns the margins (and the first run's frontier).
-pub fn compare(runs: &[PathBuf], out: &Path) -> Result<(Vec<FrontierPoint>, Vec<Margin>), CurvesError> {
+pub fn compare(
+    runs: &[PathBuf],
+    out: &Path,
+) -> Result<(Vec<FrontierPoint>, Vec<Margin>), CurvesError> {
     let mut margins = Vec::new();
     let mut frontier = Vec::new();
     for run in runs {
@@ -342,7 +349,10 @@ mod tests {
         assert!(std::fs::metadata(&out).unwrap().len() > 1000);
         let text = render(&f, &m);
         assert!(text.contains("margin=-0.050"), "{text}");
-        assert!(text.contains("frontier_seeds: n=1 margin_mean=-0.050"), "{text}");
+        assert!(
+            text.contains("frontier_seeds: n=1 margin_mean=-0.050"),
+            "{text}"
+        );
         // A run without planner points is an error that names the files.
         std::fs::remove_file(run.join("planner-hover0.jsonl")).unwrap();
         std::fs::remove_file(run.join("planner-hover10.jsonl")).unwrap();

@@ -4,7 +4,9 @@
 //! which flies the same planner through the daemon's loop and metrics.
 
 use shared::planner::MissionPlanner;
-use shared::{Ablation, EpisodeMetrics, EvalSummary, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
+use shared::{
+    Ablation, EpisodeMetrics, EvalSummary, Preset, Scenario, ScenarioSet, Task, UavIsacEnv,
+};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

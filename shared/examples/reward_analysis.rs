@@ -9,8 +9,8 @@
 //! `cargo run --release -p shared --example reward_analysis [N] [GAMMA]`
 
 use shared::planner::{MissionPlanner, greedy_nearest_action, loiter_action};
-use std::cell::RefCell;
 use shared::{Ablation, EpisodeMetrics, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
+use std::cell::RefCell;
 
 struct Row {
     /// Discounted sums of the weighted terms: nav, visit, EE, speed, penalties, terminal.
@@ -80,7 +80,12 @@ fn main() {
         .nth(2)
         .and_then(|s| s.parse().ok())
         .unwrap_or(0.99);
-    for preset in [Preset::Paper, Preset::Finish, Preset::Guided, Preset::Efficient] {
+    for preset in [
+        Preset::Paper,
+        Preset::Finish,
+        Preset::Guided,
+        Preset::Efficient,
+    ] {
         let cfg = preset.world();
         let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
         let planner = |hover: u32| {
@@ -138,8 +143,18 @@ fn main() {
         );
         println!(
             "{:<32} {:>12} {:>14} {:>11} {:>8} {:>9} | {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}",
-            "policy", "disc. return", "undisc. return", "completion", "steps", "EE Mbit/J",
-            "nav", "visit", "EE", "speed", "pen", "term"
+            "policy",
+            "disc. return",
+            "undisc. return",
+            "completion",
+            "steps",
+            "EE Mbit/J",
+            "nav",
+            "visit",
+            "EE",
+            "speed",
+            "pen",
+            "term"
         );
         for (name, p) in &policies {
             let rows: Vec<Row> = (0..n)
@@ -164,13 +179,25 @@ fn main() {
                 100.0 * mean(&|r| f64::from(u8::from(r.completed))),
                 mean(&|r| f64::from(r.steps)),
                 mean(&|r| r.ee),
-                t[0], t[1], t[2], t[3], t[4], t[5]
+                t[0],
+                t[1],
+                t[2],
+                t[3],
+                t[4],
+                t[5]
             );
             line.push(format!(
                 "{}_{}={disc:.1}",
                 preset.name(),
-                ["planner", "loiter", "mission", "mission_hover10", "split20", "fast", "leave"]
-                    [line.len() % 7]
+                [
+                    "planner",
+                    "loiter",
+                    "mission",
+                    "mission_hover10",
+                    "split20",
+                    "fast",
+                    "leave"
+                ][line.len() % 7]
             ));
         }
     }

@@ -26,7 +26,9 @@ pub enum ConfigError {
     Invalid { field: &'static str, reason: String },
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
-    #[error("unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio)")]
+    #[error(
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio)"
+    )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
     UnknownAblation(String),
@@ -805,7 +807,11 @@ mod tests {
     fn every_preset_round_trips_through_toml_and_the_new_forms_parse() {
         for p in Preset::ALL {
             let w = p.world();
-            assert_eq!(WorldConfig::from_toml_str(&w.to_toml_string()).unwrap(), w, "{p:?}");
+            assert_eq!(
+                WorldConfig::from_toml_str(&w.to_toml_string()).unwrap(),
+                w,
+                "{p:?}"
+            );
             assert_eq!(Preset::parse(p.name()).unwrap(), p);
             w.validate().unwrap();
         }
@@ -819,7 +825,12 @@ mod tests {
         assert!(err.to_string().contains("ratio"), "{err}");
         let mut bad = WorldConfig::default();
         bad.power.sensing_split_decades = 0.0;
-        assert!(bad.validate().unwrap_err().to_string().contains("sensing_split_decades"));
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("sensing_split_decades")
+        );
     }
 
     #[test]

@@ -3,8 +3,8 @@
 //! observations in f32. No I/O, no clock, no allocation per step.
 
 use crate::config::{
-    ACT_DIM, Ablation, ConfigError, EeForm, SensingSplit, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, ObservationMode,
-    Task, WorldConfig,
+    ACT_DIM, Ablation, ConfigError, EeForm, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM,
+    ObservationMode, SensingSplit, Task, WorldConfig,
 };
 use crate::physics::{self, Derived};
 use crate::scenario::{Scenario, ScenarioSet};

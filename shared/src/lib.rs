@@ -24,8 +24,8 @@ pub mod planner;
 pub mod scenario;
 
 pub use config::{
-    ACT_DIM, Ablation, ConfigError, EeForm, Interference, SensingSplit, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM, Preset,
-    Task, WorldConfig,
+    ACT_DIM, Ablation, ConfigError, EeForm, Interference, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM,
+    Preset, SensingSplit, Task, WorldConfig,
 };
 pub use curriculum::{CurriculumConfig, CurriculumValues};
 pub use env::{

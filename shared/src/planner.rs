@@ -110,7 +110,8 @@ impl MissionPlanner {
         let sc = env.scenario();
         let p: Vec<[f64; 2]> = (0..NUM_NODES).map(|j| sc.node_xy(j)).collect();
         let s = [sc.start[0], sc.start[1]];
-        let dist = |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        let dist =
+            |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
         let mut perm = [0, 1, 2, 3, 4, 5];
         let mut best = (f64::INFINITY, perm);
         // Heap's algorithm over all 720 permutations.
@@ -190,12 +191,15 @@ impl MissionPlanner {
         let v = st.velocity_mps;
         let dv = [v_cmd[0] - v[0], v_cmd[1] - v[1], v_cmd[2] - v[2]];
         let dvn = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
-        let f = if dvn > 0.0 { (k.a_max_mps2 * k.dt_s / dvn).min(1.0) } else { 1.0 };
+        let f = if dvn > 0.0 {
+            (k.a_max_mps2 * k.dt_s / dvn).min(1.0)
+        } else {
+            1.0
+        };
         let q1 = [
             q[0] + (v[0] + f * dv[0]) * k.dt_s,
             q[1] + (v[1] + f * dv[1]) * k.dt_s,
-            (q[2] + (v[2] + f * dv[2]) * k.dt_s)
-                .clamp(h_min, cfg.area.altitude_max_m),
+            (q[2] + (v[2] + f * dv[2]) * k.dt_s).clamp(h_min, cfg.area.altitude_max_m),
         ];
         let mut a = [
             v_cmd[0] / k.v_max_mps,
@@ -249,7 +253,11 @@ impl MissionPlanner {
 
 fn unit(v: [f64; 2]) -> (f64, f64) {
     let n = (v[0] * v[0] + v[1] * v[1]).sqrt();
-    if n > 1e-9 { (v[0] / n, v[1] / n) } else { (0.0, 0.0) }
+    if n > 1e-9 {
+        (v[0] / n, v[1] / n)
+    } else {
+        (0.0, 0.0)
+    }
 }
 
 #[cfg(test)]
@@ -309,7 +317,11 @@ mod tests {
                 best = best.min(len(&o));
             }
         }
-        assert!((len(&order) - best).abs() < 1e-9, "{} vs {best}", len(&order));
+        assert!(
+            (len(&order) - best).abs() < 1e-9,
+            "{} vs {best}",
+            len(&order)
+        );
     }
 
     #[test]
@@ -321,7 +333,10 @@ mod tests {
             assert_eq!(s.rate_satisfaction, Some(1.0));
             assert_eq!(s.sensing_satisfaction, Some(1.0));
         }
-        let (s0, s10) = (none.mean_steps_completed.unwrap(), hover.mean_steps_completed.unwrap());
+        let (s0, s10) = (
+            none.mean_steps_completed.unwrap(),
+            hover.mean_steps_completed.unwrap(),
+        );
         // Three CUs, ten steps each, plus braking: about 30 more steps.
         assert!(s10 > s0 + 20.0 && s10 < s0 + 40.0, "{s0} → {s10}");
         let (e0, e10) = (

@@ -384,7 +384,10 @@ fn efficient_preset_prices_energy_in_the_total_and_keeps_the_reported_ee_part() 
 #[test]
 fn logarithmic_sensing_split_spans_its_decades_and_inverts() {
     let env = UavIsacEnv::new(Preset::EfficientRadio.world(), Ablation::None).unwrap();
-    let p_sens = |a3: f64| env.decode_action(&[0.0, 0.0, 0.0, a3, 0.0, 0.0, 0.0]).p_sens_w;
+    let p_sens = |a3: f64| {
+        env.decode_action(&[0.0, 0.0, 0.0, a3, 0.0, 0.0, 0.0])
+            .p_sens_w
+    };
     assert!((p_sens(-1.0) - 5.0).abs() < 1e-12);
     assert!((p_sens(1.0) - 5.0e-3).abs() < 1e-12);
     assert!((p_sens(0.0) - 5.0 * 10f64.powf(-1.5)).abs() < 1e-12);
