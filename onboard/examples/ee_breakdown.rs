@@ -8,11 +8,8 @@
 
 use anyhow::Context;
 use onboard::policy::{ActorPolicy, read_safetensors_file};
-use shared::physics;
-use shared::planner::MissionPlanner;
-use shared::{
-    Ablation, NUM_CUS, NUM_NODES, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv,
-};
+use shared::planner::{MissionPlanner, best_index};
+use shared::{Ablation, NUM_NODES, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
 
 #[derive(Default)]
 struct Acc {
@@ -54,19 +51,7 @@ fn fly(pilot: &mut Pilot, preset: Preset, n: u64) -> anyhow::Result<Acc> {
             let s = env.step(&a)?;
             let q = s.position_m;
             // Best channel at the new position (where the rates are computed).
-            let d = env.derived();
-            let mut best = (0, f64::NEG_INFINITY);
-            for m in 0..NUM_CUS {
-                let n = sc.cus[m];
-                let r = ((q[0] - n[0]).powi(2) + (q[1] - n[1]).powi(2)).sqrt();
-                let dist = (r * r + q[2] * q[2]).sqrt();
-                let p_los = physics::los_probability(&cfg, (q[2] / r).atan().to_degrees());
-                let g = physics::channel_gain(d, dist, p_los);
-                if g > best.1 {
-                    best = (m, g);
-                }
-            }
-            acc.best_cu_share += dec.beta[best.0];
+            acc.best_cu_share += dec.beta[best_index(&env.channel_gains_at(q))];
             let near = s.tracked.is_some_and(|k| {
                 let t = sc.targets[k as usize];
                 let r2 = (q[0] - t[0]).powi(2) + (q[1] - t[1]).powi(2) + q[2] * q[2];

@@ -99,7 +99,7 @@ pub fn evaluate(
     let mut flat = Vec::with_capacity(scenarios * shared::OBS_DIM);
     fly(world, ablation, scenarios, |flying| {
         flat.clear();
-        for (_, _, obs) in flying {
+        for (_, obs) in flying {
             flat.extend_from_slice(*obs);
         }
         let a = actor.mean_action(&flat, flying.len());
@@ -118,22 +118,23 @@ pub fn evaluate_planner(
     scenarios: usize,
     hover_steps: u32,
 ) -> Result<EvalSummary, ValidationError> {
-    let mut planners = vec![shared::planner::MissionPlanner::new(hover_steps); scenarios];
-    fly(world, ablation, scenarios, |flying| {
-        flying
-            .iter()
-            .map(|&(i, env, _)| planners[i].act(env))
-            .collect()
-    })
+    shared::planner::fly_planner(
+        world,
+        ablation,
+        ScenarioSet::Validation,
+        scenarios as u64,
+        hover_steps,
+    )
+    .map_err(|e| ValidationError::World(e.to_string()))
 }
 
-/// Steps every validation episode in lockstep; `policy` maps the flying episodes (index,
-/// world and observation) to their actions, in order.
+/// Steps every validation episode in lockstep; `policy` maps the flying episodes (world and
+/// observation) to their actions, in order.
 fn fly(
     world: &WorldConfig,
     ablation: Ablation,
     scenarios: usize,
-    mut policy: impl FnMut(&[(usize, &UavIsacEnv, &Observation)]) -> Vec<Action>,
+    mut policy: impl FnMut(&[(&UavIsacEnv, &Observation)]) -> Vec<Action>,
 ) -> Result<EvalSummary, ValidationError> {
     let world_err = |e: &dyn std::fmt::Display| ValidationError::World(e.to_string());
     let task = Task::final_for(world);
@@ -155,7 +156,7 @@ fn fly(
     let mut active: Vec<usize> = (0..scenarios).collect();
     let mut reports = vec![None; scenarios];
     while !active.is_empty() {
-        let flying: Vec<_> = active.iter().map(|&i| (i, &envs[i].0, &obs[i])).collect();
+        let flying: Vec<_> = active.iter().map(|&i| (&envs[i].0, &obs[i])).collect();
         let actions = policy(&flying);
         let mut still = Vec::with_capacity(active.len());
         for (&i, a) in active.iter().zip(&actions) {

@@ -3,10 +3,8 @@
 //! The evaluation suite's figures come from `onboard fly --policy planner --hover K`,
 //! which flies the same planner through the daemon's loop and metrics.
 
-use shared::planner::MissionPlanner;
-use shared::{
-    Ablation, EpisodeMetrics, EvalSummary, Preset, Scenario, ScenarioSet, Task, UavIsacEnv,
-};
+use shared::planner::fly_planner;
+use shared::{Ablation, Preset, ScenarioSet};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -17,29 +15,13 @@ fn main() {
         vec![0, 5, 10, 20, 30]
     };
     let cfg = Preset::Paper.world();
-    let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
     println!(
         "{:>6} {:>11} {:>8} {:>12} {:>12} {:>9} {:>9}",
         "hover", "completion", "steps", "EE completed", "EE all", "rate sat", "sens sat"
     );
     for hover in hovers {
-        let mut planner = MissionPlanner::new(hover);
-        let mut reports = Vec::new();
-        for i in 0..n {
-            let sc = Scenario::from_set(ScenarioSet::Test, i, &cfg.area, &cfg.scenario);
-            env.reset_with(sc, Task::final_for(&cfg)).unwrap();
-            let mut m = EpisodeMetrics::new(cfg.kinematics.dt_s, cfg.kinematics.n_max);
-            loop {
-                let a = planner.act(&env);
-                let s = env.step(&a).unwrap();
-                m.observe(&s);
-                if s.terminated {
-                    break;
-                }
-            }
-            reports.push(m.report());
-        }
-        let s = EvalSummary::from_reports(&reports, 25e6, 1e10);
+        let s = fly_planner(&cfg, Ablation::None, ScenarioSet::Test, n, hover)
+            .expect("the paper preset is valid");
         println!(
             "{:>6} {:>10.1}% {:>8.1} {:>12.3} {:>12.3} {:>8.1}% {:>8.1}%",
             hover,

@@ -436,6 +436,17 @@ impl UavIsacEnv {
         }
     }
 
+    /// Channel gain g_m of every CU from position `q` (spec §3.5), for policies that choose
+    /// the user with the best channel.
+    pub fn channel_gains_at(&self, q: [f64; 3]) -> [f64; NUM_CUS] {
+        std::array::from_fn(|m| {
+            let n = self.nodes[m];
+            let r = ((q[0] - n[0]).powi(2) + (q[1] - n[1]).powi(2)).sqrt();
+            let p_los = physics::los_probability(&self.cfg, elevation_deg_of(q[2], r));
+            physics::channel_gain(&self.derived, dist3(q, n), p_los)
+        })
+    }
+
     /// ω for a (saturated) a3, per the configured sensing split.
     #[inline]
     fn comm_share_of(&self, a3: f64) -> f64 {

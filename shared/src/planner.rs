@@ -3,8 +3,9 @@
 //! They think in world axes and return actions as the environment reads them
 //! ([`UavIsacEnv::action_from_world`]), so they fly the same way under every preset.
 
-use crate::config::{NUM_CUS, NUM_NODES, NUM_TARGETS};
+use crate::config::{Ablation, ConfigError, NUM_CUS, NUM_NODES, NUM_TARGETS, Task, WorldConfig};
 use crate::env::{Action, UavIsacEnv};
+use crate::{EpisodeMetrics, EvalSummary, Scenario, ScenarioSet};
 
 /// Greedy planner: the nearest unserved node first, cruise at about V_eco (24 m/s),
 /// slowing down near the node, descend to H_min (service needs a 3-D distance ≤ d_th),
@@ -211,19 +212,7 @@ impl MissionPlanner {
             -1.0,
         ];
         // All communication power to the CU with the best channel at q1.
-        let d = env.derived();
-        let mut best_cu = (0, f64::NEG_INFINITY);
-        for m in 0..NUM_CUS {
-            let n = sc.cus[m];
-            let rh = ((q1[0] - n[0]).powi(2) + (q1[1] - n[1]).powi(2)).sqrt();
-            let dist = (rh * rh + q1[2] * q1[2]).sqrt();
-            let p_los = crate::physics::los_probability(cfg, (q1[2] / rh).atan().to_degrees());
-            let g = crate::physics::channel_gain(d, dist, p_los);
-            if g > best_cu.1 {
-                best_cu = (m, g);
-            }
-        }
-        a[4 + best_cu.0] = 1.0;
+        a[4 + best_index(&env.channel_gains_at(q1))] = 1.0;
         // Sensing: the tracked target is the nearest unserved one at q1; give it just the
         // power that meets Γ there, and only where it can be served (within d_th).
         let task = env.task();
@@ -241,7 +230,7 @@ impl MissionPlanner {
         if let Some((_, dist)) = tracked.filter(|&(_, dist)| dist <= task.d_th_m) {
             let d2 = dist * dist;
             let p_need = cfg.sensing.error_scale * d2 * d2
-                / (task.sensing_scale * d.radar_snr_coeff * task.gamma_sens);
+                / (task.sensing_scale * env.derived().radar_snr_coeff * task.gamma_sens);
             let p_sens = (p_need * SENSING_MARGIN).min(cfg.power.p_max_w);
             a[3] = env.split_action_for_sensing_power(p_sens);
         } else {
@@ -249,6 +238,55 @@ impl MissionPlanner {
         }
         env.action_from_world(&a)
     }
+}
+
+/// Index of the largest value (the first of equals).
+pub fn best_index(values: &[f64; NUM_CUS]) -> usize {
+    let mut best = 0;
+    for m in 1..NUM_CUS {
+        if values[m] > values[best] {
+            best = m;
+        }
+    }
+    best
+}
+
+/// Flies the mission planner over the first `scenarios` scenarios of `set` in `world`
+/// (final curriculum values, full episodes) and summarises them (spec §4).
+pub fn fly_planner(
+    world: &WorldConfig,
+    ablation: Ablation,
+    set: ScenarioSet,
+    scenarios: u64,
+    hover_steps: u32,
+) -> Result<EvalSummary, ConfigError> {
+    let mut env = UavIsacEnv::new(world.clone(), ablation)?;
+    let task = Task::final_for(world);
+    let mut planner = MissionPlanner::new(hover_steps);
+    let mut metrics = EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max);
+    let mut reports = Vec::with_capacity(scenarios as usize);
+    for i in 0..scenarios {
+        env.reset_with(
+            Scenario::from_set(set, i, &world.area, &world.scenario),
+            task,
+        )?;
+        metrics.clear();
+        loop {
+            let step = env
+                .step(&planner.act(&env))
+                .expect("a running episode steps");
+            metrics.observe(&step);
+            if step.terminated {
+                break;
+            }
+        }
+        reports.push(metrics.report());
+    }
+    Ok(EvalSummary::from_reports(
+        &reports,
+        task.r_min_bps,
+        task.gamma_sens,
+    ))
 }
 
 fn unit(v: [f64; 2]) -> (f64, f64) {
@@ -263,27 +301,17 @@ fn unit(v: [f64; 2]) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{EpisodeMetrics, EvalSummary, Preset, Scenario, ScenarioSet, Task};
+    use crate::Preset;
 
     fn fly(preset: Preset, hover: u32, n: u64) -> EvalSummary {
-        let cfg = preset.world();
-        let mut env = UavIsacEnv::new(cfg.clone(), crate::Ablation::None).unwrap();
-        let mut planner = MissionPlanner::new(hover);
-        let mut reports = Vec::new();
-        for i in 0..n {
-            let sc = Scenario::from_set(ScenarioSet::Test, i, &cfg.area, &cfg.scenario);
-            env.reset_with(sc, Task::final_for(&cfg)).unwrap();
-            let mut m = EpisodeMetrics::new(cfg.kinematics.dt_s, cfg.kinematics.n_max);
-            loop {
-                let s = env.step(&planner.act(&env)).unwrap();
-                m.observe(&s);
-                if s.terminated {
-                    break;
-                }
-            }
-            reports.push(m.report());
-        }
-        EvalSummary::from_reports(&reports, 25e6, 1e10)
+        fly_planner(
+            &preset.world(),
+            crate::Ablation::None,
+            ScenarioSet::Test,
+            n,
+            hover,
+        )
+        .unwrap()
     }
 
     #[test]
