@@ -156,6 +156,17 @@ fn draw_panel(
             .label("mission planner, no hover")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(1)));
     }
+    draw_legend(&mut chart)
+}
+
+/// The project's legend box (lower right, on a translucent white ground), for every plot.
+pub(crate) fn draw_legend<'a>(
+    chart: &mut ChartContext<
+        'a,
+        BitMapBackend<'a>,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+) -> Result<(), String> {
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))
@@ -163,8 +174,7 @@ fn draw_panel(
         .label_font(("sans-serif", 13))
         .position(SeriesLabelPosition::LowerRight)
         .draw()
-        .map_err(|e| e.to_string())?;
-    Ok(())
+        .map_err(|e| e.to_string())
 }
 
 /// Draws `run/curves.png` from the run's logs; returns its path.

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use serde_json::Value;
 
-use crate::curves::{CurvesError, read_jsonl, register_font};
+use crate::curves::{CurvesError, draw_legend, read_jsonl, register_font};
 
 /// The paper's headline (steps, EE on completed missions), drawn as a quoted reference.
 const PAPER_POINT: (f64, f64) = (107.6, 0.72);
@@ -232,14 +232,7 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
         .map_err(|e| err(e.to_string()))?
         .label("the paper's CG-SAC, 0.72 Mbit/J at 107.6 steps (quoted, not ours)")
         .legend(move |(x, y)| TriangleMarker::new((x + 9, y), 5, grey.filled()));
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 13))
-        .position(SeriesLabelPosition::LowerRight)
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
+    draw_legend(&mut chart).map_err(err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
 }
