@@ -388,7 +388,7 @@ fn onboard(
 fn onboard_stats(link: &OnboardLink, key: &str, task_seen: bool) {
     let c = link.counters();
     say!(
-        "{key} sent={} dropped={} unacked_lost={} unacked={} server_alive={} peer_losses={} task={} rejected={}",
+        "{key} sent={} dropped={} unacked_lost={} unacked={} server_alive={} peer_losses={} task={} rejected={} loss={}",
         c.transitions_sent,
         c.transitions_dropped,
         c.transitions_unacked_at_peer_loss,
@@ -396,7 +396,9 @@ fn onboard_stats(link: &OnboardLink, key: &str, task_seen: bool) {
         link.server_alive(),
         c.peer_losses,
         task_seen,
-        c.frames_rejected
+        c.frames_rejected,
+        link.last_peer_loss()
+            .map_or("none".to_string(), |r| format!("{}..{}", r.start, r.end))
     );
 }
 

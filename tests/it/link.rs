@@ -335,17 +335,35 @@ fn server_killed_mid_stream_restarts_and_every_transition_is_accounted_for() {
         "server-1 saw the stream from its start, without gaps: {s1_last}"
     );
     assert_eq!(n2, count, "server-2 saw the stream to its end: {s2f}");
-    // every transition was received by a server, counted as dropped, or counted as
-    // unacknowledged when server-1 died
+    // The onboard names the range it counted as lost with server-1; server-1 cannot have
+    // received past it.
+    let (loss_first, loss_end) = field(&of, "loss")
+        .split_once("..")
+        .map(|(a, b)| (a.parse::<u64>().unwrap(), b.parse::<u64>().unwrap()))
+        .unwrap_or_else(|| panic!("the onboard reports the loss range: {of}"));
+    assert!(
+        loss_first <= loss_end && unacked_lost <= loss_end - loss_first,
+        "{of}"
+    );
+    assert!(
+        r1 <= loss_end,
+        "server-1 received {r1}, beyond what was delivered to it before it died ({loss_end})"
+    );
+    // Every transition was received by a server, counted as dropped, or counted as lost
+    // with server-1 ...
     let accounted = r1 + r2 + dropped + unacked_lost;
     assert!(
         accounted >= sent,
-        "unaccounted transitions: r1={r1} r2={r2} dropped={dropped} unacked_lost={unacked_lost} sent={sent}"
+        "unaccounted transitions: r1={r1} r2={r2} dropped={dropped} unacked_lost={unacked_lost} sent={sent}\n{}\n{}",
+        o.dump(),
+        s2.dump()
     );
-    // counted at most once, but for drops interleaved with deliveries to the dead server
+    // ... and nothing counted as dropped reached a server. (What server-1 received but had
+    // not acknowledged when it died is counted both received and lost: the onboard cannot
+    // know it arrived.)
     assert!(
-        accounted <= sent + 1000,
-        "accounting far too pessimistic: r1={r1} r2={r2} dropped={dropped} unacked_lost={unacked_lost} sent={sent}\n{}\n{}",
+        r1 + r2 + dropped <= sent,
+        "received and dropped overlap: r1={r1} r2={r2} dropped={dropped} sent={sent}\n{}\n{}",
         o.dump(),
         s2.dump()
     );

@@ -8,6 +8,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use super::ledger::SendLedger;
 use super::port::{self, Publisher, Subscriber};
 use super::{LinkConfig, LinkError};
 use crate::messages::{Control, Heartbeat, Role, StreamAck};
@@ -56,12 +57,8 @@ pub(crate) struct Shared {
     stop: AtomicBool,
     peers: Mutex<HashMap<Option<u32>, PeerEntry>>,
     peer_role: Role,
-    /// Onboard: stream index after the last delivered transition.
-    pub delivered_end: AtomicU64,
-    /// Onboard: every transition below this is acknowledged or counted lost.
-    pub accounted_end: AtomicU64,
-    /// Onboard: transitions delivered to a server that died before acknowledging them.
-    pub unacked_lost: AtomicU64,
+    /// Onboard: delivered, acknowledged, dropped and lost transitions of this stream.
+    pub ledger: Mutex<SendLedger>,
     pub peer_losses: AtomicU64,
     pub cleanups: AtomicU64,
     /// Server: next index per transition stream, sent as acks.
@@ -82,9 +79,7 @@ impl Shared {
                 Role::Server => Role::Onboard,
                 Role::Onboard => Role::Server,
             },
-            delivered_end: AtomicU64::new(0),
-            accounted_end: AtomicU64::new(0),
-            unacked_lost: AtomicU64::new(0),
+            ledger: Mutex::new(SendLedger::default()),
             peer_losses: AtomicU64::new(0),
             cleanups: AtomicU64::new(0),
             acks: Mutex::new(HashMap::new()),
@@ -139,15 +134,16 @@ impl Shared {
         }
     }
 
+    pub fn ledger(&self) -> std::sync::MutexGuard<'_, SendLedger> {
+        self.ledger.lock().expect("send ledger")
+    }
+
     fn account_peer_loss(&self) {
         if self.role == Role::Onboard {
-            let delivered = self.delivered_end.load(Ordering::Acquire);
-            let accounted = self.accounted_end.swap(delivered, Ordering::AcqRel);
-            if delivered > accounted {
-                self.unacked_lost
-                    .fetch_add(delivered - accounted, Ordering::Relaxed);
+            let lost = self.ledger().peer_lost();
+            if lost > 0 {
                 tracing::warn!(
-                    transitions = delivered - accounted,
+                    transitions = lost,
                     "server died before acknowledging these transitions; counted as unacked_at_peer_loss"
                 );
             }
@@ -337,7 +333,10 @@ fn on_heartbeat(sh: &Shared, h: Heartbeat) {
     if sh.role == Role::Onboard
         && let Some(a) = h.acks.iter().find(|a| a.stream_id == sh.incarnation)
     {
-        sh.accounted_end.fetch_max(a.next_index, Ordering::AcqRel);
+        sh.ledger().acknowledged(a.next_index);
+    }
+    if sh.role == Role::Onboard && h.role == Role::Server {
+        sh.ledger().server_heard();
     }
     let key = if sh.role == Role::Server {
         h.actor_id

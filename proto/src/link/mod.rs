@@ -35,6 +35,7 @@
 //!   prefix (`uavisac_<fleet>_`), so fleets never see each other's nodes or files.
 
 mod fleet;
+mod ledger;
 mod liveness;
 mod onboard;
 mod port;

@@ -92,20 +92,27 @@ impl OnboardLink {
 
     fn send_chunk(&mut self, chunk: &[Transition]) -> Result<Delivery, LinkError> {
         let first = self.next_index;
-        let d = self.transitions.send_raw(&TransitionBatchRef {
-            first_index: first,
-            items: chunk,
-        })?;
+        // The ledger stays locked across the send, so a peer loss declared meanwhile sees
+        // either none of this frame or all of it.
+        let mut ledger = self.shared.ledger();
+        let d = if ledger.server_lost() {
+            Delivery::ServerLost
+        } else {
+            self.transitions.send_raw(&TransitionBatchRef {
+                first_index: first,
+                items: chunk,
+            })?
+        };
         let n = chunk.len() as u64;
         self.next_index += n;
         self.transitions_sent += n;
         if d.is_delivered() {
-            self.shared
-                .delivered_end
-                .store(self.next_index, Ordering::Release);
+            ledger.delivered(self.next_index);
         } else {
+            ledger.dropped(first, n);
             let before = self.transitions_dropped;
             self.transitions_dropped += n;
+            drop(ledger);
             // log the first drop and then at every doubling, never per frame
             if before == 0 || (before.leading_zeros() != self.transitions_dropped.leading_zeros()) {
                 tracing::warn!(dropped_total = self.transitions_dropped, reason = ?d, "transitions dropped");
@@ -190,7 +197,7 @@ impl OnboardLink {
         LinkCounters {
             transitions_sent: self.transitions_sent,
             transitions_dropped: self.transitions_dropped,
-            transitions_unacked_at_peer_loss: self.shared.unacked_lost.load(Ordering::Relaxed),
+            transitions_unacked_at_peer_loss: self.shared.ledger().unacked_lost(),
             frames_sent: self.transitions.frames_sent
                 + self.summaries.frames_sent
                 + self.telemetry.frames_sent,
@@ -204,8 +211,14 @@ impl OnboardLink {
 
     /// Transitions delivered but not yet acknowledged by the server.
     pub fn transitions_unacked(&self) -> u64 {
-        let d = self.shared.delivered_end.load(Ordering::Acquire);
-        d.saturating_sub(self.shared.accounted_end.load(Ordering::Acquire))
+        self.shared.ledger().unacked()
+    }
+
+    /// Stream index range `[first, end)` that was delivered to the last server to die but
+    /// never acknowledged by it (transitions dropped inside it are counted as dropped, not
+    /// here). None until a server dies with transitions unacknowledged.
+    pub fn last_peer_loss(&self) -> Option<std::ops::Range<u64>> {
+        self.shared.ledger().last_loss().map(|(a, b)| a..b)
     }
 
     /// Whether a live server has left [`SEND_WINDOW`] delivered transitions unacknowledged:

@@ -406,6 +406,10 @@ pub enum Delivery {
     /// A receiver's buffer stayed full past the send timeout (or the port is congested):
     /// dropped and counted.
     Backpressure,
+    /// Onboard transitions only: the server was declared dead and no live one has been
+    /// heard since, so the frame was not sent (a dead server's leftover port would take it
+    /// and never acknowledge it); dropped and counted.
+    ServerLost,
 }
 
 impl Delivery {
