@@ -9,7 +9,8 @@ use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use onboard::policy::bench::{
     bench_forward_paths, bench_policy, paper_params, render_table, time_path,
 };
-use onboard::policy::{ACT_DIM, OBS_DIM, PAPER_HIDDEN as H};
+use proto::actor::PAPER_HIDDEN as H;
+use shared::{ACT_DIM, OBS_DIM};
 
 type W1 = SMatrix<f32, H, OBS_DIM>;
 type W2 = SMatrix<f32, H, H>;

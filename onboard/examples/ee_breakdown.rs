@@ -7,7 +7,8 @@
 //! (N test scenarios, 200; PRESET: the one the file records, else `paper`).
 
 use anyhow::Context;
-use onboard::policy::{ActorPolicy, read_safetensors_file};
+use onboard::policy::ActorPolicy;
+use proto::actor::read_safetensors_file;
 use shared::planner::{MissionPlanner, best_index};
 use shared::{Ablation, NUM_NODES, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
 
@@ -97,7 +98,7 @@ fn main() -> anyhow::Result<()> {
         Some(p) => Preset::parse(p)?,
         None => file.preset.unwrap_or_default(),
     };
-    let policy = file.into_policy(None)?;
+    let policy = ActorPolicy::from_file(file, None)?;
     println!(
         "{n} test scenarios, {} preset, all steps of all episodes",
         preset.name()

@@ -3,26 +3,13 @@
 //! the action to [`shared::UavIsacEnv`]. Exploration noise comes from a seeded RNG owned
 //! here, so a run is reproducible from its seed.
 
-use crate::policy::{ACT_DIM, ActorPolicy};
+use crate::policy::ActorPolicy;
+use proto::ExplorationMode;
 use shared::scenario::SplitMix64;
 use shared::{
-    Ablation, ConfigError, EpisodeMetrics, EpisodeReport, OBS_DIM, Observation, Outcome,
+    ACT_DIM, Ablation, ConfigError, EpisodeMetrics, EpisodeReport, OBS_DIM, Observation, Outcome,
     RewardParts, Scenario, Task, UavIsacEnv, WorldConfig,
 };
-
-/// How the actor picks its action (the `TaskConfig`'s exploration mode).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub enum Exploration {
-    /// Sample the squashed Gaussian (SAC training).
-    #[default]
-    Stochastic,
-    /// Deterministic mean plus Gaussian noise of std `sigma`, clipped to [−1, 1] (DDPG/TD3).
-    MeanPlusNoise { sigma: f32 },
-    /// The mean action (evaluation, `fly`).
-    Mean,
-    /// Uniform random actions in [−1, 1]⁷ (the learner's warm-up).
-    Uniform,
-}
 
 /// One control step as the learner sees it (CleanRL's `terminated` kept apart: every end
 /// outcome of this MDP is terminal, spec §3.9).
@@ -41,6 +28,34 @@ pub struct StepRecord {
     pub outcome: Outcome,
 }
 
+impl StepRecord {
+    /// This step as a wire transition. `step` on the wire is the index of the observation
+    /// (0 at reset), i.e. the record's step − 1.
+    pub fn to_wire(
+        &self,
+        actor_id: u32,
+        episode_id: u64,
+        policy_version: u64,
+        stochastic: bool,
+        truncated: bool,
+    ) -> proto::Transition {
+        proto::Transition {
+            actor_id,
+            episode_id,
+            step: self.step.saturating_sub(1),
+            policy_version,
+            obs: self.obs,
+            action: self.action,
+            log_prob: stochastic.then_some(self.log_prob),
+            reward: proto::RewardParts::from(&self.reward),
+            next_obs: self.next_obs,
+            terminated: self.terminated,
+            truncated,
+            outcome: self.outcome,
+        }
+    }
+}
+
 /// Runs episodes of one world with whatever policy the caller holds.
 #[derive(Debug)]
 pub struct EpisodeRunner {
@@ -48,7 +63,7 @@ pub struct EpisodeRunner {
     metrics: EpisodeMetrics,
     rng: SplitMix64,
     obs: Observation,
-    exploration: Exploration,
+    exploration: ExplorationMode,
     running: bool,
 }
 
@@ -66,7 +81,7 @@ impl EpisodeRunner {
             metrics: EpisodeMetrics::new(dt, n_max),
             rng: SplitMix64::new(noise_seed),
             obs: [0.0; OBS_DIM],
-            exploration: Exploration::Mean,
+            exploration: ExplorationMode::Mean,
             running: false,
         })
     }
@@ -84,7 +99,7 @@ impl EpisodeRunner {
         &mut self,
         scenario: Scenario,
         task: Task,
-        exploration: Exploration,
+        exploration: ExplorationMode,
     ) -> Result<Observation, ConfigError> {
         self.obs = self.env.reset_with(scenario, task)?;
         self.metrics.clear();
@@ -105,22 +120,22 @@ impl EpisodeRunner {
     #[inline]
     pub fn act(&mut self, policy: &mut ActorPolicy) -> ([f32; ACT_DIM], f32) {
         match self.exploration {
-            Exploration::Mean => (policy.mean_action(&self.obs), 0.0),
-            Exploration::Stochastic => {
+            ExplorationMode::Mean => (policy.mean_action(&self.obs), 0.0),
+            ExplorationMode::Stochastic => {
                 let mut noise = [0.0f32; ACT_DIM];
                 for n in &mut noise {
                     *n = self.rng.normal() as f32;
                 }
                 policy.sample_action(&self.obs, &noise)
             }
-            Exploration::MeanPlusNoise { sigma } => {
+            ExplorationMode::MeanPlusNoise { sigma } => {
                 let mut a = policy.mean_action(&self.obs);
                 for x in &mut a {
                     *x = (*x + sigma * self.rng.normal() as f32).clamp(-1.0, 1.0);
                 }
                 (a, 0.0)
             }
-            Exploration::Uniform => {
+            ExplorationMode::Uniform => {
                 let mut a = [0.0f32; ACT_DIM];
                 for x in &mut a {
                     *x = self.rng.uniform(-1.0, 1.0) as f32;
@@ -172,7 +187,7 @@ impl EpisodeRunner {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::{HeadKind, PAPER_LAYER_SIZES};
+    use proto::actor::{HeadKind, PAPER_LAYER_SIZES};
     use shared::ScenarioSet;
 
     fn zero_policy(head: HeadKind) -> ActorPolicy {
@@ -192,7 +207,7 @@ mod tests {
         let mut policy = zero_policy(HeadKind::SquashedGaussian);
         let sc = Scenario::from_set(ScenarioSet::Test, 3, &cfg.area, &cfg.scenario);
         runner
-            .begin(sc, Task::final_for(&cfg), Exploration::Mean)
+            .begin(sc, Task::final_for(&cfg), ExplorationMode::Mean)
             .unwrap();
         let mut n = 0;
         while let Some(rec) = runner.step(&mut policy) {
@@ -223,9 +238,9 @@ mod tests {
                 .collect::<Vec<_>>()
         };
         for mode in [
-            Exploration::Stochastic,
-            Exploration::MeanPlusNoise { sigma: 0.3 },
-            Exploration::Uniform,
+            ExplorationMode::Stochastic,
+            ExplorationMode::MeanPlusNoise { sigma: 0.3 },
+            ExplorationMode::Uniform,
         ] {
             let a = run(mode, 1);
             assert_eq!(a, run(mode, 1), "{mode:?} is reproducible");
@@ -234,7 +249,7 @@ mod tests {
                 a.iter()
                     .all(|r| r.action.iter().all(|x| (-1.0..=1.0).contains(x)))
             );
-            if mode == Exploration::Stochastic {
+            if mode == ExplorationMode::Stochastic {
                 // zero weights: log-std 0, so log π is finite and not zero
                 assert!(
                     a.iter()

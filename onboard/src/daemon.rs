@@ -7,11 +7,13 @@
 //! and offers it to the [`WeightSlot`], from which the control loop takes it between two
 //! steps without blocking or allocating.
 
-use crate::actor_loop::{EpisodeRunner, Exploration};
-use crate::convert;
+use crate::actor_loop::EpisodeRunner;
 use crate::latency::{LatencyRecorder, LatencySummary};
-use crate::policy::{ActorPolicy, HeadKind, PAPER_LAYER_SIZES, PolicyError};
+use crate::policy::ActorPolicy;
+use crate::weight_slot::ActorUpdate;
 use crate::weight_slot::{SwapPolicy, WeightSlot};
+use proto::ExplorationMode;
+use proto::actor::{ActorError, HeadKind, PAPER_LAYER_SIZES};
 use proto::link::{LinkConfig, LinkError, OnboardLink, spawn_weights_receiver};
 use shared::scenario::mix_seed;
 use shared::{ConfigError, Scenario};
@@ -28,7 +30,7 @@ pub enum DaemonError {
     Weights {
         path: String,
         #[source]
-        source: PolicyError,
+        source: ActorError,
     },
     #[error("world model refused the task")]
     Config(#[from] ConfigError),
@@ -295,7 +297,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
     let weights_thread = spawn_weights_receiver(&opts.link, move |w| {
         let arrived = Instant::now();
         // A refusal is counted and logged by the slot; the flying weights stay.
-        let _ = slot_rx.submit(&convert::update_from_wire(&w), arrived);
+        let _ = slot_rx.submit(&ActorUpdate::from_wire(&w), arrived);
     })?;
     let _weights_thread = weights_thread;
 
@@ -373,8 +375,8 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             link.wait(Duration::from_millis(50));
             continue;
         };
-        let exploration = convert::exploration_from_wire(tc.exploration);
-        if paused || (policy.version() == 0 && exploration != Exploration::Uniform) {
+        let exploration = tc.exploration;
+        if paused || (policy.version() == 0 && exploration != ExplorationMode::Uniform) {
             link.wait(Duration::from_millis(50));
             continue;
         }
@@ -384,17 +386,17 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             .as_ref()
             .is_none_or(|(p, i, _)| *p != tc.preset || *i != tc.interference)
         {
-            let mut world = convert::preset_from_wire(tc.preset).world();
-            world.channel.interference = convert::interference_from_wire(tc.interference);
+            let mut world = tc.preset.world();
+            world.channel.interference = tc.interference;
             let r = EpisodeRunner::new(
                 world,
-                convert::ablation_from_wire(tc.ablation),
+                tc.ablation,
                 mix_seed(opts.noise_seed, actor_id.into()),
             )?;
             runner = Some((tc.preset, tc.interference, r));
         }
         let (_, _, r) = runner.as_mut().expect("built above");
-        r.set_ablation(convert::ablation_from_wire(tc.ablation));
+        r.set_ablation(tc.ablation);
         let world = r.env().config().clone();
         // Every actor of a fleet and every episode on one task draws its own scenario (the
         // actor id goes into the high half of the index; actor 0 keeps the task's seed).
@@ -405,11 +407,11 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             mix_seed(tc.scenario_seed, index)
         };
         let scenario = Scenario::generate(seed, &world.area, &world.scenario);
-        let wtask = convert::task_from_wire(&tc);
+        let wtask = tc.world_task();
         r.begin(scenario, wtask, exploration)?;
         episodes_on_task += 1;
         episode_id += 1;
-        let stochastic = exploration == Exploration::Stochastic;
+        let stochastic = exploration == ExplorationMode::Stochastic;
         let mut versions = proto::PolicyVersions {
             first: policy.version(),
             last: policy.version(),
@@ -484,8 +486,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             // The server's training step limit: the episode ends here as a truncation.
             let cut =
                 tc.episode_step_limit > 0 && step.step >= tc.episode_step_limit && !step.terminated;
-            batch.push(convert::transition_to_wire(
-                &step,
+            batch.push(step.to_wire(
                 actor_id,
                 episode_id,
                 policy.version(),
@@ -524,14 +525,16 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         }
         report.episodes += 1;
         let ep = r.report();
-        let summary = convert::summary_to_wire(
+        let summary = proto::EpisodeSummary::from_report(
             &ep,
-            actor_id,
-            episode_id,
-            tc.task_id,
-            versions,
-            &wtask,
-            link.stream_counters(),
+            proto::convert::SummaryContext {
+                actor_id,
+                episode_id,
+                task_id: tc.task_id,
+                policy_versions: versions,
+                task: &wtask,
+                stream: link.stream_counters(),
+            },
         );
         if let Err(e) = link.send_summary(&summary) {
             tracing::warn!(error = %e, episode = episode_id, "episode summary not sent");

@@ -3,10 +3,12 @@
 //! episodes flown by the non-learned mission planner (`--policy planner --hover K`), the
 //! yardstick a learner must beat, through the same loop and metrics.
 
-use crate::actor_loop::{EpisodeRunner, Exploration};
+use crate::actor_loop::EpisodeRunner;
 use crate::latency::LatencyRecorder;
-use crate::policy::{ActorPolicy, PolicyError};
+use crate::policy::ActorPolicy;
 use crate::trace::{ScenarioSpec, TraceError, scenario_spec};
+use proto::ExplorationMode;
+use proto::actor::ActorError;
 use serde::{Deserialize, Serialize};
 use shared::metrics::ArrivalRecord;
 use shared::planner::MissionPlanner;
@@ -23,7 +25,7 @@ pub enum FlyError {
     Weights {
         path: String,
         #[source]
-        source: PolicyError,
+        source: ActorError,
     },
     #[error("cannot read scenario file `{path}`")]
     Read {
@@ -303,7 +305,7 @@ fn fly_with(
     let mut reports = Vec::with_capacity(plan.len());
     for (i, (scenario, task, ablation)) in plan.into_iter().enumerate() {
         runner.set_ablation(ablation);
-        runner.begin(scenario, task, Exploration::Mean)?;
+        runner.begin(scenario, task, ExplorationMode::Mean)?;
         while runner.is_running() {
             let t0 = Instant::now();
             let (a, lp) = match &mut pilot {
@@ -372,9 +374,9 @@ pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
         path: weights.display().to_string(),
         source,
     };
-    let file = crate::policy::read_safetensors_file(weights).map_err(err)?;
+    let file = proto::actor::read_safetensors_file(weights).map_err(err)?;
     let trained_in = file.preset;
-    let mut policy = file.into_policy(None).map_err(err)?;
+    let mut policy = ActorPolicy::from_file(file, None).map_err(err)?;
     let mut opts = opts.clone();
     match (opts.preset, trained_in) {
         (None, p) => opts.preset = Some(p.unwrap_or_default()),
@@ -460,7 +462,7 @@ pub fn render_summary(s: &FlySummary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::{ActorMeta, HeadKind, PAPER_LAYER_SIZES, write_safetensors_file};
+    use proto::actor::{ActorMeta, HeadKind, PAPER_LAYER_SIZES, write_safetensors_file};
 
     fn weights_file(dir: &Path) -> PathBuf {
         let n: usize = PAPER_LAYER_SIZES

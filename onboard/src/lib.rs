@@ -2,7 +2,6 @@
 pub mod actor_loop;
 pub mod bench;
 pub mod cli;
-pub mod convert;
 pub mod daemon;
 pub mod fly;
 pub mod latency;

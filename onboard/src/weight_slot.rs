@@ -35,9 +35,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Mutex, MutexGuard, TryLockError};
 use std::time::{Duration, Instant};
 
-use crate::policy::{
-    ActorPolicy, HeadKind, PolicyError, RejectReason, params_crc32, read_safetensors,
-};
+use crate::policy::ActorPolicy;
+use proto::actor::{ActorError, HeadKind, RejectReason, params_crc32, read_safetensors};
 
 /// When the control loop may switch weights.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -71,6 +70,21 @@ pub enum ActorUpdate<'a> {
     Safetensors(&'a [u8]),
 }
 
+impl<'a> ActorUpdate<'a> {
+    /// The update a verified wire message carries.
+    pub fn from_wire(w: &'a proto::ActorWeights) -> Self {
+        // proto verified the checksum already; checking it once more here costs ~30 µs off
+        // the control thread and guards against a transport that did not.
+        ActorUpdate::Parts {
+            layer_sizes: &w.arch.layer_sizes,
+            head: w.arch.head,
+            params: &w.params,
+            version: w.version,
+            crc32: Some(w.checksum),
+        }
+    }
+}
+
 /// Why an update was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum UpdateRejected {
@@ -88,7 +102,7 @@ pub enum UpdateRejected {
         /// Version, if it could be read.
         version: Option<u64>,
         /// What was wrong.
-        source: PolicyError,
+        source: ActorError,
     },
 }
 
@@ -133,7 +147,7 @@ pub fn validate_update(
             if let Some(expected) = crc32 {
                 let got = params_crc32(params);
                 if got != expected {
-                    return Err(invalid(PolicyError::ChecksumMismatch { expected, got }));
+                    return Err(invalid(ActorError::ChecksumMismatch { expected, got }));
                 }
             }
             ActorPolicy::from_parts(layer_sizes, head, params, version).map_err(invalid)
@@ -147,7 +161,7 @@ pub fn validate_update(
             if let Some(e) = version.and_then(stale) {
                 return Err(e);
             }
-            file.into_policy(None)
+            ActorPolicy::from_file(file, None)
                 .map_err(|source| UpdateRejected::Invalid { version, source })
         }
     }
@@ -462,7 +476,8 @@ impl WeightSlot {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::policy::{ActorMeta, OBS_DIM, write_safetensors};
+    use proto::actor::{ActorMeta, write_safetensors};
+    use shared::OBS_DIM;
     use std::sync::Arc;
 
     const SIZES: [u32; 3] = [22, 8, 14];
@@ -735,7 +750,9 @@ mod tests {
 
     #[test]
     fn control_path_neither_allocates_nor_frees() {
-        use crate::policy::{ACT_DIM, KernelKind, PAPER_LAYER_SIZES};
+        use crate::policy::KernelKind;
+        use proto::actor::PAPER_LAYER_SIZES;
+        use shared::ACT_DIM;
         let params = crate::policy::bench::paper_params(3);
         let mk = |v| {
             ActorPolicy::from_parts(&PAPER_LAYER_SIZES, HeadKind::SquashedGaussian, &params, v)

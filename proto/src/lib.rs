@@ -67,6 +67,8 @@
 //! }
 //! # Ok(()) }
 //! ```
+pub mod actor;
+pub mod convert;
 pub mod link;
 pub mod messages;
 pub mod samples;

@@ -4,86 +4,21 @@
 //! [`crate::wire`]: adding, removing or reordering a field (or an enum variant) changes
 //! the bytes, so it must come with a bump of [`crate::SCHEMA_VERSION`].
 //!
-//! These types mirror the world model of `shared` (spec `model.md`) without depending on
-//! it; the conversions live in `server` and `onboard`.
+//! The world model's enums (`shared`) are used as they are; where the wire form of a
+//! struct deliberately differs from the model's (f32 instead of f64, `None` for an infinite
+//! ε, counters only the link knows), the mapping is in [`crate::convert`].
 
 use serde::{Deserialize, Serialize};
 
 pub use crate::weights::{Activation, ActorArch, ActorWeights, HeadKind, WeightsError};
 
-/// Observation length (spec §3.10).
-pub const OBS_DIM: usize = 22;
-/// Action length, after tanh (spec §3).
-pub const ACT_DIM: usize = 7;
-/// Number of nodes: 3 communication users then 3 sensing targets (spec §2).
-pub const NODES: usize = 6;
+/// Observation and action lengths, and the number of nodes (3 communication users then 3
+/// sensing targets), from the world model.
+pub use shared::{ACT_DIM, NUM_NODES as NODES, OBS_DIM};
 
-/// Episode outcome (spec §3.9); `Running` on every step that does not end the episode.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-pub enum Outcome {
-    /// The episode goes on.
-    #[default]
-    Running,
-    /// Every node served.
-    Success,
-    /// x or y left `[0, D]`.
-    OutOfArea,
-    /// Energy budget exceeded (only when enforced).
-    Energy,
-    /// Step cap `N_max` reached.
-    Timeout,
-}
-
-impl Outcome {
-    /// True for every outcome that ends the episode.
-    pub fn is_terminal(self) -> bool {
-        !matches!(self, Outcome::Running)
-    }
-}
-
-/// Named set of constants of the world model (spec §1).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-pub enum Preset {
-    /// The `paper` preset of spec §1.
-    #[default]
-    Paper,
-    /// `paper` with non-positive per-step speed and EE terms (schema 2).
-    Finish,
-    /// `finish` with the tracked-node observation (schema 2).
-    FinishTracked,
-    /// `finish` in the tracked node's frame with λ_nav = 40 (schema 3).
-    Guided,
-    /// `guided` with the EE term as bits minus priced energy (schema 5).
-    Efficient,
-    /// `efficient` with the sensing power on a log scale and κ_β = 10 (schema 5).
-    EfficientRadio,
-}
-
-/// Reward ablation (spec §3.8): one term set to zero.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-pub enum Ablation {
-    /// Full reward.
-    #[default]
-    None,
-    /// `λ_nav = 0`.
-    NoNav,
-    /// Rate penalty off.
-    NoRate,
-    /// Sensing penalty off.
-    NoSens,
-    /// `λ_EE = 0`.
-    NoEe,
-}
-
-/// SINR formula (spec §3.5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-pub enum Interference {
-    /// The paper's formula as printed (default).
-    #[default]
-    Paper,
-    /// `g_m Σ_{j≠m} p_j` in the denominator.
-    Broadcast,
-}
+/// The world model's enums travel as they are: postcard encodes a variant by its index, so
+/// their order in `shared` is part of this contract (the golden-bytes tests pin it).
+pub use shared::{Ablation, Interference, Outcome, Preset};
 
 /// How the onboard actor turns its network output into an action.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
@@ -229,18 +164,8 @@ pub struct TaskConfig {
     pub episode_step_limit: u32,
 }
 
-/// One arrival record (spec §3.7).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Arrival {
-    /// Node index: CUs 0..2, targets 3..5.
-    pub node: u8,
-    /// `R_m` in bit/s for a CU, `ε` for a target; `None` where ε is infinite.
-    pub value: Option<f64>,
-    /// Whether the requirement held at the arrival.
-    pub met: bool,
-    /// Step index of the arrival (the `t + 1` of the step).
-    pub step: u32,
-}
+/// One arrival record (spec §3.7), as the world model's metrics keep it.
+pub use shared::metrics::ArrivalRecord;
 
 /// Policy versions that acted during an episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -283,7 +208,7 @@ pub struct EpisodeSummary {
     /// Horizontal speed of every step in m/s.
     pub speeds_mps: Vec<f32>,
     /// Arrival records.
-    pub arrivals: Vec<Arrival>,
+    pub arrivals: Vec<ArrivalRecord>,
     /// Curriculum values the episode ran with.
     pub curriculum: Curriculum,
     /// The sender's transition stream when this summary was sent (schema 4), so the server

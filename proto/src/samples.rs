@@ -112,13 +112,13 @@ pub fn summary() -> EpisodeSummary {
         episode_return: 512.25,
         speeds_mps: vec![20.0, 24.5, 23.0],
         arrivals: vec![
-            Arrival {
+            ArrivalRecord {
                 node: 0,
                 value: Some(3.0e7),
                 met: true,
                 step: 1,
             },
-            Arrival {
+            ArrivalRecord {
                 node: 4,
                 value: None,
                 met: false,

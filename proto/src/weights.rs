@@ -8,36 +8,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::messages::{ACT_DIM, OBS_DIM};
+use crate::OBS_DIM;
+pub use crate::actor::HeadKind;
 
-/// Hidden-layer activation.
+/// Hidden-layer activation. Only ReLU (the paper's MLP) exists: the daemon's forward pass
+/// implements nothing else, so nothing else may be declared.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 pub enum Activation {
-    /// `max(0, x)` (the paper's MLP).
+    /// `max(0, x)`.
     #[default]
     Relu,
-    /// `tanh(x)`.
-    Tanh,
-}
-
-/// What the last layer means.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
-pub enum HeadKind {
-    /// Last layer = 7 means then 7 log-std; action = tanh(mean + std·ξ) (SAC, PPO).
-    #[default]
-    SquashedGaussian,
-    /// Last layer = 7, action = tanh(output) (TD3, DDPG).
-    Deterministic,
-}
-
-impl HeadKind {
-    /// Width of the last layer this head needs.
-    pub fn output_width(self) -> u32 {
-        match self {
-            HeadKind::SquashedGaussian => 2 * ACT_DIM as u32,
-            HeadKind::Deterministic => ACT_DIM as u32,
-        }
-    }
 }
 
 /// Shape of the actor MLP.
@@ -72,7 +52,7 @@ impl ActorArch {
                 OBS_DIM as u32,
                 256,
                 256,
-                HeadKind::SquashedGaussian.output_width(),
+                HeadKind::SquashedGaussian.out_dim() as u32,
             ],
             activation: Activation::Relu,
             head: HeadKind::SquashedGaussian,
@@ -125,10 +105,10 @@ impl ActorArch {
             });
         }
         let last = *sizes.last().expect("len >= 2");
-        if last != self.head.output_width() {
+        if last != self.head.out_dim() as u32 {
             return Err(WeightsError::OutputWidth {
                 head: self.head,
-                expected: self.head.output_width(),
+                expected: self.head.out_dim() as u32,
                 got: last,
             });
         }

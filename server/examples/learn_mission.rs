@@ -16,7 +16,8 @@
 
 use std::time::Instant;
 
-use onboard::policy::{ActorPolicy, HeadKind};
+use onboard::policy::ActorPolicy;
+use proto::actor::HeadKind;
 use server::config::{DeviceSpec, LearnerConfig};
 use server::core::LearnerCore;
 use server::rng::Rng;

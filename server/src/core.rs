@@ -466,7 +466,7 @@ mod tests {
         core.save_checkpoint(dir.path()).unwrap();
         let out = dir.path().join("actor.safetensors");
         assert_eq!(export_checkpoint_actor(dir.path(), &out).unwrap(), (2, 0));
-        let file = onboard::policy::read_safetensors_file(&out).unwrap();
+        let file = proto::actor::read_safetensors_file(&out).unwrap();
         assert_eq!(file.params, w.params);
         assert_eq!(file.version, Some(2));
     }

@@ -9,7 +9,7 @@
 //! * Actor `22 → U → U → 14`, tensors `fc1.weight [U, 22]`, `fc1.bias`, `fc2.*`,
 //!   `head.weight [14, U]`, `head.bias` in `nn.Linear`'s `[out, in]` layout and in that order,
 //!   so `flat` *is* the plain parameter layout of `proto::ActorWeights` and of the onboard
-//!   safetensors file (`onboard::policy::TENSOR_NAMES`).
+//!   safetensors file (`proto::actor::TENSOR_NAMES`).
 //! * Twin critics `Q_φ1, Q_φ2: 29 → U → U → 1` in one flat buffer (weights `[in, out]`).
 
 use std::f64::consts::LN_2;
@@ -23,10 +23,10 @@ use crate::rng::Rng;
 pub const OBS_DIM: i64 = shared::OBS_DIM as i64;
 /// Action size |A|.
 pub const ACT_DIM: i64 = shared::ACT_DIM as i64;
-/// Lower log-std clamp, the same as the onboard actor's (`onboard::policy::LOG_STD_MIN`).
-pub const LOG_STD_MIN: f64 = onboard::policy::LOG_STD_MIN as f64;
-/// Upper log-std clamp (`onboard::policy::LOG_STD_MAX`).
-pub const LOG_STD_MAX: f64 = onboard::policy::LOG_STD_MAX as f64;
+/// Lower log-std clamp, the same as the onboard actor's (`proto::actor::LOG_STD_MIN`).
+pub const LOG_STD_MIN: f64 = proto::actor::LOG_STD_MIN as f64;
+/// Upper log-std clamp (`proto::actor::LOG_STD_MAX`).
+pub const LOG_STD_MAX: f64 = proto::actor::LOG_STD_MAX as f64;
 /// ½ ln 2π.
 const HALF_LN_2PI: f64 = 0.918_938_533_204_672_7;
 
@@ -364,7 +364,7 @@ mod tests {
         let sizes: Vec<u32> = actor.layer_sizes().iter().map(|&x| x as u32).collect();
         let mut pol = onboard::policy::ActorPolicy::from_parts(
             &sizes,
-            onboard::policy::HeadKind::SquashedGaussian,
+            proto::actor::HeadKind::SquashedGaussian,
             &actor.params_vec().unwrap(),
             1,
         )
@@ -451,13 +451,13 @@ mod tests {
         let actor = Actor::new(Device::Cpu, 256, false, &mut Rng::new(1));
         let mut names: Vec<String> = actor.p.vs.variables().into_keys().collect();
         names.sort();
-        let mut expected: Vec<String> = onboard::policy::TENSOR_NAMES
+        let mut expected: Vec<String> = proto::actor::TENSOR_NAMES
             .iter()
             .map(|s| s.to_string())
             .collect();
         expected.sort();
         assert_eq!(names, expected);
-        assert_eq!(actor.p.names, onboard::policy::TENSOR_NAMES);
+        assert_eq!(actor.p.names, proto::actor::TENSOR_NAMES);
         assert_eq!(
             actor.p.numel(),
             22 * 256 + 256 + 256 * 256 + 256 + 14 * 256 + 14

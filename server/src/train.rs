@@ -6,7 +6,6 @@
 use crate::config::{ConfigError, LearnerConfig};
 use crate::core::{CoreError, LearnerCore};
 use crate::learner::UpdateStats;
-use onboard::convert;
 use proto::link::{LinkConfig, LinkError, ServerLink};
 use serde::{Deserialize, Serialize};
 use shared::config::TaskDefaults;
@@ -269,13 +268,13 @@ fn task_config(
         task_id: episode + 1,
         actor: None,
         curriculum_episode: episode,
-        curriculum: convert::curriculum_to_wire(&task),
+        curriculum: proto::Curriculum::from(&task),
         enforce_energy: task.enforce_energy,
         e_max_j: task.e_max_j,
         sensing_scale: task.sensing_scale,
-        preset: convert::preset_to_wire(preset),
-        ablation: convert::ablation_to_wire(ablation),
-        interference: convert::interference_to_wire(preset.world().channel.interference),
+        preset: preset,
+        ablation: ablation,
+        interference: preset.world().channel.interference,
         scenario_seed: ScenarioSet::Train.seed(episode),
         exploration,
         episode_step_limit: profile.run.episode_step_limit,

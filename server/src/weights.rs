@@ -1,7 +1,7 @@
 //! The one place where the learner's actor becomes plain parameters: from its `VarStore`
 //! (by the onboard tensor names) to [`ActorParams`], to the wire message
 //! `proto::weights::ActorWeights`, and to the safetensors file `onboard fly --weights` reads
-//! (written by `onboard::policy::write_safetensors_file`, so both sides share one format).
+//! (written by `proto::actor::write_safetensors_file`, so both sides share one format).
 
 use std::path::Path;
 
@@ -31,18 +31,18 @@ pub enum WeightsError {
     Torch(#[from] tch::TchError),
     /// The onboard writer refused the parameters or could not write the file.
     #[error("writing the actor file: {0}")]
-    Onboard(#[from] onboard::policy::PolicyError),
+    Onboard(#[from] proto::actor::ActorError),
 }
 
 /// Reads the actor from its VarStore in the plain layout: for each layer (names
-/// `onboard::policy::tensor_names`), weight `[out, in]` row-major, then bias.
+/// `proto::actor::tensor_names`), weight `[out, in]` row-major, then bias.
 pub fn actor_params_from_varstore(
     vs: &VarStore,
     layer_sizes: &[u32],
-    head: onboard::policy::HeadKind,
+    head: proto::actor::HeadKind,
 ) -> Result<ActorParams, WeightsError> {
     let vars = vs.variables();
-    let names = onboard::policy::tensor_names(layer_sizes.len().saturating_sub(1));
+    let names = proto::actor::tensor_names(layer_sizes.len().saturating_sub(1));
     let mut params = Vec::new();
     for (i, pair) in layer_sizes.windows(2).enumerate() {
         let (inp, out) = (pair[0] as i64, pair[1] as i64);
@@ -78,8 +78,8 @@ pub fn to_actor_weights(
     learner_step: u64,
 ) -> proto::weights::ActorWeights {
     let head = match p.head {
-        onboard::policy::HeadKind::SquashedGaussian => proto::weights::HeadKind::SquashedGaussian,
-        onboard::policy::HeadKind::Deterministic => proto::weights::HeadKind::Deterministic,
+        proto::actor::HeadKind::SquashedGaussian => proto::weights::HeadKind::SquashedGaussian,
+        proto::actor::HeadKind::Deterministic => proto::weights::HeadKind::Deterministic,
     };
     let arch = proto::weights::ActorArch {
         layer_sizes: p.layer_sizes.clone(),
@@ -97,12 +97,12 @@ pub fn export_safetensors(
     learner_step: u64,
     preset: Option<shared::Preset>,
 ) -> Result<(), WeightsError> {
-    let meta = onboard::policy::ActorMeta {
+    let meta = proto::actor::ActorMeta {
         version,
         learner_step,
         preset,
     };
-    onboard::policy::write_safetensors_file(path, &p.layer_sizes, p.head, &p.params, &meta)?;
+    proto::actor::write_safetensors_file(path, &p.layer_sizes, p.head, &p.params, &meta)?;
     Ok(())
 }
 
@@ -118,7 +118,7 @@ mod tests {
     fn exported_file_flies_the_same_mean_action() {
         let sac = Sac::new(&LearnerConfig::default(), Device::Cpu);
         let p = sac.actor_params().unwrap();
-        assert_eq!(p.layer_sizes, onboard::policy::PAPER_LAYER_SIZES);
+        assert_eq!(p.layer_sizes, proto::actor::PAPER_LAYER_SIZES);
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("actor.safetensors");
         export_safetensors(&path, &p, 7, 123, Some(shared::Preset::Guided)).unwrap();
@@ -163,8 +163,8 @@ mod tests {
         let vs = VarStore::new(Device::Cpu);
         let err = actor_params_from_varstore(
             &vs,
-            &onboard::policy::PAPER_LAYER_SIZES,
-            onboard::policy::HeadKind::SquashedGaussian,
+            &proto::actor::PAPER_LAYER_SIZES,
+            proto::actor::HeadKind::SquashedGaussian,
         )
         .unwrap_err();
         assert!(err.to_string().contains("fc1.weight"), "{err}");

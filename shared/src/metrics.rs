@@ -9,11 +9,15 @@ use serde::{Deserialize, Serialize};
 /// One arrival as recorded in an episode (spec §3.7), with the step it happened at.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ArrivalRecord {
+    /// Node index: CUs 0..2, targets 3..5.
     pub node: u8,
-    pub step: u32,
     /// R_m (bit/s) or ε; `None` when ε is infinite.
     pub value: Option<f64>,
+    /// Whether the requirement held at the arrival.
     pub met: bool,
+    /// Step index of the arrival (the `t + 1` of the step). Field order is wire order
+    /// (`proto::EpisodeSummary` carries this type).
+    pub step: u32,
 }
 
 impl ArrivalRecord {

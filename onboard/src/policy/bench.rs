@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 
-use super::{ACT_DIM, ActorPolicy, HeadKind, KernelKind, OBS_DIM, PAPER_LAYER_SIZES};
+use super::{ActorPolicy, KernelKind};
+use proto::actor::{HeadKind, PAPER_LAYER_SIZES};
+use shared::{ACT_DIM, OBS_DIM};
 
 /// Latency summary of one forward path.
 #[derive(Debug, Clone, PartialEq)]

@@ -561,3 +561,8 @@ mod tests {
         }
     }
 }
+
+/// [`super::ActorPolicy::set_kernel`] asked for a kernel this CPU lacks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("kernel {0} is not supported on this CPU")]
+pub struct KernelUnsupported(pub KernelKind);

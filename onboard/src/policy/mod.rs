@@ -27,388 +27,25 @@
 //! file the server exports ([`ActorPolicy::from_safetensors_bytes`], tensor
 //! names in [`TENSOR_NAMES`], header metadata keys in [`meta_keys`]).
 //!
-//! # Plain parameter layout
-//! `layer_sizes = [22, h1, …, hk, out]` and `params` holds, for each layer in
-//! order, the weight `[out, in]` row-major (PyTorch's `nn.Linear.weight`
-//! layout, which is also what tch's `VarStore` stores) followed by the bias
-//! `[out]`. Checksums over it are CRC32 of the little-endian bytes of `params`
-//! ([`params_crc32`]).
+//! The actor's contract (shape, head, plain layout, validation, the safetensors file) is
+//! `proto::actor`'s; this module flies it.
 
 pub mod bench;
-mod file;
 mod kernels;
 mod reference;
 
 use std::fmt;
 
-pub use file::{
-    ActorFile, ActorMeta, BIAS_SUFFIX, FORMAT_TAG, HEAD_TENSOR, HIDDEN_TENSOR_PREFIX, TENSOR_NAMES,
-    WEIGHT_SUFFIX, meta_keys, read_safetensors, read_safetensors_file, read_safetensors_prefixed,
-    tensor_names, write_safetensors, write_safetensors_file,
-};
-pub use kernels::KernelKind;
+pub use kernels::{KernelKind, KernelUnsupported};
 pub use reference::reference_forward_f64;
 
 use kernels::{Block, PackedLayer};
 
-/// Observation size `|S|` (paper §IV-A "State Space": position, velocity,
-/// distances to users and targets, elevation angles, visited mask, remaining
-/// time).
-pub const OBS_DIM: usize = 22;
-/// Action size `|A|` (paper §IV-A "Action Space": `v_x, v_y, v_z, ω_r, β_1..β_M`).
-pub const ACT_DIM: usize = 7;
-/// Hidden width of the paper's actor ("2-layer, 256-unit multi-layer
-/// perceptron", §IV-D). Other hidden sizes are accepted; this is the default
-/// the benches and the server use.
-pub const PAPER_HIDDEN: usize = 256;
-/// The paper's layer sizes for the SAC actor (squashed-Gaussian head).
-pub const PAPER_LAYER_SIZES: [u32; 4] = [
-    OBS_DIM as u32,
-    PAPER_HIDDEN as u32,
-    PAPER_HIDDEN as u32,
-    (2 * ACT_DIM) as u32,
-];
-
-/// Lower clamp of the head's log-std before sampling. Same hard clamp
-/// `[-20, 2]` as Stable-Baselines3 and the reference SAC implementation
-/// (`softlearning`); note CleanRL instead rescales `tanh(log_std)` into
-/// `[-5, 2]` — the server must use the clamp for its log-probs to match.
-pub const LOG_STD_MIN: f32 = -20.0;
-/// Upper clamp of the head's log-std, see [`LOG_STD_MIN`].
-pub const LOG_STD_MAX: f32 = 2.0;
-
-/// What the last layer of the actor emits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum HeadKind {
-    /// SAC head: `2·ACT_DIM` outputs, the 7 means then the 7 log-stds of a
-    /// diagonal Gaussian whose sample is squashed by `tanh`.
-    SquashedGaussian,
-    /// Deterministic head (TD3/DDPG-style or a distilled SAC mean):
-    /// `ACT_DIM` outputs, `tanh` applied.
-    Deterministic,
-}
-
-impl HeadKind {
-    /// Number of outputs the last layer must have.
-    pub const fn out_dim(self) -> usize {
-        match self {
-            HeadKind::SquashedGaussian => 2 * ACT_DIM,
-            HeadKind::Deterministic => ACT_DIM,
-        }
-    }
-
-    /// Stable name used in the safetensors metadata (`head_kind`).
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            HeadKind::SquashedGaussian => "squashed_gaussian",
-            HeadKind::Deterministic => "deterministic",
-        }
-    }
-
-    /// Inverse of [`HeadKind::as_str`].
-    pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "squashed_gaussian" => Some(HeadKind::SquashedGaussian),
-            "deterministic" => Some(HeadKind::Deterministic),
-            _ => None,
-        }
-    }
-
-    /// Head kind implied by a last-layer width, if any.
-    pub const fn from_out_dim(out: usize) -> Option<Self> {
-        if out == 2 * ACT_DIM {
-            Some(HeadKind::SquashedGaussian)
-        } else if out == ACT_DIM {
-            Some(HeadKind::Deterministic)
-        } else {
-            None
-        }
-    }
-}
-
-impl fmt::Display for HeadKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-/// Why a set of actor weights was refused. Every variant is structured so a
-/// rejection can be logged and counted without parsing strings
-/// ([`PolicyError::reject_reason`]).
-#[derive(Debug, thiserror::Error)]
-pub enum PolicyError {
-    /// `layer_sizes` has fewer than two entries (no layer at all).
-    #[error("actor needs at least one layer, got layer_sizes of length {got}")]
-    TooFewLayers {
-        /// Length of `layer_sizes`.
-        got: usize,
-    },
-    /// The first layer does not take an observation of [`OBS_DIM`] values.
-    #[error("actor input is {got}, the observation has {expected} values")]
-    ObsDimMismatch {
-        /// [`OBS_DIM`].
-        expected: usize,
-        /// First entry of `layer_sizes`.
-        got: usize,
-    },
-    /// The last layer's width does not fit the head kind.
-    #[error("{head} head needs {expected} outputs, the last layer has {got}")]
-    HeadDimMismatch {
-        /// Declared head kind.
-        head: HeadKind,
-        /// [`HeadKind::out_dim`].
-        expected: usize,
-        /// Last entry of `layer_sizes`.
-        got: usize,
-    },
-    /// A layer has zero width.
-    #[error("layer {layer} has zero width")]
-    ZeroWidth {
-        /// Index into `layer_sizes`.
-        layer: usize,
-    },
-    /// A layer's input does not match the previous layer's output (safetensors
-    /// files, where each tensor carries its own shape).
-    #[error("layer {layer} takes {got} inputs, the previous layer emits {expected}")]
-    ShapeMismatch {
-        /// 0-based layer index (0 = first hidden layer).
-        layer: usize,
-        /// Width of the previous layer.
-        expected: usize,
-        /// Input width of this layer.
-        got: usize,
-    },
-    /// A tensor has the wrong shape.
-    #[error("tensor {tensor} has shape {got:?}, expected {expected:?}")]
-    TensorShape {
-        /// Tensor name, e.g. `fc2.weight`.
-        tensor: String,
-        /// Expected shape.
-        expected: Vec<usize>,
-        /// Shape found.
-        got: Vec<usize>,
-    },
-    /// `params.len()` does not match what `layer_sizes` implies.
-    #[error("layer sizes imply {expected} parameters, got {got}")]
-    ParamCount {
-        /// Parameter count implied by `layer_sizes`.
-        expected: usize,
-        /// `params.len()`.
-        got: usize,
-    },
-    /// The parameter count overflows `usize`.
-    #[error("layer {layer} is too large")]
-    TooLarge {
-        /// Index of the offending layer.
-        layer: usize,
-    },
-    /// A NaN or infinity in the weights.
-    #[error("non-finite value {value} in {tensor} at flat index {index}")]
-    NonFinite {
-        /// Tensor name, e.g. `fc1.weight` or `head.bias`.
-        tensor: String,
-        /// Flat (row-major) index inside that tensor.
-        index: usize,
-        /// The offending value.
-        value: f32,
-    },
-    /// CRC32 of the parameters differs from the one declared.
-    #[error("params checksum 0x{got:08x}, expected 0x{expected:08x}")]
-    ChecksumMismatch {
-        /// Declared checksum.
-        expected: u32,
-        /// Checksum computed over the received parameters.
-        got: u32,
-    },
-    /// A tensor the format requires is absent from the safetensors file.
-    #[error("safetensors file lacks tensor {name}")]
-    MissingTensor {
-        /// Full tensor name looked up.
-        name: String,
-    },
-    /// A tensor is not stored as f32.
-    #[error("tensor {name} is {dtype}, expected F32")]
-    WrongDtype {
-        /// Tensor name.
-        name: String,
-        /// Dtype found, as the safetensors crate spells it.
-        dtype: String,
-    },
-    /// A metadata key the operation needs is absent.
-    #[error("safetensors metadata lacks key {key}")]
-    MissingMetadata {
-        /// The key.
-        key: &'static str,
-    },
-    /// A metadata value cannot be parsed or contradicts the tensors.
-    #[error("safetensors metadata {key} = {value:?} is invalid")]
-    BadMetadata {
-        /// The key.
-        key: &'static str,
-        /// The raw value.
-        value: String,
-    },
-    /// The safetensors container itself is malformed.
-    #[error("malformed safetensors data: {0}")]
-    Safetensors(#[from] safetensors::SafeTensorError),
-    /// Reading or writing the weights file failed.
-    #[error("weights file {path}: {source}")]
-    Io {
-        /// File path.
-        path: String,
-        /// Underlying error.
-        source: std::io::Error,
-    },
-    /// [`ActorPolicy::set_kernel`] asked for a kernel this CPU lacks.
-    #[error("kernel {kind} is not supported on this CPU")]
-    KernelUnsupported {
-        /// The kernel asked for.
-        kind: KernelKind,
-    },
-}
-
-/// Telemetry bucket of a rejected update (`RejectCounts` in
-/// [`crate::weight_slot`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum RejectReason {
-    /// Architecture, sizes or container do not fit (anything structural).
-    BadShape,
-    /// A NaN or infinity in the weights.
-    NonFinite,
-    /// Declared checksum does not match.
-    BadChecksum,
-    /// Version not newer than the one flying or pending.
-    StaleVersion,
-}
-
-impl RejectReason {
-    /// Snake-case name, for logs and telemetry keys.
-    pub const fn as_str(self) -> &'static str {
-        match self {
-            RejectReason::BadShape => "bad_shape",
-            RejectReason::NonFinite => "non_finite",
-            RejectReason::BadChecksum => "bad_checksum",
-            RejectReason::StaleVersion => "stale_version",
-        }
-    }
-}
-
-impl fmt::Display for RejectReason {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl PolicyError {
-    /// Which telemetry bucket this error falls into. Everything that is not a
-    /// non-finite value or a checksum mismatch counts as `BadShape`
-    /// (malformed container, missing tensor, wrong dtype, bad metadata …).
-    pub fn reject_reason(&self) -> RejectReason {
-        match self {
-            PolicyError::NonFinite { .. } => RejectReason::NonFinite,
-            PolicyError::ChecksumMismatch { .. } => RejectReason::BadChecksum,
-            _ => RejectReason::BadShape,
-        }
-    }
-}
-
-/// CRC32 (IEEE, as `crc32fast`) of the little-endian bytes of `params` — the
-/// checksum carried by `proto::ActorWeights` and by the safetensors metadata
-/// key [`meta_keys::PARAMS_CRC32`].
-pub fn params_crc32(params: &[f32]) -> u32 {
-    let mut hasher = crc32fast::Hasher::new();
-    let mut buf = [0u8; 4 * 256];
-    for chunk in params.chunks(256) {
-        let mut n = 0;
-        for (dst, v) in buf.chunks_exact_mut(4).zip(chunk) {
-            dst.copy_from_slice(&v.to_le_bytes());
-            n += 4;
-        }
-        hasher.update(buf.get(..n).unwrap_or(&[]));
-    }
-    hasher.finalize()
-}
-
-/// Name of a layer's tensor in the plain layout, matching the safetensors
-/// names (`fc1.weight`, …, `head.bias`). Used in error messages.
-pub(crate) fn layer_tensor_name(layer: usize, num_layers: usize, bias: bool) -> String {
-    let suffix = if bias { BIAS_SUFFIX } else { WEIGHT_SUFFIX };
-    if layer + 1 == num_layers {
-        format!("{HEAD_TENSOR}{suffix}")
-    } else {
-        format!("{HIDDEN_TENSOR_PREFIX}{}{suffix}", layer + 1)
-    }
-}
-
-/// Checks the plain layout: architecture against [`OBS_DIM`] / the head,
-/// parameter count, finiteness. Returns the total parameter count.
-///
-/// This is the validation [`ActorPolicy::from_parts`] runs; it is public so
-/// exporters (the server) can check before they send.
-pub fn validate_parts(
-    layer_sizes: &[u32],
-    head: HeadKind,
-    params: &[f32],
-) -> Result<usize, PolicyError> {
-    if layer_sizes.len() < 2 {
-        return Err(PolicyError::TooFewLayers {
-            got: layer_sizes.len(),
-        });
-    }
-    let sizes: Vec<usize> = layer_sizes.iter().map(|&s| s as usize).collect();
-    if sizes[0] != OBS_DIM {
-        return Err(PolicyError::ObsDimMismatch {
-            expected: OBS_DIM,
-            got: sizes[0],
-        });
-    }
-    let last = sizes[sizes.len() - 1];
-    if last != head.out_dim() {
-        return Err(PolicyError::HeadDimMismatch {
-            head,
-            expected: head.out_dim(),
-            got: last,
-        });
-    }
-    if let Some(layer) = sizes.iter().position(|&s| s == 0) {
-        return Err(PolicyError::ZeroWidth { layer });
-    }
-    let num_layers = sizes.len() - 1;
-    let mut expected = 0usize;
-    for (layer, pair) in sizes.windows(2).enumerate() {
-        let (inp, out) = (pair[0], pair[1]);
-        expected = out
-            .checked_mul(inp)
-            .and_then(|w| w.checked_add(out))
-            .and_then(|n| n.checked_add(expected))
-            .ok_or(PolicyError::TooLarge { layer })?;
-    }
-    if params.len() != expected {
-        return Err(PolicyError::ParamCount {
-            expected,
-            got: params.len(),
-        });
-    }
-    if let Some(pos) = params.iter().position(|v| !v.is_finite()) {
-        // Locate the tensor for a helpful message.
-        let mut off = 0usize;
-        for (layer, pair) in sizes.windows(2).enumerate() {
-            let (inp, out) = (pair[0], pair[1]);
-            for (bias, n) in [(false, out * inp), (true, out)] {
-                if pos < off + n {
-                    return Err(PolicyError::NonFinite {
-                        tensor: layer_tensor_name(layer, num_layers, bias),
-                        index: pos - off,
-                        value: params[pos],
-                    });
-                }
-                off += n;
-            }
-        }
-    }
-    Ok(expected)
-}
-
+use proto::actor::{
+    ActorError, ActorFile, HeadKind, LOG_STD_MAX, LOG_STD_MIN, meta_keys, read_safetensors,
+    read_safetensors_file, validate_parts,
+};
+use shared::{ACT_DIM, OBS_DIM};
 /// The onboard actor network, ready to fly.
 ///
 /// Owns the weights in the kernel's packed layout plus two scratch buffers,
@@ -447,7 +84,7 @@ impl ActorPolicy {
         head: HeadKind,
         params: &[f32],
         version: u64,
-    ) -> Result<Self, PolicyError> {
+    ) -> Result<Self, ActorError> {
         validate_parts(layer_sizes, head, params)?;
         let mut layers = Vec::with_capacity(layer_sizes.len() - 1);
         let mut off = 0usize;
@@ -473,18 +110,25 @@ impl ActorPolicy {
         })
     }
 
-    /// Builds the actor from a safetensors file's bytes (names in
-    /// [`TENSOR_NAMES`]). The file must carry [`meta_keys::VERSION`]; a file
-    /// written by tch's `VarStore::save` has no metadata — use
-    /// [`read_safetensors`] and [`ActorFile::into_policy`] with an explicit
-    /// version for those.
-    pub fn from_safetensors_bytes(bytes: &[u8]) -> Result<Self, PolicyError> {
-        read_safetensors(bytes)?.into_policy(None)
+    /// Builds the actor from a safetensors file's bytes (`proto::actor::file`). The file
+    /// must carry [`meta_keys::VERSION`]; a file written by tch's `VarStore::save` has no
+    /// metadata — use [`ActorPolicy::from_file`] with an explicit version for those.
+    pub fn from_safetensors_bytes(bytes: &[u8]) -> Result<Self, ActorError> {
+        Self::from_file(read_safetensors(bytes)?, None)
     }
 
     /// [`ActorPolicy::from_safetensors_bytes`] on a file.
-    pub fn from_safetensors_file(path: impl AsRef<std::path::Path>) -> Result<Self, PolicyError> {
-        read_safetensors_file(path)?.into_policy(None)
+    pub fn from_safetensors_file(path: impl AsRef<std::path::Path>) -> Result<Self, ActorError> {
+        Self::from_file(read_safetensors_file(path)?, None)
+    }
+
+    /// Builds the actor from a decoded file. `version` overrides the file's; one of the two
+    /// is required.
+    pub fn from_file(f: ActorFile, version: Option<u64>) -> Result<Self, ActorError> {
+        let version = version.or(f.version).ok_or(ActorError::MissingMetadata {
+            key: meta_keys::VERSION,
+        })?;
+        Self::from_parts(&f.layer_sizes, f.head, &f.params, version)
     }
 
     /// Deterministic control action `tanh(μ(s))` ∈ `[-1, 1]^7`, the action
@@ -587,9 +231,9 @@ impl ActorPolicy {
 
     /// Forces a kernel (benches, tests, or an operator override). Fails
     /// without changing anything if this CPU cannot run it.
-    pub fn set_kernel(&mut self, kind: KernelKind) -> Result<(), PolicyError> {
+    pub fn set_kernel(&mut self, kind: KernelKind) -> Result<(), KernelUnsupported> {
         if !kind.is_supported() {
-            return Err(PolicyError::KernelUnsupported { kind });
+            return Err(KernelUnsupported(kind));
         }
         self.kernel = kind;
         Ok(())
@@ -696,6 +340,7 @@ pub(crate) mod test_util {
 mod tests {
     use super::test_util::*;
     use super::*;
+    use proto::actor::{PAPER_LAYER_SIZES, RejectReason, params_crc32};
 
     fn paper_policy(seed: u64) -> (Vec<f32>, ActorPolicy) {
         let p = random_params(&PAPER_LAYER_SIZES, seed);
@@ -841,18 +486,18 @@ mod tests {
         let sg = HeadKind::SquashedGaussian;
         assert!(matches!(
             ActorPolicy::from_parts(&[22], sg, &[], 1),
-            Err(PolicyError::TooFewLayers { got: 1 })
+            Err(ActorError::TooFewLayers { got: 1 })
         ));
         assert!(matches!(
             ActorPolicy::from_parts(&[21, 256, 256, 14], sg, &p, 1),
-            Err(PolicyError::ObsDimMismatch {
+            Err(ActorError::ObsDimMismatch {
                 expected: 22,
                 got: 21
             })
         ));
         assert!(matches!(
             ActorPolicy::from_parts(&PAPER_LAYER_SIZES, HeadKind::Deterministic, &p, 1),
-            Err(PolicyError::HeadDimMismatch {
+            Err(ActorError::HeadDimMismatch {
                 expected: 7,
                 got: 14,
                 ..
@@ -860,24 +505,24 @@ mod tests {
         ));
         assert!(matches!(
             ActorPolicy::from_parts(&[22, 0, 14], sg, &p, 1),
-            Err(PolicyError::ZeroWidth { layer: 1 })
+            Err(ActorError::ZeroWidth { layer: 1 })
         ));
         assert!(matches!(
             ActorPolicy::from_parts(&PAPER_LAYER_SIZES, sg, &p[1..], 1),
-            Err(PolicyError::ParamCount { .. })
+            Err(ActorError::ParamCount { .. })
         ));
         assert!(matches!(
             ActorPolicy::from_parts(&[22, u32::MAX, u32::MAX, 14], sg, &p, 1),
-            Err(PolicyError::TooLarge { .. }) | Err(PolicyError::ParamCount { .. })
+            Err(ActorError::TooLarge { .. }) | Err(ActorError::ParamCount { .. })
         ));
         // NaN in fc2.bias index 5
         let mut bad = p.clone();
         let fc2_bias = 256 * 22 + 256 + 256 * 256 + 5;
         bad[fc2_bias] = f32::NAN;
         match ActorPolicy::from_parts(&PAPER_LAYER_SIZES, sg, &bad, 1) {
-            Err(e @ PolicyError::NonFinite { .. }) => {
+            Err(e @ ActorError::NonFinite { .. }) => {
                 assert_eq!(e.reject_reason(), RejectReason::NonFinite);
-                let PolicyError::NonFinite { tensor, index, .. } = e else {
+                let ActorError::NonFinite { tensor, index, .. } = e else {
                     unreachable!()
                 };
                 assert_eq!(tensor, "fc2.bias");
@@ -889,7 +534,7 @@ mod tests {
         bad[3] = f32::INFINITY;
         assert!(matches!(
             ActorPolicy::from_parts(&PAPER_LAYER_SIZES, sg, &bad, 1),
-            Err(PolicyError::NonFinite { index: 3, .. })
+            Err(ActorError::NonFinite { index: 3, .. })
         ));
     }
 

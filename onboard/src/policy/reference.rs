@@ -1,7 +1,7 @@
 //! Straightforward f64 forward pass over the plain layout — the oracle every
 //! kernel is tested against (and a cross-check for the server's exporter).
 
-use super::{HeadKind, PolicyError, validate_parts};
+use proto::actor::{ActorError, HeadKind, validate_parts};
 
 /// Forward pass in f64 directly on the plain `[out, in]` layout; returns the
 /// raw head outputs (pre-tanh means, then raw log-stds for a
@@ -10,7 +10,7 @@ pub fn reference_forward_f64(
     layer_sizes: &[u32],
     params: &[f32],
     obs: &[f32],
-) -> Result<Vec<f64>, PolicyError> {
+) -> Result<Vec<f64>, ActorError> {
     let head = layer_sizes
         .last()
         .and_then(|&o| HeadKind::from_out_dim(o as usize))

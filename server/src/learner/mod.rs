@@ -59,7 +59,7 @@ pub struct ActorParams {
     /// `[22, U, U, out]`.
     pub layer_sizes: Vec<u32>,
     /// Meaning of the last layer.
-    pub head: onboard::policy::HeadKind,
+    pub head: proto::actor::HeadKind,
     /// Per layer: weight `[out, in]` row-major, then bias.
     pub params: Vec<f32>,
 }

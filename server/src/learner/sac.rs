@@ -271,7 +271,7 @@ impl Learner for Sac {
         crate::weights::actor_params_from_varstore(
             &self.actor.p.vs,
             &sizes,
-            onboard::policy::HeadKind::SquashedGaussian,
+            proto::actor::HeadKind::SquashedGaussian,
         )
         .map_err(|e| LearnerError::BadState(e.to_string()))
     }

@@ -1,4 +1,4 @@
-//! The actor weights file: safetensors, one format shared with the server.
+//! The actor weights file: safetensors, written by the server, read by the onboard daemon.
 //!
 //! # Tensors
 //! Names follow tch's `VarStore` path convention for `nn::linear(p / "fc1",
@@ -24,7 +24,7 @@
 //! # Header metadata (`__metadata__`, all values strings)
 //! See [`meta_keys`]. tch's `VarStore::save` writes **no** metadata: such a
 //! file still reads (head kind inferred from `head.weight`'s rows) but has no
-//! version, so it needs [`ActorFile::into_policy`] with an explicit one.
+//! version, so whoever flies it must supply one.
 //! [`write_safetensors`] always writes every key.
 
 use std::collections::HashMap;
@@ -32,7 +32,8 @@ use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 
-use super::{ACT_DIM, ActorPolicy, HeadKind, OBS_DIM, PolicyError, params_crc32, validate_parts};
+use super::{ActorError, HeadKind, params_crc32, validate_parts};
+use crate::{ACT_DIM, OBS_DIM};
 
 /// Prefix of the hidden layers: `fc1`, `fc2`, … (1-based).
 pub const HIDDEN_TENSOR_PREFIX: &str = "fc";
@@ -111,19 +112,6 @@ pub struct ActorFile {
     pub params_crc32: u32,
 }
 
-impl ActorFile {
-    /// Builds the policy. `version` overrides the file's; one of the two is
-    /// required.
-    pub fn into_policy(self, version: Option<u64>) -> Result<ActorPolicy, PolicyError> {
-        let version = version
-            .or(self.version)
-            .ok_or(PolicyError::MissingMetadata {
-                key: meta_keys::VERSION,
-            })?;
-        ActorPolicy::from_parts(&self.layer_sizes, self.head, &self.params, version)
-    }
-}
-
 /// Tensor names, in parameter order, for an actor with `num_layers` linear
 /// layers (`num_layers - 1` hidden + head).
 pub fn tensor_names(num_layers: usize) -> Vec<String> {
@@ -136,14 +124,14 @@ pub fn tensor_names(num_layers: usize) -> Vec<String> {
 }
 
 /// Decodes an actor from safetensors bytes with the canonical names.
-pub fn read_safetensors(bytes: &[u8]) -> Result<ActorFile, PolicyError> {
+pub fn read_safetensors(bytes: &[u8]) -> Result<ActorFile, ActorError> {
     read_safetensors_prefixed(bytes, "")
 }
 
 /// Reads [`read_safetensors`] from a file.
-pub fn read_safetensors_file(path: impl AsRef<Path>) -> Result<ActorFile, PolicyError> {
+pub fn read_safetensors_file(path: impl AsRef<Path>) -> Result<ActorFile, ActorError> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|source| PolicyError::Io {
+    let bytes = std::fs::read(path).map_err(|source| ActorError::Io {
         path: path.display().to_string(),
         source,
     })?;
@@ -160,14 +148,14 @@ struct LayerTensors {
     bias: TensorData,
 }
 
-fn tensor_f32(st: &SafeTensors<'_>, name: &str) -> Result<Option<TensorData>, PolicyError> {
+fn tensor_f32(st: &SafeTensors<'_>, name: &str) -> Result<Option<TensorData>, ActorError> {
     let view = match st.tensor(name) {
         Ok(v) => v,
         Err(safetensors::SafeTensorError::TensorNotFound(_)) => return Ok(None),
         Err(e) => return Err(e.into()),
     };
     if view.dtype() != Dtype::F32 {
-        return Err(PolicyError::WrongDtype {
+        return Err(ActorError::WrongDtype {
             name: name.to_owned(),
             dtype: format!("{:?}", view.dtype()),
         });
@@ -181,15 +169,12 @@ fn tensor_f32(st: &SafeTensors<'_>, name: &str) -> Result<Option<TensorData>, Po
     Ok(Some((view.shape().to_vec(), data)))
 }
 
-fn parse_u64(
-    meta: &HashMap<String, String>,
-    key: &'static str,
-) -> Result<Option<u64>, PolicyError> {
+fn parse_u64(meta: &HashMap<String, String>, key: &'static str) -> Result<Option<u64>, ActorError> {
     meta.get(key)
         .map(|v| {
             v.trim()
                 .parse::<u64>()
-                .map_err(|_| PolicyError::BadMetadata {
+                .map_err(|_| ActorError::BadMetadata {
                     key,
                     value: v.clone(),
                 })
@@ -204,21 +189,21 @@ fn parse_u64(
 /// [`OBS_DIM`] and the head, finiteness (via [`validate_parts`]), the
 /// metadata's dims/head/activation when present, and the checksum when
 /// present.
-pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile, PolicyError> {
+pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile, ActorError> {
     let (_, header) = SafeTensors::read_metadata(bytes)?;
     let meta = header.metadata().clone().unwrap_or_default();
     let st = SafeTensors::deserialize(bytes)?;
 
     // Collect layers: fc1..fcK (probed until absent) then head.
-    let read_layer = |base: String, required: bool| -> Result<Option<LayerTensors>, PolicyError> {
+    let read_layer = |base: String, required: bool| -> Result<Option<LayerTensors>, ActorError> {
         let wname = format!("{base}{WEIGHT_SUFFIX}");
         let weight = match tensor_f32(&st, &wname)? {
             Some(w) => w,
-            None if required => return Err(PolicyError::MissingTensor { name: wname }),
+            None if required => return Err(ActorError::MissingTensor { name: wname }),
             None => return Ok(None),
         };
         let bname = format!("{base}{BIAS_SUFFIX}");
-        let bias = tensor_f32(&st, &bname)?.ok_or(PolicyError::MissingTensor { name: bname })?;
+        let bias = tensor_f32(&st, &bname)?.ok_or(ActorError::MissingTensor { name: bname })?;
         Ok(Some(LayerTensors { base, weight, bias }))
     };
     let mut layers: Vec<LayerTensors> = Vec::new();
@@ -243,7 +228,7 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
         } = l;
         let [out, inp] = ws.as_slice() else {
             let prev = layer_sizes.last().map_or(OBS_DIM, |&p| p as usize);
-            return Err(PolicyError::TensorShape {
+            return Err(ActorError::TensorShape {
                 tensor: format!("{base}{WEIGHT_SUFFIX}"),
                 expected: vec![bs.first().copied().unwrap_or(0), prev],
                 got: ws.clone(),
@@ -252,13 +237,13 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
         let (out, inp) = (*out, *inp);
         match layer_sizes.last() {
             None if inp != OBS_DIM => {
-                return Err(PolicyError::ObsDimMismatch {
+                return Err(ActorError::ObsDimMismatch {
                     expected: OBS_DIM,
                     got: inp,
                 });
             }
             Some(&prev) if prev as usize != inp => {
-                return Err(PolicyError::ShapeMismatch {
+                return Err(ActorError::ShapeMismatch {
                     layer: idx,
                     expected: prev as usize,
                     got: inp,
@@ -268,13 +253,13 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
             Some(_) => {}
         }
         if bs.as_slice() != [out] {
-            return Err(PolicyError::TensorShape {
+            return Err(ActorError::TensorShape {
                 tensor: format!("{base}{BIAS_SUFFIX}"),
                 expected: vec![out],
                 got: bs.clone(),
             });
         }
-        let out32 = u32::try_from(out).map_err(|_| PolicyError::TooLarge { layer: idx })?;
+        let out32 = u32::try_from(out).map_err(|_| ActorError::TooLarge { layer: idx })?;
         layer_sizes.push(out32);
         params.extend_from_slice(w);
         params.extend_from_slice(b);
@@ -282,11 +267,11 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
 
     let out = *layer_sizes.last().unwrap_or(&0) as usize;
     let head = match meta.get(meta_keys::HEAD_KIND) {
-        Some(v) => HeadKind::parse(v).ok_or_else(|| PolicyError::BadMetadata {
+        Some(v) => HeadKind::parse(v).ok_or_else(|| ActorError::BadMetadata {
             key: meta_keys::HEAD_KIND,
             value: v.clone(),
         })?,
-        None => HeadKind::from_out_dim(out).ok_or(PolicyError::HeadDimMismatch {
+        None => HeadKind::from_out_dim(out).ok_or(ActorError::HeadDimMismatch {
             head: HeadKind::SquashedGaussian,
             expected: HeadKind::SquashedGaussian.out_dim(),
             got: out,
@@ -295,7 +280,7 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
     if let Some(v) = meta.get(meta_keys::FORMAT)
         && v != FORMAT_TAG
     {
-        return Err(PolicyError::BadMetadata {
+        return Err(ActorError::BadMetadata {
             key: meta_keys::FORMAT,
             value: v.clone(),
         });
@@ -303,7 +288,7 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
     if let Some(v) = meta.get(meta_keys::ACTIVATION)
         && v != "relu"
     {
-        return Err(PolicyError::BadMetadata {
+        return Err(ActorError::BadMetadata {
             key: meta_keys::ACTIVATION,
             value: v.clone(),
         });
@@ -312,7 +297,7 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
         if let Some(got) = parse_u64(&meta, key)?
             && got != want as u64
         {
-            return Err(PolicyError::BadMetadata {
+            return Err(ActorError::BadMetadata {
                 key,
                 value: got.to_string(),
             });
@@ -324,12 +309,12 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
         let expected = v
             .trim()
             .parse::<u32>()
-            .map_err(|_| PolicyError::BadMetadata {
+            .map_err(|_| ActorError::BadMetadata {
                 key: meta_keys::PARAMS_CRC32,
                 value: v.clone(),
             })?;
         if expected != crc {
-            return Err(PolicyError::ChecksumMismatch { expected, got: crc });
+            return Err(ActorError::ChecksumMismatch { expected, got: crc });
         }
     }
     Ok(ActorFile {
@@ -341,7 +326,7 @@ pub fn read_safetensors_prefixed(bytes: &[u8], prefix: &str) -> Result<ActorFile
         preset: meta
             .get(meta_keys::PRESET)
             .map(|v| {
-                shared::Preset::parse(v).map_err(|_| PolicyError::BadMetadata {
+                shared::Preset::parse(v).map_err(|_| ActorError::BadMetadata {
                     key: meta_keys::PRESET,
                     value: v.clone(),
                 })
@@ -360,7 +345,7 @@ pub fn write_safetensors(
     head: HeadKind,
     params: &[f32],
     meta: &ActorMeta,
-) -> Result<Vec<u8>, PolicyError> {
+) -> Result<Vec<u8>, ActorError> {
     validate_parts(layer_sizes, head, params)?;
     let num_layers = layer_sizes.len() - 1;
     let names = tensor_names(num_layers);
@@ -414,10 +399,10 @@ pub fn write_safetensors_file(
     head: HeadKind,
     params: &[f32],
     meta: &ActorMeta,
-) -> Result<(), PolicyError> {
+) -> Result<(), ActorError> {
     let path = path.as_ref();
     let bytes = write_safetensors(layer_sizes, head, params, meta)?;
-    let io = |source| PolicyError::Io {
+    let io = |source| ActorError::Io {
         path: path.display().to_string(),
         source,
     };
@@ -429,7 +414,7 @@ pub fn write_safetensors_file(
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_util::*;
+    use super::super::test_util::random_params;
     use super::super::{PAPER_LAYER_SIZES, RejectReason};
     use super::*;
 
@@ -470,7 +455,7 @@ mod tests {
         bad[at + 1..at + 7].copy_from_slice(b"gaided");
         let err = read_safetensors(&bad).unwrap_err();
         assert!(
-            matches!(&err, PolicyError::BadMetadata { key: "preset", value } if value == "gaided"),
+            matches!(&err, ActorError::BadMetadata { key: "preset", value } if value == "gaided"),
             "{err}"
         );
     }
@@ -485,12 +470,6 @@ mod tests {
         assert_eq!(f.version, Some(9));
         assert_eq!(f.learner_step, Some(1234));
         assert_eq!(f.params_crc32, params_crc32(&p));
-        let mut a = ActorPolicy::from_safetensors_bytes(&bytes).unwrap();
-        let mut b =
-            ActorPolicy::from_parts(&PAPER_LAYER_SIZES, HeadKind::SquashedGaussian, &p, 9).unwrap();
-        let obs = random_obs(2);
-        assert_eq!(a.mean_action(&obs), b.mean_action(&obs));
-        assert_eq!(a.version(), 9);
     }
 
     #[test]
@@ -549,17 +528,10 @@ mod tests {
         assert_eq!(f.head, HeadKind::SquashedGaussian);
         assert_eq!(f.params, p);
         assert_eq!(f.version, None);
-        assert!(matches!(
-            ActorPolicy::from_safetensors_bytes(&bytes),
-            Err(PolicyError::MissingMetadata { key: "version" })
-        ));
-        let pol = f.into_policy(Some(77)).unwrap();
-        assert_eq!(pol.version(), 77);
-
         let bytes = tch_like("actor.", &p, false);
         assert!(matches!(
             read_safetensors(&bytes),
-            Err(PolicyError::MissingTensor { .. })
+            Err(ActorError::MissingTensor { .. })
         ));
         assert_eq!(
             read_safetensors_prefixed(&bytes, "actor.").unwrap().params,
@@ -572,20 +544,20 @@ mod tests {
         let (mut p, bytes) = paper_file(3);
         // Truncated container.
         let e = read_safetensors(&bytes[..bytes.len() - 4]).unwrap_err();
-        assert!(matches!(e, PolicyError::Safetensors(_)));
+        assert!(matches!(e, ActorError::Safetensors(_)));
         assert_eq!(e.reject_reason(), RejectReason::BadShape);
         // Corrupt one weight byte: checksum mismatch.
         let mut bad = bytes.clone();
         let n = bad.len();
         bad[n - 100] ^= 0x01;
         let e = read_safetensors(&bad).unwrap_err();
-        assert!(matches!(e, PolicyError::ChecksumMismatch { .. }), "{e}");
+        assert!(matches!(e, ActorError::ChecksumMismatch { .. }), "{e}");
         assert_eq!(e.reject_reason(), RejectReason::BadChecksum);
         // NaN without checksum (tch-like file).
         p[256 * 22 + 3] = f32::NAN; // fc1.bias[3]
         let e = read_safetensors(&tch_like("", &p, false)).unwrap_err();
         assert!(
-            matches!(e, PolicyError::NonFinite { ref tensor, index: 3, .. } if tensor == "fc1.bias"),
+            matches!(e, ActorError::NonFinite { ref tensor, index: 3, .. } if tensor == "fc1.bias"),
             "{e}"
         );
         // Writer refuses NaN too.
@@ -634,7 +606,7 @@ mod tests {
         );
         assert!(matches!(
             read_safetensors(&bytes),
-            Err(PolicyError::ShapeMismatch {
+            Err(ActorError::ShapeMismatch {
                 layer: 1,
                 expected: 256,
                 got: 128
@@ -651,7 +623,7 @@ mod tests {
         );
         assert!(matches!(
             read_safetensors(&bytes),
-            Err(PolicyError::ObsDimMismatch { got: 21, .. })
+            Err(ActorError::ObsDimMismatch { got: 21, .. })
         ));
         let bytes = mk(
             &[
@@ -664,7 +636,7 @@ mod tests {
         );
         assert!(matches!(
             read_safetensors(&bytes),
-            Err(PolicyError::HeadDimMismatch { got: 12, .. })
+            Err(ActorError::HeadDimMismatch { got: 12, .. })
         ));
         let bytes = mk(
             &[("head.weight", vec![14, 22]), ("head.bias", vec![14])],
@@ -672,7 +644,7 @@ mod tests {
         );
         assert!(matches!(
             read_safetensors(&bytes),
-            Err(PolicyError::WrongDtype { .. })
+            Err(ActorError::WrongDtype { .. })
         ));
         let bytes = mk(
             &[("fc1.weight", vec![64, 22]), ("head.bias", vec![14])],
@@ -680,13 +652,13 @@ mod tests {
         );
         assert!(matches!(
             read_safetensors(&bytes),
-            Err(PolicyError::MissingTensor { ref name }) if name == "fc1.bias"
+            Err(ActorError::MissingTensor { ref name }) if name == "fc1.bias"
         ));
     }
 
     #[test]
     fn file_round_trip() {
-        let dir = std::env::temp_dir().join(format!("onboard-policy-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("proto-actor-file-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("actor.safetensors");
         let p = random_params(&[22, 32, 7], 8);
@@ -702,12 +674,12 @@ mod tests {
             },
         )
         .unwrap();
-        let pol = ActorPolicy::from_safetensors_file(&path).unwrap();
-        assert_eq!(pol.head(), HeadKind::Deterministic);
-        assert_eq!(pol.version(), 4);
+        let f = read_safetensors_file(&path).unwrap();
+        assert_eq!(f.head, HeadKind::Deterministic);
+        assert_eq!((f.version, f.params), (Some(4), p));
         assert!(matches!(
             read_safetensors_file(dir.join("missing.safetensors")),
-            Err(PolicyError::Io { .. })
+            Err(ActorError::Io { .. })
         ));
         std::fs::remove_dir_all(&dir).unwrap();
     }
