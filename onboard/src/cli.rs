@@ -1,7 +1,9 @@
 //! The `onboard` command line (clap derive). In the library so that tests can parse the
 //! deployment files' command lines (`deploy/systemd/`) with the real parser.
 
+use crate::weight_slot::SwapPolicy;
 use clap::{Parser, Subcommand};
+use shared::{Ablation, Preset, ScenarioSet};
 use std::path::PathBuf;
 
 #[derive(Debug, Parser)]
@@ -68,8 +70,8 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1.0, requires = "realtime")]
     pub speedup: f64,
     /// When new weights may replace the flying ones.
-    #[arg(long, value_enum, default_value_t = SwapAt::AnyStep)]
-    pub swap_at: SwapAt,
+    #[arg(long, value_enum, default_value_t = SwapPolicy::AnyStep)]
+    pub swap_at: SwapPolicy,
     /// Transitions per wire frame.
     #[arg(long, default_value_t = 32)]
     pub batch: usize,
@@ -98,12 +100,6 @@ pub struct TrainArgs {
     pub send_timeout_ms: Option<u64>,
 }
 
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum SwapAt {
-    AnyStep,
-    EpisodeBoundary,
-}
-
 #[derive(Debug, clap::Args)]
 pub struct FlyArgs {
     /// Who flies: an exported actor (--weights) or the non-learned mission planner.
@@ -120,18 +116,18 @@ pub struct FlyArgs {
     #[arg(long, default_value_t = 100)]
     pub scenarios: usize,
     /// Which seeded set --scenarios draws from.
-    #[arg(long, value_enum, default_value_t = SetArg::Test)]
-    pub set: SetArg,
+    #[arg(long, value_enum, default_value_t = ScenarioSet::Test)]
+    pub set: ScenarioSet,
     /// Scenarios from a file: one JSON object per line, the `trace` input without `actions`.
     #[arg(long, conflicts_with = "scenarios")]
     pub scenario_file: Option<PathBuf>,
-    /// World preset (paper, finish, finish_tracked, guided, efficient, efficient_radio). Default: the preset recorded in
-    /// the weights file (`server train` records it), else paper.
-    #[arg(long)]
-    pub preset: Option<String>,
-    /// Reward ablation (none, no_nav, no_rate, no_sens, no_ee): changes only reported returns.
-    #[arg(long, default_value = "none")]
-    pub ablation: String,
+    /// World preset. Default: the preset recorded in the weights file (`server train`
+    /// records it), else paper.
+    #[arg(long, value_enum)]
+    pub preset: Option<Preset>,
+    /// Reward ablation: changes only reported returns.
+    #[arg(long, value_enum, default_value_t = Ablation::None)]
+    pub ablation: Ablation,
     /// End episodes that exceed the energy budget (the paper's E_max sweep).
     #[arg(long)]
     pub enforce_energy: bool,
@@ -156,11 +152,4 @@ pub struct FlyArgs {
 pub enum PolicyArg {
     Actor,
     Planner,
-}
-
-#[derive(Debug, Clone, Copy, clap::ValueEnum)]
-pub enum SetArg {
-    Test,
-    Ablation,
-    Train,
 }

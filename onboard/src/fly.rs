@@ -46,6 +46,12 @@ pub enum FlyError {
     Config(#[from] ConfigError),
     #[error("{0}")]
     Usage(&'static str),
+    #[error("--scenarios {asked}: the {set} set holds {size} scenarios")]
+    SetTooSmall {
+        set: &'static str,
+        size: usize,
+        asked: usize,
+    },
     #[error("writing results failed")]
     Write(#[from] std::io::Error),
 }
@@ -95,7 +101,7 @@ pub struct FlyOptions {
 impl FlyOptions {
     /// The options `onboard fly`'s flags describe; flags that do not go together are named.
     pub fn from_args(a: crate::cli::FlyArgs) -> Result<Self, FlyError> {
-        use crate::cli::{PolicyArg, SetArg};
+        use crate::cli::PolicyArg;
         let policy = match (a.policy, a.weights, a.hover) {
             (PolicyArg::Actor, Some(weights), None) => FlyPolicy::Actor { weights },
             (PolicyArg::Actor, None, _) => {
@@ -113,11 +119,17 @@ impl FlyOptions {
                 return Err(FlyError::Usage("--weights applies to --policy actor only"));
             }
         };
-        let set = match a.set {
-            SetArg::Test => ScenarioSet::Test,
-            SetArg::Ablation => ScenarioSet::Ablation,
-            SetArg::Train => ScenarioSet::Train,
-        };
+        let set = a.set;
+        if let Some(size) = set.size()
+            && a.scenario_file.is_none()
+            && a.scenarios > size
+        {
+            return Err(FlyError::SetTooSmall {
+                set: set.name(),
+                size,
+                asked: a.scenarios,
+            });
+        }
         Ok(FlyOptions {
             policy,
             source: match a.scenario_file {
@@ -127,8 +139,8 @@ impl FlyOptions {
                     count: a.scenarios,
                 },
             },
-            preset: a.preset.as_deref().map(Preset::parse).transpose()?,
-            ablation: Ablation::parse(&a.ablation)?,
+            preset: a.preset,
+            ablation: a.ablation,
             overrides: TaskOverrides {
                 enforce_energy: a.enforce_energy.then_some(true),
                 e_max_j: a.e_max_j,
@@ -576,7 +588,28 @@ mod tests {
         assert!(err(&[]).contains("--weights FILE is required"));
         assert!(err(&["--weights", "a", "--hover", "3"]).contains("--hover applies"));
         assert!(err(&["--policy", "planner", "--weights", "a"]).contains("--weights applies"));
-        assert!(err(&["--policy", "planner", "--preset", "nope"]).contains("settings"));
+        // an unknown preset is refused by the parser, which lists the known ones
+        let e = crate::cli::Cli::try_parse_from(["onboard", "fly", "--preset", "nope"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nope") && e.contains("efficient_radio"), "{e}");
+        // the paper's sets have a size
+        assert_eq!(
+            err(&["--policy", "planner", "--scenarios", "2001"]),
+            "--scenarios 2001: the test set holds 2000 scenarios"
+        );
+        assert!(parse(&["--policy", "planner", "--scenarios", "2000"]).is_ok());
+        assert!(
+            err(&[
+                "--policy",
+                "planner",
+                "--set",
+                "ablation",
+                "--scenarios",
+                "101"
+            ])
+            .contains("100")
+        );
         let o = parse(&["--policy", "planner", "--hover", "5", "--scenarios", "7"]).unwrap();
         assert_eq!(o.policy, FlyPolicy::Planner { hover_steps: 5 });
         let o = parse(&["--weights", "w.safetensors"]).unwrap();

@@ -4,7 +4,7 @@ use anyhow::Result;
 use clap::Parser;
 use std::process::ExitCode;
 
-use onboard::cli::{Cli, Command, SwapAt};
+use onboard::cli::{Cli, Command};
 
 fn init_tracing() {
     let filter =
@@ -83,10 +83,7 @@ fn run(cli: Cli) -> Result<()> {
             } else {
                 Pacing::Free
             };
-            opts.swap_policy = match a.swap_at {
-                SwapAt::AnyStep => onboard::weight_slot::SwapPolicy::AnyStep,
-                SwapAt::EpisodeBoundary => onboard::weight_slot::SwapPolicy::EpisodeBoundary,
-            };
+            opts.swap_policy = a.swap_at;
             opts.batch_transitions = a.batch;
             opts.initial_weights = a.initial_weights;
             opts.max_episodes = a.max_episodes;

@@ -39,7 +39,7 @@ use crate::policy::ActorPolicy;
 use proto::actor::{ActorError, HeadKind, RejectReason, params_crc32, read_safetensors};
 
 /// When the control loop may switch weights.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum SwapPolicy {
     /// Between any two steps.
     #[default]

@@ -11,7 +11,7 @@
 //! limiter decides the updates, the published `ActorWeights` are loaded into the onboard
 //! `ActorPolicy`, which acts (sampled actions while training, `tanh(mean)` when evaluated).
 //!
-//! The CI's learning regression check (`server/tests/learning_regression.rs`) runs this
+//! The CI's learning regression check (`tests/it/learning_regression.rs`) runs this
 //! same check and requires a wide margin over the random policy.
 //!
 //! `cargo run --release -p server --example learn_one_node` (≈ 2–3 min on one core;

@@ -191,8 +191,7 @@ pub fn draw(run: &Path) -> Result<PathBuf, CurvesError> {
     let planner = TrainProfile::from_file(&run.join("profile.toml"))
         .ok()
         .and_then(|p| {
-            let preset = shared::Preset::parse(&p.run.preset).ok()?;
-            let ablation = shared::Ablation::parse(&p.run.ablation).ok()?;
+            let (preset, ablation) = (p.run.preset, p.run.ablation);
             let mut world = preset.world();
             world.task = p.task.clone();
             let n = validation[0]["validation/scenarios"].as_u64()? as usize;

@@ -69,6 +69,11 @@ fn non_negative(field: &'static str, v: f64) -> Result<(), ConfigError> {
 /// measured changes for learning (see the README and `examples/reward_analysis.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(
+    feature = "cli",
+    derive(clap::ValueEnum),
+    value(rename_all = "snake_case")
+)]
 pub enum Preset {
     #[default]
     Paper,
@@ -203,8 +208,16 @@ pub enum ObservationMode {
 /// Reward ablations of the paper's Table (spec §3.8): each sets one weight to zero.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(
+    feature = "cli",
+    derive(clap::ValueEnum),
+    value(rename_all = "snake_case")
+)]
 pub enum Ablation {
+    /// The full reward.
     #[default]
+    #[serde(alias = "full")]
+    #[cfg_attr(feature = "cli", value(alias = "full"))]
     None,
     /// λ_nav = 0.
     NoNav,
@@ -250,6 +263,11 @@ impl Ablation {
 /// How co-channel interference enters the SINR (spec §3.5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(
+    feature = "cli",
+    derive(clap::ValueEnum),
+    value(rename_all = "snake_case")
+)]
 pub enum Interference {
     /// SINR_m = p_m g_m / (Σ_{j≠m} p_j g_j + σ²), the paper's formula as printed.
     #[default]

@@ -25,6 +25,11 @@ pub const ABLATION_SET_SIZE: usize = 100;
 /// Which family of scenarios a seed belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(
+    feature = "cli",
+    derive(clap::ValueEnum),
+    value(rename_all = "snake_case")
+)]
 pub enum ScenarioSet {
     Train,
     Test,
@@ -39,6 +44,25 @@ impl ScenarioSet {
             ScenarioSet::Test => TEST_SET_SEED,
             ScenarioSet::Ablation => ABLATION_SET_SEED,
             ScenarioSet::Validation => VALIDATION_SET_SEED,
+        }
+    }
+
+    /// How many scenarios the paper's set holds (test 2000, ablation 100); `None` for the
+    /// project's own sets, which have no fixed size.
+    pub fn size(self) -> Option<usize> {
+        match self {
+            ScenarioSet::Test => Some(TEST_SET_SIZE),
+            ScenarioSet::Ablation => Some(ABLATION_SET_SIZE),
+            ScenarioSet::Train | ScenarioSet::Validation => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            ScenarioSet::Train => "train",
+            ScenarioSet::Test => "test",
+            ScenarioSet::Ablation => "ablation",
+            ScenarioSet::Validation => "validation",
         }
     }
 

@@ -1,4 +1,5 @@
-//! Integration tests: one binary, one module per concern.
+//! The project's tests beyond each crate's unit tests: one binary, one module per concern.
+//! Run one module with `cargo test -p integration --test it <module>::`.
 //!
 //! | module | what it checks |
 //! |---|---|
@@ -6,8 +7,14 @@
 //! | `onboard_daemon` | `onboard train` flies server weights, swaps at runtime, refuses stale updates, exits cleanly on SIGTERM |
 //! | `training` | `server train` with a live `onboard train` (smoke profile): completes, swaps weights at runtime, resumes from its checkpoint, exports an actor that `onboard fly` flies; a free-running daemon against a UTD-0.05 learner keeps both moving for the whole budget and loses nothing |
 //! | `no_libtorch` | `onboard` neither links nor depends on libtorch; `server` finds it without LD_LIBRARY_PATH |
+//! | `decode_arbitrary` | arbitrary and mutated bytes decode as every message without a panic; what decodes re-encodes to the same bytes (stable twin of `fuzz/`; `PROTO_FUZZ_CASES`) |
+//! | `deploy_units` | the systemd units under `deploy/systemd/` parse with the binaries' own command lines and name profiles that validate |
+//! | `learning_regression` | the SAC learner (`LearnerCore`, the onboard actor acting) beats the random policy by 50 points on the one-node task |
 //! | `link` | server and onboard processes exchange every message kind over iceoryx2; either side survives the other's `kill -9` with every transition accounted for; another schema gets an error naming both versions; corrupted frames are refused; stale files never block a start |
 
+mod decode_arbitrary;
+mod deploy_units;
+mod learning_regression;
 mod link;
 mod no_libtorch;
 mod onboard_daemon;

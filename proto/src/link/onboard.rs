@@ -43,7 +43,7 @@ impl OnboardLink {
     pub fn open(cfg: &LinkConfig) -> Result<Self, LinkError> {
         let shared = Shared::new(Role::Onboard, Some(cfg.actor_id));
         let node = port::create_node(&cfg.fleet, &format!("uav-isac-onboard-{}", cfg.actor_id))?;
-        let ringer = Ringer::open(&node, &cfg.fleet, Bell::Server)?;
+        let ringer = Some(Ringer::open(&node, &cfg.fleet, Bell::Server)?);
         let id = shared.incarnation;
         let transitions = Publisher::open(&node, cfg, &port::TRANSITIONS, id, ringer.clone())?;
         let summaries = Publisher::open(&node, cfg, &port::SUMMARIES, id, ringer.clone())?;

@@ -115,7 +115,7 @@ impl ServerLink {
     pub fn open(cfg: &LinkConfig) -> Result<Self, LinkError> {
         let shared = Shared::new(Role::Server, None);
         let node = port::create_node(&cfg.fleet, "uav-isac-server")?;
-        let ringer = Ringer::open(&node, &cfg.fleet, Bell::Onboard)?;
+        let ringer = Some(Ringer::open(&node, &cfg.fleet, Bell::Onboard)?);
         let id = shared.incarnation;
         let transitions = Subscriber::open(&node, cfg, &port::TRANSITIONS)?;
         let summaries = Subscriber::open(&node, cfg, &port::SUMMARIES)?;

@@ -51,9 +51,9 @@ impl WeightsPublisher {
             .spawn(move || {
                 let setup = || -> Result<_, LinkError> {
                     let node = port::create_node(&cfg.fleet, "uav-isac-server-weights")?;
-                    let ringer = Ringer::open(&node, &cfg.fleet, Bell::Weights)?;
+                    let ringer = Some(Ringer::open(&node, &cfg.fleet, Bell::Weights)?);
                     let publ = Publisher::<ActorWeights>::open(&node, &cfg, &port::WEIGHTS, stream_id, ringer.clone())?;
-                    let task_ringer = Ringer::open(&node, &cfg.fleet, Bell::Onboard)?;
+                    let task_ringer = Some(Ringer::open(&node, &cfg.fleet, Bell::Onboard)?);
                     let task = Publisher::<TaskConfig>::open(&node, &cfg, &port::TASK, stream_id, task_ringer)?;
                     Ok((node, ringer, publ, task))
                 };

@@ -2,15 +2,24 @@
 //! edge link. The server never steps the world: it owns the episode counter and the
 //! curriculum, sends each episode's task, learns from the transitions that come back,
 //! publishes weights every K updates, and writes metrics and checkpoints.
+//!
+//! [`profile`] is the profile schema; [`metrics`] what a run measures as it goes; this file
+//! the loop.
 
-use crate::config::{ConfigError, LearnerConfig};
+mod metrics;
+mod profile;
+
+use metrics::Window;
+pub use metrics::{LagHistogram, TrainSummary};
+pub use profile::{RunConfig, TrainProfile};
+
+use crate::config::ConfigError;
 use crate::core::{CoreError, LearnerCore};
 use crate::learner::UpdateStats;
 use proto::link::{LinkConfig, LinkError, ServerLink};
 use serde::{Deserialize, Serialize};
-use shared::config::TaskDefaults;
+use shared::Preset;
 use shared::scenario::ScenarioSet;
-use shared::{CurriculumConfig, Preset};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -43,218 +52,6 @@ pub enum TrainError {
     },
 }
 
-/// Run-level settings of a training profile. A run ends at the first budget it reaches:
-/// `episodes` counts finished episodes, `env_steps` environment steps (transitions taken in),
-/// `time_budget_s` wall seconds; 0 switches a budget off, and at least one must be on.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct RunConfig {
-    /// Training episodes E (counts episodes; paper: 5000; 0: no episode budget).
-    pub episodes: u64,
-    /// Environment steps taken in (counts transitions; 0: no step budget).
-    pub env_steps: u64,
-    /// Stop after this wall time (counts seconds; 0: no limit).
-    pub time_budget_s: u64,
-    /// World preset the onboard daemons simulate.
-    pub preset: String,
-    /// Reward ablation during training.
-    pub ablation: String,
-    /// Held-out test scenarios the main job flies after training.
-    pub eval_scenarios: usize,
-    /// Print an indicatif progress bar.
-    pub progress_bar: bool,
-    /// Training episodes are cut (truncated, bootstrapped) after this many steps; 0: they
-    /// run until the world ends them (N_max = 800). More, shorter episodes give the learner
-    /// more starts and scenarios in a short budget; evaluation always flies full episodes.
-    pub episode_step_limit: u32,
-    /// Fly the current actor on the validation scenario set every this many seconds of
-    /// wall time after warm-up (0: never; the last actor is then exported). The best
-    /// validated actor becomes `actor.safetensors`, the last `actor-last.safetensors`.
-    pub validation_every_s: u64,
-    /// Scenarios of the validation set each validation flies (disjoint from the test set).
-    pub validation_scenarios: usize,
-}
-
-impl Default for RunConfig {
-    fn default() -> Self {
-        Self {
-            episodes: 5000,
-            env_steps: 0,
-            time_budget_s: 0,
-            preset: "paper".into(),
-            ablation: "none".into(),
-            eval_scenarios: 200,
-            progress_bar: true,
-            episode_step_limit: 0,
-            validation_every_s: 60,
-            validation_scenarios: 50,
-        }
-    }
-}
-
-/// A training profile (`deploy/profiles/*.toml`): `[run]`, `[learner]`, `[curriculum]`, `[task]`.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct TrainProfile {
-    pub run: RunConfig,
-    pub learner: LearnerConfig,
-    pub curriculum: CurriculumConfig,
-    pub task: TaskDefaults,
-}
-
-impl TrainProfile {
-    pub fn from_toml(text: &str) -> Result<Self, TrainError> {
-        let p: TrainProfile = toml::from_str(text).map_err(|e| TrainError::Profile {
-            path: "<text>".into(),
-            source: Box::new(e),
-        })?;
-        p.validate()?;
-        Ok(p)
-    }
-
-    pub fn from_file(path: &Path) -> Result<Self, TrainError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Profile {
-            path: path.display().to_string(),
-            source: Box::new(e),
-        })?;
-        Self::from_toml(&text).map_err(|e| match e {
-            TrainError::Profile { source, .. } => TrainError::Profile {
-                path: path.display().to_string(),
-                source,
-            },
-            other => TrainError::Profile {
-                path: path.display().to_string(),
-                source: Box::new(other),
-            },
-        })
-    }
-
-    pub fn validate(&self) -> Result<(), TrainError> {
-        self.learner.validate()?;
-        let bad = |field: &'static str, reason: String| TrainError::Profile {
-            path: "<profile>".into(),
-            source: format!("`{field}`: {reason}").into(),
-        };
-        self.curriculum
-            .validate()
-            .map_err(|e| bad("curriculum", e.to_string()))?;
-        Preset::parse(&self.run.preset).map_err(|e| bad("run.preset", e.to_string()))?;
-        shared::Ablation::parse(&self.run.ablation)
-            .map_err(|e| bad("run.ablation", e.to_string()))?;
-        if self.run.episodes == 0 && self.run.env_steps == 0 && self.run.time_budget_s == 0 {
-            return Err(bad(
-                "run.episodes",
-                "`episodes`, `env_steps` and `time_budget_s` are all 0: the run would never end"
-                    .into(),
-            ));
-        }
-        let mut world = Preset::parse(&self.run.preset).expect("checked").world();
-        world.task = self.task.clone();
-        world.validate().map_err(|e| bad("task", e.to_string()))?;
-        Ok(())
-    }
-}
-
-/// Histogram of policy lag (learner version − version that chose the action).
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct LagHistogram {
-    /// Buckets: 0, 1, 2–3, 4–7, 8–15, 16–31, ≥ 32 versions behind.
-    pub buckets: [u64; 7],
-}
-
-impl LagHistogram {
-    pub fn record(&mut self, lag: u64) {
-        let i = match lag {
-            0 => 0,
-            1 => 1,
-            2..=3 => 2,
-            4..=7 => 3,
-            8..=15 => 4,
-            16..=31 => 5,
-            _ => 6,
-        };
-        self.buckets[i] += 1;
-    }
-
-    pub fn mean_bucket_label(&self) -> String {
-        const L: [&str; 7] = ["0", "1", "2-3", "4-7", "8-15", "16-31", ">=32"];
-        let total: u64 = self.buckets.iter().sum();
-        L.iter()
-            .zip(self.buckets)
-            .map(|(l, n)| {
-                format!(
-                    "{l}:{:.0}%",
-                    if total > 0 {
-                        100.0 * n as f64 / total as f64
-                    } else {
-                        0.0
-                    }
-                )
-            })
-            .collect::<Vec<_>>()
-            .join(" ")
-    }
-}
-
-/// What a training run did.
-#[derive(Debug, Clone, Serialize)]
-pub struct TrainSummary {
-    pub episodes: u64,
-    pub env_steps: u64,
-    pub updates: u64,
-    pub weights_version: u64,
-    pub wall_s: f64,
-    pub completion_last_100: f64,
-    pub ee_last_100: f64,
-    /// Transitions the daemons sent that never reached the learner, lost anywhere (see
-    /// `proto::link::ServerCounters::transitions_lost`).
-    pub transitions_lost: u64,
-    /// Of those, what the daemons report they could not deliver.
-    pub transitions_dropped_onboard: u64,
-    pub policy_lag: LagHistogram,
-    /// Validation completion of the exported actor (`None`: validation off).
-    pub validation_completion: Option<f64>,
-    /// Wall time at which the exported actor was validated.
-    pub best_validation_at_s: Option<f64>,
-    /// The exported actor: the best validated one, or the last without validation.
-    pub actor_path: PathBuf,
-    pub checkpoint_dir: PathBuf,
-}
-
-struct Window {
-    items: std::collections::VecDeque<(bool, f64, u32)>,
-}
-
-impl Window {
-    fn push(&mut self, success: bool, ee: f64, served: u32) {
-        if self.items.len() == 100 {
-            self.items.pop_front();
-        }
-        self.items.push_back((success, ee, served));
-    }
-    fn completion(&self) -> f64 {
-        if self.items.is_empty() {
-            0.0
-        } else {
-            self.items.iter().filter(|x| x.0).count() as f64 / self.items.len() as f64
-        }
-    }
-    fn ee(&self) -> f64 {
-        if self.items.is_empty() {
-            0.0
-        } else {
-            self.items.iter().map(|x| x.1).sum::<f64>() / self.items.len() as f64
-        }
-    }
-    fn served(&self) -> f64 {
-        if self.items.is_empty() {
-            0.0
-        } else {
-            self.items.iter().map(|x| f64::from(x.2)).sum::<f64>() / self.items.len() as f64
-        }
-    }
-}
-
 fn task_config(
     profile: &TrainProfile,
     episode: u64,
@@ -262,8 +59,7 @@ fn task_config(
     exploration: proto::ExplorationMode,
 ) -> proto::TaskConfig {
     let task = profile.curriculum.task_at_progress(progress, &profile.task);
-    let preset = Preset::parse(&profile.run.preset).expect("validated");
-    let ablation = shared::Ablation::parse(&profile.run.ablation).expect("validated");
+    let (preset, ablation) = (profile.run.preset, profile.run.ablation);
     proto::TaskConfig {
         task_id: episode + 1,
         actor: None,
@@ -351,8 +147,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let run = &profile.run;
     // Bad settings are an error here, not a panic in `task_config` later.
     profile.validate()?;
-    let preset = Preset::parse(&run.preset).expect("validated");
-    let ablation = shared::Ablation::parse(&run.ablation).expect("validated");
+    let (preset, ablation) = (run.preset, run.ablation);
     let mut world = preset.world();
     world.task = profile.task.clone();
     let io = |path: &Path| {
@@ -731,60 +526,6 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         actor_path,
         checkpoint_dir: ckpt_dir,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn profile_defaults_are_the_paper() {
-        let p = TrainProfile::default();
-        assert_eq!(p.run.episodes, 5000);
-        assert_eq!(p.curriculum.horizon_episodes, 3000);
-        assert_eq!(p.learner.batch_size, 512);
-        p.validate().unwrap();
-    }
-
-    #[test]
-    fn profile_errors_name_the_field() {
-        let e = TrainProfile::from_toml("[run]\nepisodes = 0\n").unwrap_err();
-        assert!(format!("{:#}", anyhow::Error::from(e)).contains("run.episodes"));
-        let e = TrainProfile::from_toml("[run]\npreset = \"nope\"\n").unwrap_err();
-        assert!(format!("{:#}", anyhow::Error::from(e)).contains("run.preset"));
-        let e = TrainProfile::from_toml("[runn]\n").unwrap_err();
-        assert!(format!("{:#}", anyhow::Error::from(e)).contains("runn"));
-    }
-
-    #[test]
-    fn lag_buckets() {
-        let mut h = LagHistogram::default();
-        for l in [0, 1, 2, 3, 4, 8, 16, 32, 1000] {
-            h.record(l);
-        }
-        assert_eq!(h.buckets, [1, 1, 2, 1, 1, 1, 2]);
-    }
-}
-
-#[cfg(test)]
-mod deploy_files {
-    use super::TrainProfile;
-
-    /// Every profile under deploy/profiles parses and validates, so they cannot drift.
-    #[test]
-    fn every_profile_under_deploy_validates() {
-        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/profiles");
-        let mut n = 0;
-        for entry in std::fs::read_dir(&dir).unwrap() {
-            let path = entry.unwrap().path();
-            if path.extension().is_some_and(|e| e == "toml") {
-                TrainProfile::from_file(&path)
-                    .unwrap_or_else(|e| panic!("{}: {:#}", path.display(), anyhow::Error::from(e)));
-                n += 1;
-            }
-        }
-        assert!(n >= 2, "expected the profiles in {}", dir.display());
-    }
 }
 
 #[cfg(test)]

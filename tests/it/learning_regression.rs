@@ -4,7 +4,7 @@
 //! Measured in release: random 13.5 %, trained 97 % after 10 000 steps; a margin of 50
 //! points over both the random policy and the untrained actor cannot be passed by accident.
 
-#[path = "../examples/learn_one_node.rs"]
+#[path = "../../server/examples/learn_one_node.rs"]
 #[allow(dead_code)]
 mod learn_one_node;
 

@@ -7,12 +7,8 @@ use std::path::{Path, PathBuf};
 
 use clap::Parser;
 
-/// The checkout: this package's parent folder.
 fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("server/ has a parent")
-        .to_path_buf()
+    integration::workspace_root().to_path_buf()
 }
 
 /// Where the units expect this checkout's `deploy/` folder to be installed.

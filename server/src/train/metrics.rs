@@ -1,0 +1,118 @@
+//! What a run measures as it goes: policy lag, the last 100 episodes, the run's summary.
+
+use serde::Serialize;
+use std::path::PathBuf;
+
+/// Histogram of policy lag (learner version − version that chose the action).
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LagHistogram {
+    /// Buckets: 0, 1, 2–3, 4–7, 8–15, 16–31, ≥ 32 versions behind.
+    pub buckets: [u64; 7],
+}
+
+impl LagHistogram {
+    pub fn record(&mut self, lag: u64) {
+        let i = match lag {
+            0 => 0,
+            1 => 1,
+            2..=3 => 2,
+            4..=7 => 3,
+            8..=15 => 4,
+            16..=31 => 5,
+            _ => 6,
+        };
+        self.buckets[i] += 1;
+    }
+
+    pub fn mean_bucket_label(&self) -> String {
+        const L: [&str; 7] = ["0", "1", "2-3", "4-7", "8-15", "16-31", ">=32"];
+        let total: u64 = self.buckets.iter().sum();
+        L.iter()
+            .zip(self.buckets)
+            .map(|(l, n)| {
+                format!(
+                    "{l}:{:.0}%",
+                    if total > 0 {
+                        100.0 * n as f64 / total as f64
+                    } else {
+                        0.0
+                    }
+                )
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+/// What a training run did.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainSummary {
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub weights_version: u64,
+    pub wall_s: f64,
+    pub completion_last_100: f64,
+    pub ee_last_100: f64,
+    /// Transitions the daemons sent that never reached the learner, lost anywhere (see
+    /// `proto::link::ServerCounters::transitions_lost`).
+    pub transitions_lost: u64,
+    /// Of those, what the daemons report they could not deliver.
+    pub transitions_dropped_onboard: u64,
+    pub policy_lag: LagHistogram,
+    /// Validation completion of the exported actor (`None`: validation off).
+    pub validation_completion: Option<f64>,
+    /// Wall time at which the exported actor was validated.
+    pub best_validation_at_s: Option<f64>,
+    /// The exported actor: the best validated one, or the last without validation.
+    pub actor_path: PathBuf,
+    pub checkpoint_dir: PathBuf,
+}
+
+pub(super) struct Window {
+    pub(super) items: std::collections::VecDeque<(bool, f64, u32)>,
+}
+
+impl Window {
+    pub(super) fn push(&mut self, success: bool, ee: f64, served: u32) {
+        if self.items.len() == 100 {
+            self.items.pop_front();
+        }
+        self.items.push_back((success, ee, served));
+    }
+    pub(super) fn completion(&self) -> f64 {
+        if self.items.is_empty() {
+            0.0
+        } else {
+            self.items.iter().filter(|x| x.0).count() as f64 / self.items.len() as f64
+        }
+    }
+    pub(super) fn ee(&self) -> f64 {
+        if self.items.is_empty() {
+            0.0
+        } else {
+            self.items.iter().map(|x| x.1).sum::<f64>() / self.items.len() as f64
+        }
+    }
+    pub(super) fn served(&self) -> f64 {
+        if self.items.is_empty() {
+            0.0
+        } else {
+            self.items.iter().map(|x| f64::from(x.2)).sum::<f64>() / self.items.len() as f64
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lag_buckets() {
+        let mut h = LagHistogram::default();
+        for l in [0, 1, 2, 3, 4, 8, 16, 32, 1000] {
+            h.record(l);
+        }
+        assert_eq!(h.buckets, [1, 1, 2, 1, 1, 1, 2]);
+    }
+}

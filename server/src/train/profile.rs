@@ -1,0 +1,174 @@
+//! The training profile (`deploy/profiles/*.toml`): its schema, defaults and validation.
+
+use serde::{Deserialize, Serialize};
+use shared::config::TaskDefaults;
+use shared::{CurriculumConfig, Preset};
+use std::path::Path;
+
+use super::TrainError;
+use crate::config::LearnerConfig;
+
+/// Run-level settings of a training profile. A run ends at the first budget it reaches:
+/// `episodes` counts finished episodes, `env_steps` environment steps (transitions taken in),
+/// `time_budget_s` wall seconds; 0 switches a budget off, and at least one must be on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Training episodes E (counts episodes; paper: 5000; 0: no episode budget).
+    pub episodes: u64,
+    /// Environment steps taken in (counts transitions; 0: no step budget).
+    pub env_steps: u64,
+    /// Stop after this wall time (counts seconds; 0: no limit).
+    pub time_budget_s: u64,
+    /// World preset the onboard daemons simulate.
+    pub preset: Preset,
+    /// Reward ablation during training.
+    pub ablation: shared::Ablation,
+    /// Held-out test scenarios the main job flies after training.
+    pub eval_scenarios: usize,
+    /// Print an indicatif progress bar.
+    pub progress_bar: bool,
+    /// Training episodes are cut (truncated, bootstrapped) after this many steps; 0: they
+    /// run until the world ends them (N_max = 800). More, shorter episodes give the learner
+    /// more starts and scenarios in a short budget; evaluation always flies full episodes.
+    pub episode_step_limit: u32,
+    /// Fly the current actor on the validation scenario set every this many seconds of
+    /// wall time after warm-up (0: never; the last actor is then exported). The best
+    /// validated actor becomes `actor.safetensors`, the last `actor-last.safetensors`.
+    pub validation_every_s: u64,
+    /// Scenarios of the validation set each validation flies (disjoint from the test set).
+    pub validation_scenarios: usize,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            episodes: 5000,
+            env_steps: 0,
+            time_budget_s: 0,
+            preset: Preset::Paper,
+            ablation: shared::Ablation::None,
+            eval_scenarios: 200,
+            progress_bar: true,
+            episode_step_limit: 0,
+            validation_every_s: 60,
+            validation_scenarios: 50,
+        }
+    }
+}
+
+/// A training profile (`deploy/profiles/*.toml`): `[run]`, `[learner]`, `[curriculum]`, `[task]`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainProfile {
+    pub run: RunConfig,
+    pub learner: LearnerConfig,
+    pub curriculum: CurriculumConfig,
+    pub task: TaskDefaults,
+}
+
+impl TrainProfile {
+    pub fn from_toml(text: &str) -> Result<Self, TrainError> {
+        let p: TrainProfile = toml::from_str(text).map_err(|e| TrainError::Profile {
+            path: "<text>".into(),
+            source: Box::new(e),
+        })?;
+        p.validate()?;
+        Ok(p)
+    }
+
+    pub fn from_file(path: &Path) -> Result<Self, TrainError> {
+        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Profile {
+            path: path.display().to_string(),
+            source: Box::new(e),
+        })?;
+        Self::from_toml(&text).map_err(|e| match e {
+            TrainError::Profile { source, .. } => TrainError::Profile {
+                path: path.display().to_string(),
+                source,
+            },
+            other => TrainError::Profile {
+                path: path.display().to_string(),
+                source: Box::new(other),
+            },
+        })
+    }
+
+    pub fn validate(&self) -> Result<(), TrainError> {
+        self.learner.validate()?;
+        let bad = |field: &'static str, reason: String| TrainError::Profile {
+            path: "<profile>".into(),
+            source: format!("`{field}`: {reason}").into(),
+        };
+        self.curriculum
+            .validate()
+            .map_err(|e| bad("curriculum", e.to_string()))?;
+        if self.run.episodes == 0 && self.run.env_steps == 0 && self.run.time_budget_s == 0 {
+            return Err(bad(
+                "run.episodes",
+                "`episodes`, `env_steps` and `time_budget_s` are all 0: the run would never end"
+                    .into(),
+            ));
+        }
+        let mut world = self.run.preset.world();
+        world.task = self.task.clone();
+        world.validate().map_err(|e| bad("task", e.to_string()))?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn profile_defaults_are_the_paper() {
+        let p = TrainProfile::default();
+        assert_eq!(p.run.episodes, 5000);
+        assert_eq!(p.curriculum.horizon_episodes, 3000);
+        assert_eq!(p.learner.batch_size, 512);
+        p.validate().unwrap();
+    }
+
+    #[test]
+    fn profile_errors_name_the_field() {
+        let e = TrainProfile::from_toml("[run]\nepisodes = 0\n").unwrap_err();
+        assert!(format!("{:#}", anyhow::Error::from(e)).contains("run.episodes"));
+        let e = TrainProfile::from_toml("[run]\npreset = \"nope\"\n").unwrap_err();
+        // the parser names the line, the value and the presets there are
+        let msg = format!("{:#}", anyhow::Error::from(e));
+        assert!(
+            msg.contains("preset = \"nope\"") && msg.contains("efficient_radio"),
+            "{msg}"
+        );
+        let p =
+            TrainProfile::from_toml("[run]\npreset = \"guided\"\nablation = \"full\"\n").unwrap();
+        assert_eq!(
+            (p.run.preset, p.run.ablation),
+            (Preset::Guided, shared::Ablation::None)
+        );
+        let e = TrainProfile::from_toml("[runn]\n").unwrap_err();
+        assert!(format!("{:#}", anyhow::Error::from(e)).contains("runn"));
+    }
+}
+
+#[cfg(test)]
+mod deploy_files {
+    use super::TrainProfile;
+
+    /// Every profile under deploy/profiles parses and validates, so they cannot drift.
+    #[test]
+    fn every_profile_under_deploy_validates() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/profiles");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                TrainProfile::from_file(&path)
+                    .unwrap_or_else(|e| panic!("{}: {:#}", path.display(), anyhow::Error::from(e)));
+                n += 1;
+            }
+        }
+        assert!(n >= 2, "expected the profiles in {}", dir.display());
+    }
+}
