@@ -496,29 +496,89 @@ impl UavIsacEnv {
         a
     }
 
-    /// One step, spec §3 steps 1–10 in order.
+    /// One step, spec §3 steps 1–10 in order (each phase a function below).
     pub fn step(&mut self, action: &Action) -> Result<StepResult, StepError> {
         if self.state.outcome.is_terminal() {
             return Err(StepError::EpisodeOver(self.state.outcome));
         }
+        // 1. Decode.
+        let act = self.decode_action(action);
+        // 2–3. Motion filter, move, altitude clamp.
+        let (q, v) = self.motion(act.v_cmd_mps);
+        // 4. Power and energy.
+        let dt = self.cfg.kinematics.dt_s;
+        let speed_xy = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        let p_fly = physics::propulsion_power(&self.cfg, &self.derived, v);
+        let p_total = physics::total_power(&self.cfg, p_fly);
+        let energy = self.state.energy_j + p_total * dt;
+        // 5–6. Channel and sensing at q_{t+1}.
+        let radio = self.radio_at(q, &act);
+        // 7. Service and arrivals.
+        let service = self.service(&radio);
+        // 8–9. Reward parts, outcome and terminal settlement.
+        let t_next = self.state.t + 1;
+        let ee_norm_sum = self.state.ee_norm_sum;
+        let (reward, outcome, ee_norm_sum) = self.reward_parts(
+            &radio,
+            &service,
+            Motion {
+                q,
+                speed_xy,
+                p_total,
+                energy,
+                t_next,
+                ee_norm_sum,
+            },
+        );
+
+        self.dist_t = radio.dist;
+        self.state = UavState {
+            position_m: q,
+            velocity_mps: v,
+            served: service.served,
+            energy_j: energy,
+            t: t_next,
+            ee_norm_sum,
+            outcome,
+        };
+
+        // 10. Observation.
+        let obs = self.observation_with(
+            q,
+            v,
+            t_next,
+            &radio.dist,
+            &radio.elevation_deg,
+            &service.served,
+        );
+        Ok(StepResult {
+            t: t_next,
+            obs,
+            reward,
+            outcome,
+            terminated: outcome.is_terminal(),
+            arrivals: service.arrivals,
+            position_m: q,
+            velocity_mps: v,
+            rates_bps: radio.rates,
+            p_total_w: p_total,
+            energy_j: energy,
+            eps_sens: radio.eps,
+            tracked: radio.tracked.map(|kk| kk as u8),
+            served: service.served,
+            speed_xy_mps: speed_xy,
+        })
+    }
+
+    /// Steps 2–3: the velocity after the motion filter ‖v_{t+1} − v_t‖ ≤ a_max δt, the new
+    /// position with the altitude clamped, and v_z made the real vertical motion.
+    fn motion(&self, v_cmd: [f64; 3]) -> ([f64; 3], [f64; 3]) {
         let cfg = &self.cfg;
-        let d = &self.derived;
-        let task = self.task;
         let k = &cfg.kinematics;
         let dt = k.dt_s;
         let q_t = self.state.position_m;
         let v_t = self.state.velocity_mps;
-        let served_t = self.state.served;
-
-        // 1. Decode.
-        let act = self.decode_action(action);
-
-        // 2. Motion filter: ‖v_{t+1} − v_t‖ ≤ a_max δt.
-        let dv = [
-            act.v_cmd_mps[0] - v_t[0],
-            act.v_cmd_mps[1] - v_t[1],
-            act.v_cmd_mps[2] - v_t[2],
-        ];
+        let dv = [v_cmd[0] - v_t[0], v_cmd[1] - v_t[1], v_cmd[2] - v_t[2]];
         let dv_norm = norm3(dv);
         let scale = if dv_norm > 0.0 {
             (k.a_max_mps2 * dt / dv_norm).min(1.0)
@@ -530,22 +590,20 @@ impl UavIsacEnv {
             v_t[1] + scale * dv[1],
             v_t[2] + scale * dv[2],
         ];
-
-        // 3. Move, clamp altitude, and make v_z the real vertical motion.
         let mut q = [q_t[0] + v[0] * dt, q_t[1] + v[1] * dt, q_t[2] + v[2] * dt];
         let (h_min, h_max) = (cfg.area.altitude_min_m, cfg.area.altitude_max_m);
         if q[2] < h_min || q[2] > h_max {
             q[2] = q[2].clamp(h_min, h_max);
             v[2] = (q[2] - q_t[2]) / dt;
         }
+        (q, v)
+    }
 
-        // 4. Power and energy.
-        let speed_xy = (v[0] * v[0] + v[1] * v[1]).sqrt();
-        let p_fly = physics::propulsion_power(cfg, d, v);
-        let p_total = physics::total_power(cfg, p_fly);
-        let energy = self.state.energy_j + p_total * dt;
-
-        // 5. Channel at q_{t+1}.
+    /// Steps 5–6: distances, elevations, rates at `q`, and the sensing error of the nearest
+    /// unserved target k* (per b_t), the only one illuminated.
+    fn radio_at(&self, q: [f64; 3], act: &DecodedAction) -> Radio {
+        let (cfg, d) = (&self.cfg, &self.derived);
+        let served_t = self.state.served;
         let mut dist = [0.0; NUM_NODES];
         for j in 0..NUM_NODES {
             dist[j] = dist3(q, self.nodes[j]);
@@ -564,8 +622,6 @@ impl UavIsacEnv {
         for m in 0..NUM_CUS {
             rates[m] = physics::shannon_rate(cfg, sinr[m]);
         }
-
-        // 6. Sensing: only the nearest unserved target k* (per b_t) is illuminated.
         let mut tracked: Option<usize> = None;
         for kk in 0..NUM_TARGETS {
             if !served_t[NUM_CUS + kk]
@@ -579,13 +635,24 @@ impl UavIsacEnv {
             eps[kk] = physics::sensing_error(
                 cfg,
                 d,
-                task.sensing_scale,
+                self.task.sensing_scale,
                 act.p_sens_w,
                 dist[NUM_CUS + kk],
             );
         }
+        Radio {
+            dist,
+            elevation_deg,
+            rates,
+            tracked,
+            eps,
+        }
+    }
 
-        // 7. Service and arrivals.
+    /// Step 7: which unserved nodes are served now, the arrivals, and the visit bonus.
+    fn service(&self, radio: &Radio) -> Service {
+        let task = self.task;
+        let served_t = self.state.served;
         let mut served = served_t;
         let mut arrivals = Arrivals::default();
         let mut visit = 0.0;
@@ -593,9 +660,9 @@ impl UavIsacEnv {
             if served_t[j] {
                 continue;
             }
-            let within = dist[j] <= task.d_th_m;
+            let within = radio.dist[j] <= task.d_th_m;
             let (value, met, rho) = if j < NUM_CUS {
-                let r = rates[j];
+                let r = radio.rates[j];
                 (
                     r,
                     r >= task.r_min_bps,
@@ -603,8 +670,8 @@ impl UavIsacEnv {
                 )
             } else {
                 let kk = j - NUM_CUS;
-                let e = eps[kk];
-                let met = tracked == Some(kk) && e <= task.gamma_sens;
+                let e = radio.eps[kk];
+                let met = radio.tracked == Some(kk) && e <= task.gamma_sens;
                 (e, met, (0.5 * task.gamma_sens / e).clamp(0.0, 1.0))
             };
             if within {
@@ -621,41 +688,58 @@ impl UavIsacEnv {
                 }
             }
         }
+        Service {
+            served,
+            arrivals,
+            visit,
+        }
+    }
 
-        // 8. Reward parts.
+    /// Steps 8–9: every reward part, the outcome with its terminal settlement, the weighted
+    /// total (ablations applied), and the updated running sum of η̂.
+    fn reward_parts(
+        &self,
+        radio: &Radio,
+        service: &Service,
+        m: Motion,
+    ) -> (RewardParts, Outcome, f64) {
+        let (cfg, d, task) = (&self.cfg, &self.derived, self.task);
+        let k = &cfg.kinematics;
+        let served_t = self.state.served;
+        let rates = radio.rates;
         let mut near_t = f64::INFINITY;
         let mut near_next = f64::INFINITY;
         for j in 0..NUM_NODES {
             if !served_t[j] {
                 near_t = near_t.min(self.dist_t[j]);
-                near_next = near_next.min(dist[j]);
+                near_next = near_next.min(radio.dist[j]);
             }
         }
         let nav = if near_t.is_finite() {
-            ((near_t - near_next) / (k.v_max_mps * dt)).clamp(-1.0, 1.0)
+            ((near_t - near_next) / (k.v_max_mps * k.dt_s)).clamp(-1.0, 1.0)
         } else {
             0.0
         };
         let rw = &cfg.reward;
         let ee =
-            ((rates[0] + rates[1] + rates[2]) / p_total / rw.eta_ref_bit_per_j).clamp(0.0, 1.0);
+            ((rates[0] + rates[1] + rates[2]) / m.p_total / rw.eta_ref_bit_per_j).clamp(0.0, 1.0);
         let ee_term = match rw.ee_form {
             EeForm::Normalised => ee - rw.ee_baseline,
             EeForm::BitsMinusEnergy => {
-                (rates[0] + rates[1] + rates[2] - rw.ee_price_bit_per_j * p_total)
+                (rates[0] + rates[1] + rates[2] - rw.ee_price_bit_per_j * m.p_total)
                     / rw.ee_bits_scale_bps
             }
         };
-        let spd = 1.0 - (speed_xy - d.v_eco).abs() / k.v_max_mps;
+        let spd = 1.0 - (m.speed_xy - d.v_eco).abs() / k.v_max_mps;
         let mut pen_rate = 0.0;
         for r in rates {
             pen_rate += (task.r_min_bps - r).max(0.0) / task.r_min_bps;
         }
         pen_rate /= NUM_CUS as f64;
-        let pen_sens = match tracked {
+        let pen_sens = match radio.tracked {
             None => 0.0,
             Some(kk) => {
-                let e = eps[kk];
+                let e = radio.eps[kk];
                 let ratio = e / task.gamma_sens;
                 // clip(max(0, log10 ratio) / L_sens, 0, 1); the logarithm only where the clip does not decide
                 if ratio <= 1.0 {
@@ -668,10 +752,10 @@ impl UavIsacEnv {
             }
         };
 
-        // 9. Outcome and terminal settlement.
-        let t_next = self.state.t + 1;
-        let ee_norm_sum = self.state.ee_norm_sum + ee;
-        let n_unserved = served.iter().filter(|&&b| !b).count() as f64;
+        let q = m.q;
+        let t_next = m.t_next;
+        let ee_norm_sum = m.ee_norm_sum + ee;
+        let n_unserved = service.served.iter().filter(|&&b| !b).count() as f64;
         let side = cfg.area.side_m;
         let (outcome, term) = if n_unserved == 0.0 {
             (
@@ -680,7 +764,7 @@ impl UavIsacEnv {
             )
         } else if !(0.0..=side).contains(&q[0]) || !(0.0..=side).contains(&q[1]) {
             (Outcome::OutOfArea, -rw.zeta_bnd)
-        } else if task.enforce_energy && energy > task.e_max_j {
+        } else if task.enforce_energy && m.energy > task.e_max_j {
             (Outcome::Energy, -rw.zeta_unv * n_unserved)
         } else if t_next >= k.n_max {
             (Outcome::Timeout, -rw.zeta_unv * n_unserved)
@@ -688,28 +772,12 @@ impl UavIsacEnv {
             (Outcome::Running, 0.0)
         };
 
-        let (w_nav, w_ee) = (
-            if self.ablation == Ablation::NoNav {
-                0.0
-            } else {
-                rw.lambda_nav
-            },
-            if self.ablation == Ablation::NoEe {
-                0.0
-            } else {
-                rw.lambda_ee
-            },
-        );
-        let w_rate = if self.ablation == Ablation::NoRate {
-            0.0
-        } else {
-            task.w_pen
-        };
-        let w_sens = if self.ablation == Ablation::NoSens {
-            0.0
-        } else {
-            task.w_pen
-        };
+        let off = |a: Ablation, w: f64| if self.ablation == a { 0.0 } else { w };
+        let w_nav = off(Ablation::NoNav, rw.lambda_nav);
+        let w_ee = off(Ablation::NoEe, rw.lambda_ee);
+        let w_rate = off(Ablation::NoRate, task.w_pen);
+        let w_sens = off(Ablation::NoSens, task.w_pen);
+        let visit = service.visit;
         let total = w_nav * nav
             + rw.lambda_visit * visit
             + w_ee * ee_term
@@ -717,46 +785,17 @@ impl UavIsacEnv {
             - w_rate * pen_rate
             - w_sens * pen_sens
             + term;
-
-        self.dist_t = dist;
-        self.state = UavState {
-            position_m: q,
-            velocity_mps: v,
-            served,
-            energy_j: energy,
-            t: t_next,
-            ee_norm_sum,
-            outcome,
+        let parts = RewardParts {
+            nav,
+            visit,
+            ee,
+            spd,
+            pen_rate,
+            pen_sens,
+            term,
+            total,
         };
-
-        // 10. Observation.
-        let obs = self.observation_with(q, v, t_next, &dist, &elevation_deg, &served);
-        Ok(StepResult {
-            t: t_next,
-            obs,
-            reward: RewardParts {
-                nav,
-                visit,
-                ee,
-                spd,
-                pen_rate,
-                pen_sens,
-                term,
-                total,
-            },
-            outcome,
-            terminated: outcome.is_terminal(),
-            arrivals,
-            position_m: q,
-            velocity_mps: v,
-            rates_bps: rates,
-            p_total_w: p_total,
-            energy_j: energy,
-            eps_sens: eps,
-            tracked: tracked.map(|kk| kk as u8),
-            served,
-            speed_xy_mps: speed_xy,
-        })
+        (parts, outcome, ee_norm_sum)
     }
 
     fn observation(&self, q: [f64; 3], v: [f64; 3], t: u32) -> Observation {
@@ -856,6 +895,35 @@ pub fn observation_bounds(cfg: &WorldConfig) -> [(f32, f32); OBS_DIM] {
         };
     }
     b
+}
+
+/// What the radio sees at q_{t+1} (steps 5–6).
+struct Radio {
+    dist: [f64; NUM_NODES],
+    elevation_deg: [f64; NUM_CUS],
+    rates: [f64; NUM_CUS],
+    /// The target k* that is illuminated (nearest unserved, per b_t).
+    tracked: Option<usize>,
+    eps: [f64; NUM_TARGETS],
+}
+
+/// What step 7 decided.
+struct Service {
+    served: [bool; NUM_NODES],
+    arrivals: Arrivals,
+    visit: f64,
+}
+
+/// The motion and energy of a step, as the reward needs them (steps 3–4).
+#[derive(Clone, Copy)]
+struct Motion {
+    q: [f64; 3],
+    speed_xy: f64,
+    p_total: f64,
+    energy: f64,
+    t_next: u32,
+    /// Σ η̂ before this step.
+    ee_norm_sum: f64,
 }
 
 #[cfg(test)]
