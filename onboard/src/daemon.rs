@@ -174,6 +174,23 @@ fn placeholder_policy() -> ActorPolicy {
     .expect("the paper architecture with zero weights is valid")
 }
 
+/// Bad input on the wire is skipped, never fatal: a refused frame (the link counts it in
+/// `frames_rejected`, which telemetry carries) is logged the first time and the receive
+/// goes on. `Ok(Some(None))`: a frame was refused, try again; `Ok(None)`: nothing waits.
+fn skip_refused<T>(r: Result<Option<T>, LinkError>) -> Result<Option<Option<T>>, LinkError> {
+    static SAID: AtomicBool = AtomicBool::new(false);
+    match r {
+        Ok(v) => Ok(v.map(Some)),
+        Err(e @ LinkError::Rejected { .. }) => {
+            if !SAID.swap(true, Ordering::Relaxed) {
+                tracing::warn!(error = %e, "refused a frame from the server; skipping it (counted in frames_rejected, logged once)");
+            }
+            Ok(Some(None))
+        }
+        Err(e) => Err(e),
+    }
+}
+
 /// Apply every waiting command addressed to this actor: `Start` releases a hold, `Stop`
 /// holds the control loop, `Shutdown` ends the run.
 fn drain_commands(
@@ -182,7 +199,8 @@ fn drain_commands(
     paused: &mut bool,
     shutdown: &mut bool,
 ) -> Result<(), LinkError> {
-    while let Some(c) = link.try_recv_command()? {
+    while let Some(c) = skip_refused(link.try_recv_command())? {
+        let Some(c) = c else { continue };
         if !c.is_for(actor_id) {
             continue;
         }
@@ -192,6 +210,15 @@ fn drain_commands(
             proto::Control::Shutdown { .. } => *shutdown = true,
             proto::Control::Heartbeat(_) => {}
         }
+    }
+    // A hold is the server's to keep: once the server that held this daemon has been
+    // silent past the link's peer deadline, nobody will release it, so it flies on with the
+    // weights it has (transitions count as dropped until a server returns).
+    if *paused && link.server_status().is_some_and(|s| !s.alive) {
+        *paused = false;
+        tracing::warn!(
+            "the server that held this daemon is silent past its deadline: flying on with the weights it has"
+        );
     }
     Ok(())
 }
@@ -291,11 +318,26 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         }
         None => placeholder_policy(),
     };
-    // Only weights newer than the flying ones may replace them.
+    // Only weights newer than the flying ones may replace them, where newer means a later
+    // version of the same server run; another run's weights start a new epoch (a restarted
+    // server counts from 1 again), and so do the first server's over weights from a file.
     let slot = Arc::new(WeightSlot::new(policy.version(), opts.swap_policy));
     let slot_rx = slot.clone();
-    let weights_thread = spawn_weights_receiver(&opts.link, move |w| {
+    let mut last_source = None;
+    let from_file = opts.initial_weights.is_some();
+    let weights_thread = spawn_weights_receiver(&opts.link, move |w, source| {
         let arrived = Instant::now();
+        if last_source != Some(source) {
+            if last_source.is_some() || from_file {
+                tracing::info!(
+                    source = format_args!("{:#x}", source.0),
+                    version = w.version,
+                    "weights from a new server run: its versions start a new epoch"
+                );
+                slot_rx.begin_epoch();
+            }
+            last_source = Some(source);
+        }
         // A refusal is counted and logged by the slot; the flying weights stay.
         let _ = slot_rx.submit(&ActorUpdate::from_wire(&w), arrived);
     })?;
@@ -309,6 +351,8 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
     // A task received while held inside an episode, applied at the next episode start.
     let mut pending_task: Option<proto::TaskConfig> = None;
     let mut episodes_on_task = 0u64;
+    // The last task refused as unflyable (not taken again when the topic repeats it).
+    let mut refused_task: Option<u64> = None;
     let mut paused = false;
     let mut shutdown = false;
     let mut runner: Option<(proto::Preset, proto::Interference, EpisodeRunner)> = None;
@@ -343,13 +387,16 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         // Commands and the newest task.
         drain_commands(&mut link, actor_id, &mut paused, &mut shutdown)?;
         let mut newest = pending_task.take();
-        while let Some(t) = link.try_recv_task()? {
-            if t.actor.is_none_or(|a| a == actor_id) {
+        while let Some(t) = skip_refused(link.try_recv_task())? {
+            if let Some(t) = t
+                && t.actor.is_none_or(|a| a == actor_id)
+            {
                 newest = Some(t);
             }
         }
         if let Some(t) = newest
             && task.as_ref().is_none_or(|old| old.task_id != t.task_id)
+            && refused_task != Some(t.task_id)
         {
             task = Some(t);
             episodes_on_task = 0;
@@ -408,7 +455,15 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         };
         let scenario = Scenario::generate(seed, &world.area, &world.scenario);
         let wtask = tc.world_task();
-        r.begin(scenario, wtask, exploration)?;
+        if let Err(e) = r.begin(scenario, wtask, exploration) {
+            // A task this world cannot fly: refused and named, and the daemon waits for
+            // the next one (a restart reads the same task from the topic's history, so
+            // exiting here would be a crash loop).
+            tracing::warn!(task = tc.task_id, error = %e, "refused a task the world model cannot fly; waiting for another");
+            task = None;
+            refused_task = Some(tc.task_id);
+            continue;
+        }
         episodes_on_task += 1;
         episode_id += 1;
         let stochastic = exploration == ExplorationMode::Stochastic;
@@ -435,8 +490,10 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 }
                 // Keep the task subscriber drained too, or its pending frame would end every
                 // wait at once (the next episode takes the newest task).
-                while let Some(t) = link.try_recv_task()? {
-                    if t.actor.is_none_or(|a| a == actor_id) {
+                while let Some(t) = skip_refused(link.try_recv_task())? {
+                    if let Some(t) = t
+                        && t.actor.is_none_or(|a| a == actor_id)
+                    {
                         pending_task = Some(t);
                     }
                 }

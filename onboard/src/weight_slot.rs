@@ -27,6 +27,10 @@
 //! * Only newer versions pass: an offer whose version is `<=` the flying or
 //!   pending one is rejected ([`RejectReason::StaleVersion`]); a newer offer
 //!   replaces a pending one that has not flown yet (latest wins).
+//! * Versions compare within one weights source (one server run): a new source starts a
+//!   new epoch ([`WeightSlot::begin_epoch`]), whose versions count as newer than every
+//!   version of the epochs before, so a restarted server's version 1 replaces the 133
+//!   its predecessor published.
 //! * Every rejection is counted ([`RejectCounts`]) and logged with its reason
 //!   by [`WeightSlot::submit`]; a rejected update never reaches the flying
 //!   policy.
@@ -232,10 +236,16 @@ pub struct Offered {
 struct Pending {
     policy: ActorPolicy,
     arrived_at: Instant,
+    /// Epoch the policy was offered in.
+    epoch: u64,
 }
 
 #[derive(Debug)]
 struct SlotState {
+    /// Current epoch (bumped by `begin_epoch`): offers are compared as (epoch, version).
+    epoch: u64,
+    /// Epoch of the flying policy.
+    flying_epoch: u64,
     flying_version: u64,
     pending: Option<Pending>,
     /// The policy the control loop swapped out, waiting to be freed by the
@@ -274,6 +284,8 @@ impl WeightSlot {
         Self {
             swap_policy,
             state: Mutex::new(SlotState {
+                epoch: 0,
+                flying_epoch: 0,
                 flying_version,
                 pending: None,
                 retired: None,
@@ -328,8 +340,17 @@ impl WeightSlot {
         );
     }
 
+    /// A new weights source (a restarted or different server run): its versions start
+    /// over and count as newer than any of the epochs before. Decoder thread.
+    pub fn begin_epoch(&self) {
+        let mut st = self.lock();
+        st.epoch += 1;
+        // what `submit`'s early staleness check compares against, within the new epoch
+        self.newest_version.store(0, Ordering::Release);
+    }
+
     /// Offers a built policy to the control loop. Rejected (and counted) if
-    /// its version is not newer than both the flying and the pending one.
+    /// its (epoch, version) is not newer than both the flying and the pending one.
     /// Frees the previously retired policy and any superseded pending one —
     /// on this (the caller's) thread. Decoder thread; may block briefly.
     pub fn offer(
@@ -340,12 +361,18 @@ impl WeightSlot {
         let version = policy.version();
         let (retired, superseded, outcome) = {
             let mut st = self.lock();
-            let newest = st
+            let flying = (st.flying_epoch, st.flying_version);
+            let newest_key = st
                 .pending
                 .as_ref()
-                .map_or(st.flying_version, |p| p.policy.version())
-                .max(st.flying_version);
-            if version <= newest {
+                .map_or(flying, |p| (p.epoch, p.policy.version()))
+                .max(flying);
+            let newest = if newest_key.0 == st.epoch {
+                newest_key.1
+            } else {
+                0
+            };
+            if (st.epoch, version) <= newest_key {
                 drop(st);
                 // `policy` is dropped here, off the control thread.
                 let e = UpdateRejected::Stale {
@@ -356,7 +383,12 @@ impl WeightSlot {
                 return Err(e);
             }
             let retired = st.retired.take();
-            let superseded = st.pending.replace(Pending { policy, arrived_at });
+            let epoch = st.epoch;
+            let superseded = st.pending.replace(Pending {
+                policy,
+                arrived_at,
+                epoch,
+            });
             self.newest_version.store(version, Ordering::Release);
             self.has_pending.store(true, Ordering::Release);
             let outcome = Offered {
@@ -446,7 +478,7 @@ impl WeightSlot {
         self.has_pending.store(false, Ordering::Release);
         let pending = pending?;
         let from_version = flying.version();
-        if pending.policy.version() <= from_version {
+        if (pending.epoch, pending.policy.version()) <= (st.flying_epoch, from_version) {
             // Defensive: the caller flies something newer than the slot knew.
             st.retired = Some(pending.policy);
             return None;
@@ -456,6 +488,7 @@ impl WeightSlot {
         std::mem::swap(flying, &mut incoming);
         st.retired = Some(incoming);
         st.flying_version = flying.version();
+        st.flying_epoch = pending.epoch;
         drop(st);
         self.flying_version
             .store(flying.version(), Ordering::Release);
@@ -545,6 +578,31 @@ mod tests {
         // The old policy waits for the decoder to free it.
         assert_eq!(slot.reclaim().map(|p| p.version()), Some(1));
         assert!(slot.reclaim().is_none());
+    }
+
+    #[test]
+    fn a_new_epoch_accepts_a_restarted_servers_versions() {
+        let slot = WeightSlot::new(133, SwapPolicy::AnyStep);
+        let mut flying = policy(133);
+        let t = Instant::now();
+        let e = slot.submit(&parts(&params_for(1), 1), t).unwrap_err();
+        assert_eq!(e.reason(), RejectReason::StaleVersion);
+        slot.begin_epoch();
+        slot.submit(&parts(&params_for(1), 1), t).unwrap();
+        let rec = slot.take_if_newer(&mut flying, true).unwrap();
+        assert_eq!((rec.from_version, rec.to_version), (133, 1));
+        assert_eq!(flying.version(), 1);
+        // within the new epoch, versions compare as before
+        let e = slot.submit(&parts(&params_for(1), 1), t).unwrap_err();
+        assert_eq!(e.reason(), RejectReason::StaleVersion);
+        slot.submit(&parts(&params_for(2), 2), t).unwrap();
+        assert_eq!(slot.take_if_newer(&mut flying, true).unwrap().to_version, 2);
+        // an epoch begun while an old-epoch update is pending: the new one replaces it
+        slot.submit(&parts(&params_for(9), 9), t).unwrap();
+        slot.begin_epoch();
+        let o = slot.submit(&parts(&params_for(3), 3), t).unwrap();
+        assert_eq!(o.replaced, Some(9));
+        assert_eq!(slot.take_if_newer(&mut flying, true).unwrap().to_version, 3);
     }
 
     #[test]

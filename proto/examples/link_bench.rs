@@ -383,7 +383,7 @@ fn peer(mode: &str, fleet: &str, spin_us: u64) {
             let h2 = h.clone();
             let count = Arc::new(Mutex::new(0u64));
             let c2 = count.clone();
-            let _t = spawn_weights_receiver(&c, move |w| {
+            let _t = spawn_weights_receiver(&c, move |w, _| {
                 let now = mono_ns();
                 let mut n = c2.lock().unwrap();
                 *n += 1;

@@ -266,7 +266,7 @@ fn onboard(
     linger_ms: u64,
 ) -> Result<(), LinkError> {
     let mut link = OnboardLink::open(cfg)?;
-    let _weights = spawn_weights_receiver(cfg, |w| {
+    let _weights = spawn_weights_receiver(cfg, |w, _| {
         say!("WEIGHTS v={} params={}", w.version, w.params.len());
     })?;
     say!("READY role=onboard stream={:x}", link.stream_id());

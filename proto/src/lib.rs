@@ -1,11 +1,26 @@
 //! What the edge server and the onboard daemon must agree on: the messages, their wire
-//! format, the schema version, the service names, and the iceoryx2 link between them.
+//! format, the schema version, the service names, the iceoryx2 link between them, and the
+//! actor file the server exports and the daemon flies. `server` and `onboard` both depend
+//! on this crate and neither depends on the other.
 //!
 //! * [`messages`] — plain data (serde + postcard): [`TransitionBatch`] of [`Transition`]s,
-//!   [`TaskConfig`], [`ActorWeights`], [`EpisodeSummary`], [`Telemetry`], [`Control`]. The
-//!   world-model enums ([`Outcome`], [`Preset`], [`Ablation`], [`Interference`],
-//!   [`ExplorationMode`]) are this crate's own; `server` and `onboard` convert to and from
-//!   the `shared` types.
+//!   [`TaskConfig`], [`ActorWeights`], [`EpisodeSummary`], [`Telemetry`], [`Control`].
+//! * [`actor`] — the actor's shape, head kinds, log-std clamps, plain parameter layout and
+//!   its validation, and the safetensors file format ([`actor::file`]).
+//! * [`convert`] — the few mappings between the world model's structs and their wire form.
+//!
+//! # One definition per concept
+//! This crate depends on `shared` (the pure world model) and carries its types where the
+//! wire form is the model's: [`Outcome`], [`Preset`], [`Ablation`], [`Interference`] and
+//! [`ArrivalRecord`] travel as they are, and [`OBS_DIM`] / [`ACT_DIM`] are `shared`'s.
+//! Mirrors kept in step by hand let a variant be added on one side and swapped in both
+//! conversions without any test noticing; a single type cannot drift. The price is that
+//! postcard encodes a variant by its index and a struct by field order, so the order of
+//! those types in `shared` is part of this contract: the golden-bytes tests in [`wire`] pin
+//! every message, and reordering a variant or field fails them. Where the wire form
+//! deliberately differs (f32 rewards, the curriculum part of a task, the link's counters in
+//! a summary), the wire struct is this crate's and its mapping is in [`convert`], tested
+//! field by field with distinct values.
 //! * [`wire`] — a fixed 32-byte header (magic, [`SCHEMA_VERSION`], kind, flags, sequence,
 //!   stream id, payload length, payload CRC32) in front of the postcard payload. A receiver
 //!   checks the header first and refuses another schema with
@@ -25,7 +40,7 @@
 //! # fn main() -> Result<(), proto::link::LinkError> {
 //! let cfg = LinkConfig::new(Fleet::resolve(None)?).with_actor(1); // --fleet / UAV_ISAC_FLEET
 //! // weights are received, decoded and verified on their own thread
-//! let _weights = spawn_weights_receiver(&cfg, |w| {
+//! let _weights = spawn_weights_receiver(&cfg, |w, _source| {
 //!     // build the actor from `w` here and hand it to the control loop (e.g. a swap slot)
 //!     let _ = w.version;
 //! })?;

@@ -82,7 +82,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let s = server::train::train(&opts, &stop)?;
             println!(
-                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={}",
+                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={} frames_refused={} transitions_refused={}",
                 s.episodes,
                 s.env_steps,
                 s.updates,
@@ -96,6 +96,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     .map_or("-".into(), |v| format!("{v:.3}")),
                 s.best_validation_at_s
                     .map_or("-".into(), |v| format!("{v:.0}")),
+                s.input_skipped.frames_refused,
+                s.input_skipped.transitions_refused,
             );
             println!(
                 "policy lag (versions behind): {}",

@@ -43,7 +43,7 @@ fn in_process_round_trip_of_every_kind() {
     let mut onboard = OnboardLink::open(&c).unwrap();
     let got = Arc::new(Mutex::new(Vec::new()));
     let g2 = got.clone();
-    let wt = spawn_weights_receiver(&c, move |w| g2.lock().unwrap().push(w.version)).unwrap();
+    let wt = spawn_weights_receiver(&c, move |w, _| g2.lock().unwrap().push(w.version)).unwrap();
 
     assert!(until(Duration::from_secs(2), || server.any_onboard_alive()
         && onboard.server_alive()));

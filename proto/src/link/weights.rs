@@ -143,13 +143,20 @@ impl Drop for WeightsPublisher {
     }
 }
 
+/// Who published a weights update: the id of the publishing server link, new for every
+/// server process. Versions compare only within one source (a restarted server starts its
+/// count again; a resumed one continues it, from a new source).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct WeightsSource(pub u64);
+
 /// Onboard-side weights port. Create it on the thread that waits for weights (or use
 /// [`spawn_weights_receiver`]).
 #[derive(Debug)]
 pub struct WeightsReceiver {
     sub: Subscriber<ActorWeights>,
     bell: Doorbell,
-    last: Option<(u64, u32)>,
+    last: Option<(WeightsSource, u64, u32)>,
+    source: WeightsSource,
     /// Verified weights returned.
     pub received: u64,
     /// Weights refused (frame or verification).
@@ -170,6 +177,7 @@ impl WeightsReceiver {
             sub,
             bell,
             last: None,
+            source: WeightsSource(0),
             received: 0,
             rejected: 0,
             _node: node,
@@ -183,7 +191,10 @@ impl WeightsReceiver {
         let mut newest = None;
         loop {
             match self.sub.try_recv() {
-                Ok(Some((_, w))) => newest = Some(w),
+                Ok(Some((h, w))) => {
+                    self.source = WeightsSource(h.stream_id);
+                    newest = Some(w)
+                }
                 Ok(None) => break,
                 Err(e) => {
                     self.rejected += 1;
@@ -192,7 +203,7 @@ impl WeightsReceiver {
             }
         }
         let Some(w) = newest else { return Ok(None) };
-        if self.last == Some((w.version, w.checksum)) {
+        if self.last == Some((self.source, w.version, w.checksum)) {
             return Ok(None);
         }
         if let Err(source) = w.verify() {
@@ -203,9 +214,14 @@ impl WeightsReceiver {
                 source,
             });
         }
-        self.last = Some((w.version, w.checksum));
+        self.last = Some((self.source, w.version, w.checksum));
         self.received += 1;
         Ok(Some(w))
+    }
+
+    /// Who published the weights last returned (or refused).
+    pub fn source(&self) -> WeightsSource {
+        self.source
     }
 
     /// Blocks until verified weights arrive or `timeout` passes.
@@ -281,7 +297,7 @@ pub fn spawn_weights_receiver<F>(
     mut on_weights: F,
 ) -> Result<WeightsThread, LinkError>
 where
-    F: FnMut(ActorWeights) + Send + 'static,
+    F: FnMut(ActorWeights, WeightsSource) + Send + 'static,
 {
     let stats = Arc::new(WtStats::default());
     let st = stats.clone();
@@ -310,7 +326,7 @@ where
                         st.last_ready_us.store(t0.elapsed().as_micros() as u64, Ordering::Relaxed);
                         st.received.fetch_add(1, Ordering::Relaxed);
                         st.last_version.store(w.version, Ordering::Relaxed);
-                        on_weights(w);
+                        on_weights(w, rxp.source());
                     }
                     Ok(None) => {}
                     Err(e) => {

@@ -44,6 +44,44 @@ impl LagHistogram {
     }
 }
 
+/// Wire input a live run skips instead of ending on: counted, logged the first time per
+/// kind. (Only local faults end `server train`.)
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct SkippedInput {
+    /// Frames refused on any topic (bad header, checksum, payload, schema).
+    pub frames_refused: u64,
+    /// Decoded transitions the replay buffer cannot hold (a NaN or infinity).
+    pub transitions_refused: u64,
+}
+
+impl SkippedInput {
+    /// A frame the link refused: `Ok` and counted; any other link error is returned.
+    pub(super) fn frame<T>(
+        &mut self,
+        r: Result<T, proto::link::LinkError>,
+    ) -> Result<Option<T>, proto::link::LinkError> {
+        match r {
+            Ok(v) => Ok(Some(v)),
+            Err(e @ proto::link::LinkError::Rejected { .. }) => {
+                if self.frames_refused == 0 {
+                    tracing::warn!(error = %e, "refused a frame; skipping it (counted as frames_refused, logged once)");
+                }
+                self.frames_refused += 1;
+                Ok(None)
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    /// A transition the learner cannot take.
+    pub(super) fn transition(&mut self, e: &dyn std::fmt::Display) {
+        if self.transitions_refused == 0 {
+            tracing::warn!(error = %e, "refused a transition; skipping it (counted as transitions_refused, logged once)");
+        }
+        self.transitions_refused += 1;
+    }
+}
+
 /// What a training run did.
 #[derive(Debug, Clone, Serialize)]
 pub struct TrainSummary {
@@ -59,6 +97,8 @@ pub struct TrainSummary {
     pub transitions_lost: u64,
     /// Of those, what the daemons report they could not deliver.
     pub transitions_dropped_onboard: u64,
+    /// Wire input skipped (refused frames and transitions).
+    pub input_skipped: SkippedInput,
     pub policy_lag: LagHistogram,
     /// Validation completion of the exported actor (`None`: validation off).
     pub validation_completion: Option<f64>,

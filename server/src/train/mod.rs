@@ -10,7 +10,7 @@ mod metrics;
 mod profile;
 
 use metrics::Window;
-pub use metrics::{LagHistogram, TrainSummary};
+pub use metrics::{LagHistogram, SkippedInput, TrainSummary};
 pub use profile::{RunConfig, TrainProfile};
 
 use crate::config::ConfigError;
@@ -125,6 +125,9 @@ fn export_actor(
 /// unbounded inner loop let a free-running daemon's summaries keep the server from ever
 /// draining transitions again: issue 14.)
 const SUMMARIES_PER_TURN: usize = 8;
+
+/// How often the server repeats the current hold state (`Stop` or `Start`) to its daemons.
+const HOLD_REFRESH: Duration = Duration::from_millis(250);
 
 /// The best validated actor so far, kept in checkpoints (`extra.best_validation`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -258,6 +261,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let mut updates_at_last_ep = 0u64;
     let mut time_at_last_ep = Instant::now();
     let mut paused = false;
+    let mut hold_sent = Instant::now();
+    let mut skipped = SkippedInput::default();
     let mut warmup = if core.in_warmup() {
         Warmup::Collecting
     } else {
@@ -334,11 +339,14 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             link.wait(Duration::from_millis(2));
         }
         buf.clear();
-        link.drain_transitions(&mut buf)?;
+        skipped.frame(link.drain_transitions(&mut buf))?;
         let version = core.weights_version();
         for t in &buf {
-            lag.record(version.saturating_sub(t.policy_version));
-            core.insert(t)?;
+            match core.insert(t) {
+                Ok(()) => lag.record(version.saturating_sub(t.policy_version)),
+                Err(CoreError::Replay(e)) => skipped.transition(&e),
+                Err(e) => return Err(e.into()),
+            }
         }
         // End of warm-up: hold the actors, take in what is in flight, and start the ratio
         // from there (a free-running actor overshoots the warm-up size by up to a receive
@@ -378,24 +386,35 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 exploration,
             ));
         }
-        // Flow control: hold the actors back while the learner is behind the ratio.
-        let over = core.inserts_over_limit();
-        if warmup == Warmup::Done && over != paused {
-            let cmd = if over {
+        // Flow control: hold the actors back while the learner is behind the ratio. The hold
+        // is a state, not an edge: it is sent again every HOLD_REFRESH, so a daemon that
+        // (re)joins, or one still held by a server that died, gets the current one at once.
+        let want_hold = if warmup == Warmup::Done {
+            core.inserts_over_limit()
+        } else {
+            paused
+        };
+        if want_hold != paused || hold_sent.elapsed() >= HOLD_REFRESH {
+            let cmd = if want_hold {
                 proto::Control::Stop { actor: None }
             } else {
                 proto::Control::Start { actor: None }
             };
+            let change = want_hold != paused;
+            hold_sent = Instant::now();
             match link.send_command(&cmd) {
                 Ok(d) if d.is_delivered() => {
-                    tracing::debug!(hold = over, "flow control");
-                    paused = over;
+                    if change {
+                        tracing::debug!(hold = want_hold, "flow control");
+                    }
+                    paused = want_hold;
                 }
-                Ok(d) => tracing::warn!(
+                Ok(d) if change => tracing::warn!(
                     ?d,
-                    hold = over,
+                    hold = want_hold,
                     "flow-control command not delivered; retrying"
                 ),
+                Ok(_) => {}
                 Err(e) => tracing::warn!(error = %e, "flow-control command failed; retrying"),
             }
         }
@@ -410,7 +429,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             if !within_episodes(episode) {
                 break;
             }
-            let Some(s) = link.try_recv_summary()? else {
+            let Some(s) = skipped.frame(link.try_recv_summary())?.flatten() else {
                 break;
             };
             episode += 1;
@@ -478,12 +497,15 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     // sent), then the transitions sent before them. Bounded: the daemons keep flying (the
     // send window stops them once nothing is acknowledged any more).
     for _ in 0..1024 {
-        if link.try_recv_summary()?.is_none() {
+        if skipped
+            .frame(link.try_recv_summary())?
+            .is_some_and(|s| s.is_none())
+        {
             break;
         }
     }
     buf.clear();
-    link.drain_transitions(&mut buf)?;
+    skipped.frame(link.drain_transitions(&mut buf))?;
     metrics.flush().map_err(io(&metrics_path))?;
     // The last actor is a candidate too.
     if validation_every.is_some() && warmup == Warmup::Done {
@@ -520,6 +542,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         ee_last_100: window.ee(),
         transitions_lost: link_counters.transitions_lost,
         transitions_dropped_onboard: link_counters.transitions_dropped_onboard,
+        input_skipped: skipped,
         policy_lag: lag,
         validation_completion: best.as_ref().map(|b| b.completion),
         best_validation_at_s: best.as_ref().map(|b| b.wall_s),
