@@ -102,6 +102,8 @@ pub struct DaemonReport {
     pub steps: u64,
     pub inference: LatencySummary,
     pub per_version: Vec<VersionLatency>,
+    /// Versions flown before the newest `per_version` holds (it keeps the last 1024).
+    pub versions_not_listed: u64,
     pub swaps: u64,
     /// Message arrival → first step flown on the new weights, largest seen.
     pub swap_max_us: f64,
@@ -150,6 +152,12 @@ impl DaemonReport {
                 l.count, l.p50_us, l.p99_us, l.p999_us, l.max_us
             )
         };
+        if self.versions_not_listed > 0 {
+            t.push_str(&format!(
+                "({} earlier versions not listed; \"all\" counts them)\n",
+                self.versions_not_listed
+            ));
+        }
         for v in &self.per_version {
             t.push_str(&row(v.version.to_string(), &v.latency));
         }
@@ -237,13 +245,16 @@ fn note_swap(
     }
     report.swaps += 1;
     *swap_arrival = Some(rec.arrived_at);
-    // Pre-reserved: pushing never allocates on the control thread.
-    if per_version.len() < per_version.capacity() {
-        per_version.push(VersionLatency {
-            version: rec.from_version,
-            latency: current.summary(),
-        });
+    // Pre-reserved: pushing never allocates on the control thread. Full, the oldest entry
+    // makes room (a shift of at most 1024 small records, once per swap).
+    if per_version.len() == per_version.capacity() && !per_version.is_empty() {
+        per_version.remove(0);
+        report.versions_not_listed += 1;
     }
+    per_version.push(VersionLatency {
+        version: rec.from_version,
+        latency: current.summary(),
+    });
     current.reset();
 }
 

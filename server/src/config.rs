@@ -21,6 +21,29 @@ pub enum DeviceSpec {
 
 impl DeviceSpec {
     /// The tch device this resolves to now.
+    /// The device, checked against the libtorch this binary runs on: `cuda` with a CPU-only
+    /// libtorch (what `deploy/setup-libtorch.sh` installs) or a GPU index past the last is an
+    /// error naming what was found, instead of a panic inside tch at the first tensor.
+    pub fn available(self) -> Result<tch::Device, ConfigError> {
+        if let DeviceSpec::Cuda(n) = self {
+            let found = if tch::Cuda::is_available() {
+                tch::Cuda::device_count() as usize
+            } else {
+                0
+            };
+            if n >= found {
+                return Err(ConfigError::Invalid {
+                    field: "device",
+                    reason: format!(
+                        "is cuda:{n}, but the libtorch this server runs on (build {}) sees {found} CUDA device(s); use cpu or auto",
+                        env!("LIBTORCH_BUILD_VERSION")
+                    ),
+                });
+            }
+        }
+        Ok(self.resolve())
+    }
+
     pub fn resolve(self) -> tch::Device {
         match self {
             DeviceSpec::Auto => tch::Device::cuda_if_available(),
@@ -296,6 +319,22 @@ impl LearnerConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_device_libtorch_does_not_see_is_an_error_naming_what_it_found() {
+        let e = DeviceSpec::Cuda(10_000)
+            .available()
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("cuda:10000") && e.contains("CUDA device(s)"),
+            "{e}"
+        );
+        assert_eq!(DeviceSpec::Cpu.available().unwrap(), tch::Device::Cpu);
+        if !tch::Cuda::is_available() {
+            assert!(DeviceSpec::Cuda(0).available().is_err());
+        }
+    }
 
     #[test]
     fn defaults_are_the_paper_values_and_valid() {

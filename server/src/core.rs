@@ -343,7 +343,14 @@ impl LearnerCore {
         if threads > 0 {
             tch::set_num_threads(threads as i32);
         }
-        let device = meta.config.device.resolve();
+        let device = meta
+            .config
+            .device
+            .available()
+            .map_err(|e| CoreError::Mismatch {
+                dir: dir.display().to_string(),
+                reason: e.to_string(),
+            })?;
         let learner = Box::new(Sac::new(&meta.config, device));
         Self::resume(dir, device, learner, threads)
     }

@@ -39,7 +39,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 bf16: !a.no_bf16,
                 straight: !a.no_straight,
                 python: !a.no_python,
-                device: a.device.resolve(),
+                device: a.device.available()?,
                 repeat: a.repeat,
             };
             let report = server::bench::run(&cfg, &mut |line| eprintln!("bench: {line}"));

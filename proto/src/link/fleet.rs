@@ -62,9 +62,10 @@ impl Fleet {
         format!("uav-isac/{}/{}", self.0, topic)
     }
 
-    /// Prefix of every iceoryx2 file of this fleet (in `/dev/shm` and the temp folder).
+    /// Prefix of every iceoryx2 file of this fleet (in `/dev/shm` and the temp folder). It ends
+    /// in a character no fleet name holds, so fleet `a` never matches fleet `a_b`'s files.
     pub fn file_prefix(&self) -> String {
-        format!("uavisac_{}_", self.0)
+        format!("uavisac_{}.", self.0)
     }
 }
 
@@ -134,7 +135,10 @@ mod tests {
             f.service_name("transitions"),
             "uav-isac/test-1_a/transitions"
         );
-        assert_eq!(f.file_prefix(), "uavisac_test-1_a_");
+        assert_eq!(f.file_prefix(), "uavisac_test-1_a.");
+        // fleet `a`'s prefix does not match fleet `a_b`'s files
+        let (a, a_b) = (Fleet::new("a").unwrap(), Fleet::new("a_b").unwrap());
+        assert!(!a_b.file_prefix().starts_with(&a.file_prefix()));
         assert!(Fleet::new("").is_err());
         assert!(Fleet::new("a/b").is_err());
         assert!(Fleet::new("x".repeat(41)).is_err());

@@ -32,7 +32,7 @@
 //!   a server dies, the onboard counts what it delivered but was never acknowledged in
 //!   [`LinkCounters::transitions_unacked_at_peer_loss`](crate::LinkCounters).
 //! * **Isolation.** A fleet name goes into every service name and into the iceoryx2 file
-//!   prefix (`uavisac_<fleet>_`), so fleets never see each other's nodes or files.
+//!   prefix (`uavisac_<fleet>.`), so fleets never see each other's nodes or files.
 
 mod fleet;
 mod ledger;

@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::rc::Rc;
 use std::sync::Arc;
 use std::sync::atomic::Ordering;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use super::liveness::{self, Liveness, PeerStatus, Shared};
 use super::onboard::wait_on;
@@ -44,6 +44,65 @@ pub struct ServerCounters {
     pub frames_dropped: u64,
     /// Times an onboard was declared dead.
     pub peer_losses: u64,
+    /// Streams dropped from the per-stream table (full at [`MAX_STREAMS`]; the one silent
+    /// longest goes, its loss counts kept in the totals).
+    pub streams_evicted: u64,
+}
+
+/// Most transition streams the server keeps apart (a stream per onboard link incarnation;
+/// a long run with restarting daemons, or forged stream ids, would otherwise grow the table
+/// without bound).
+pub const MAX_STREAMS: usize = 1024;
+
+/// The per-stream table, bounded at [`MAX_STREAMS`]: a new stream into a full table evicts
+/// the one silent longest, whose loss counts stay in the totals.
+#[derive(Debug, Default)]
+struct StreamTable {
+    map: HashMap<u64, StreamStats>,
+    evicted_lost: u64,
+    evicted_dropped: u64,
+    evictions: u64,
+}
+
+impl StreamTable {
+    fn entry(&mut self, stream_id: u64, actor_id: u32, first_index: u64) -> &mut StreamStats {
+        if self.map.len() >= MAX_STREAMS
+            && !self.map.contains_key(&stream_id)
+            && let Some(oldest) = self
+                .map
+                .values()
+                .min_by_key(|s| s.last_seen)
+                .map(|s| s.stream_id)
+            && let Some(gone) = self.map.remove(&oldest)
+        {
+            self.evicted_lost += gone.not_received();
+            self.evicted_dropped += gone.reported.dropped;
+            self.evictions += 1;
+            tracing::debug!(
+                stream = format_args!("{oldest:#x}"),
+                "stream table full: the longest silent stream evicted"
+            );
+        }
+        let s = self
+            .map
+            .entry(stream_id)
+            .or_insert_with(|| StreamStats::new(stream_id, actor_id, first_index));
+        s.last_seen = Instant::now();
+        s
+    }
+
+    fn lost(&self) -> u64 {
+        self.evicted_lost
+            + self
+                .map
+                .values()
+                .map(StreamStats::not_received)
+                .sum::<u64>()
+    }
+
+    fn dropped_onboard(&self) -> u64 {
+        self.evicted_dropped + self.map.values().map(|s| s.reported.dropped).sum::<u64>()
+    }
 }
 
 /// What the server knows about one transition stream (one onboard link incarnation).
@@ -63,6 +122,8 @@ pub struct StreamStats {
     pub lost: u64,
     /// The sender's own count, from its last episode summary on this stream.
     pub reported: StreamCounters,
+    /// When a frame or summary of this stream last arrived.
+    last_seen: Instant,
 }
 
 impl StreamStats {
@@ -75,6 +136,7 @@ impl StreamStats {
             received: 0,
             lost: 0,
             reported: StreamCounters::default(),
+            last_seen: Instant::now(),
         }
     }
 
@@ -98,7 +160,7 @@ pub struct ServerLink {
     telemetry: Subscriber<Telemetry>,
     commands: Publisher<Control>,
     doorbell: Doorbell,
-    streams: HashMap<u64, StreamStats>,
+    streams: StreamTable,
     transitions_received: u64,
     transitions_gaps: u64,
     summaries_received: u64,
@@ -132,7 +194,7 @@ impl ServerLink {
             telemetry,
             commands,
             doorbell,
-            streams: HashMap::new(),
+            streams: StreamTable::default(),
             transitions_received: 0,
             transitions_gaps: 0,
             summaries_received: 0,
@@ -152,10 +214,7 @@ impl ServerLink {
         };
         let n = b.items.len() as u64;
         let actor_id = b.items.first().map_or(0, |t| t.actor_id);
-        let s = self
-            .streams
-            .entry(h.stream_id)
-            .or_insert_with(|| StreamStats::new(h.stream_id, actor_id, b.first_index));
+        let s = self.streams.entry(h.stream_id, actor_id, b.first_index);
         if s.received == 0 && s.next_index == s.first_index {
             // The first frame of a stream a summary announced: the stream starts here.
             (s.first_index, s.next_index) = (b.first_index, b.first_index);
@@ -197,10 +256,7 @@ impl ServerLink {
         };
         self.summaries_received += 1;
         // Summaries and transitions of one onboard link share its stream id.
-        let st = self
-            .streams
-            .entry(h.stream_id)
-            .or_insert_with(|| StreamStats::new(h.stream_id, s.actor_id, 0));
+        let st = self.streams.entry(h.stream_id, s.actor_id, 0);
         st.reported.sent = st.reported.sent.max(s.stream.sent);
         st.reported.dropped = st.reported.dropped.max(s.stream.dropped);
         Ok(Some(s))
@@ -259,7 +315,7 @@ impl ServerLink {
 
     /// Every transition stream seen, by actor id.
     pub fn streams(&self) -> Vec<StreamStats> {
-        let mut v: Vec<_> = self.streams.values().copied().collect();
+        let mut v: Vec<_> = self.streams.map.values().copied().collect();
         v.sort_by_key(|s| (s.actor_id, s.stream_id));
         v
     }
@@ -268,8 +324,8 @@ impl ServerLink {
     pub fn counters(&self) -> ServerCounters {
         ServerCounters {
             transitions_received: self.transitions_received,
-            transitions_lost: self.streams.values().map(StreamStats::not_received).sum(),
-            transitions_dropped_onboard: self.streams.values().map(|s| s.reported.dropped).sum(),
+            transitions_lost: self.streams.lost(),
+            transitions_dropped_onboard: self.streams.dropped_onboard(),
             frames_received: self.transitions.frames_received
                 + self.summaries.frames_received
                 + self.telemetry.frames_received,
@@ -281,6 +337,33 @@ impl ServerLink {
             weights_published: self.weights.published(),
             frames_dropped: self.commands.frames_dropped,
             peer_losses: self.shared.peer_losses.load(Ordering::Relaxed),
+            streams_evicted: self.streams.evictions,
         }
+    }
+}
+
+#[cfg(test)]
+mod stream_table {
+    use super::*;
+
+    #[test]
+    fn a_full_table_evicts_the_longest_silent_stream_and_keeps_its_counts() {
+        let mut t = StreamTable::default();
+        for id in 0..MAX_STREAMS as u64 {
+            let s = t.entry(id, 1, 0);
+            s.next_index = 10;
+            s.received = 10 - (id == 0) as u64; // stream 0 lost one transition
+            if id == 0 {
+                // stream 0 is then silent longer than any other, whatever the clock's grain
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
+        assert_eq!(t.lost(), 1);
+        // stream 0 is the longest silent; a new stream takes its place
+        t.entry(1, 1, 0);
+        t.entry(u64::MAX, 1, 0);
+        assert_eq!(t.map.len(), MAX_STREAMS);
+        assert!(!t.map.contains_key(&0) && t.map.contains_key(&1));
+        assert_eq!((t.evictions, t.lost()), (1, 1));
     }
 }

@@ -174,6 +174,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let validation_path = opts.out_dir.join("validation.jsonl");
     let actor_path = opts.out_dir.join("actor.safetensors");
     let last_actor_path = opts.out_dir.join("actor-last.safetensors");
+    profile.learner.device.available()?;
     let mut core = match &opts.resume {
         Some(dir) => LearnerCore::resume_sac(dir, profile.learner.threads)?,
         None => LearnerCore::sac(profile.learner.clone()),

@@ -120,7 +120,7 @@ impl<M: Message> Subscriber<M> {
         if h.sequence > s.next_seq {
             self.frames_lost += h.sequence - s.next_seq;
         }
-        s.next_seq = s.next_seq.max(h.sequence + 1);
+        s.next_seq = s.next_seq.max(h.sequence.saturating_add(1));
         s.last_seen = now;
     }
 }
