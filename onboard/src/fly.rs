@@ -13,7 +13,8 @@ use serde::{Deserialize, Serialize};
 use shared::metrics::ArrivalRecord;
 use shared::planner::MissionPlanner;
 use shared::{
-    Ablation, ConfigError, EpisodeReport, EvalSummary, Outcome, Preset, Scenario, ScenarioSet, Task,
+    Ablation, ConfigError, EpisodeReport, EvalSummary, Interference, Outcome, Preset, Scenario,
+    ScenarioSet, Task,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -171,8 +172,17 @@ struct ScenarioLine {
     interference: Option<String>,
 }
 
+/// One line of a scenario file: the scenario, and the world fields the line names itself
+/// (`None` where it leaves them to the flags and the weights file).
+#[derive(Debug, Clone)]
+pub struct FileScenario {
+    pub spec: ScenarioSpec,
+    pub preset: Option<Preset>,
+    pub interference: Option<Interference>,
+}
+
 /// Read a scenario file: one JSON object per line (blank lines skipped).
-pub fn read_scenario_file(path: &Path) -> Result<Vec<ScenarioSpec>, FlyError> {
+pub fn read_scenario_file(path: &Path) -> Result<Vec<FileScenario>, FlyError> {
     let p = path.display().to_string();
     let text = std::fs::read_to_string(path).map_err(|source| FlyError::Read {
         path: p.clone(),
@@ -199,7 +209,11 @@ pub fn read_scenario_file(path: &Path) -> Result<Vec<ScenarioSpec>, FlyError> {
             l.interference.as_deref(),
         )
         .map_err(err)?;
-        out.push(spec);
+        out.push(FileScenario {
+            preset: l.preset.is_some().then_some(spec.preset),
+            interference: l.interference.is_some().then_some(spec.interference),
+            spec,
+        });
     }
     if out.is_empty() {
         return Err(FlyError::Empty(p));
@@ -246,9 +260,20 @@ pub struct FlyResult {
     pub summary: FlySummary,
 }
 
-/// Build the list of (scenario, task, ablation) to fly.
-fn plan(opts: &FlyOptions) -> Result<Vec<(Scenario, Task, Ablation)>, FlyError> {
-    let world = opts.preset.unwrap_or_default().world();
+/// One episode to fly: its scenario and task, and the world it is flown in.
+struct Planned {
+    scenario: Scenario,
+    task: Task,
+    ablation: Ablation,
+    preset: Preset,
+    interference: Interference,
+}
+
+/// Build the list of episodes to fly. A scenario file's line may name its own preset and
+/// interference; those win over the flags for that line.
+fn plan(opts: &FlyOptions) -> Result<Vec<Planned>, FlyError> {
+    let preset = opts.preset.unwrap_or_default();
+    let world = preset.world();
     let apply = |mut t: Task| {
         if let Some(v) = opts.overrides.enforce_energy {
             t.enforce_energy = v;
@@ -265,18 +290,29 @@ fn plan(opts: &FlyOptions) -> Result<Vec<(Scenario, Task, Ablation)>, FlyError> 
         ScenarioSource::Set { set, count } => {
             let task = apply(Task::final_for(&world))?;
             Ok((0..*count as u64)
-                .map(|i| {
-                    (
-                        Scenario::from_set(*set, i, &world.area, &world.scenario),
-                        task,
-                        opts.ablation,
-                    )
+                .map(|i| Planned {
+                    scenario: Scenario::from_set(*set, i, &world.area, &world.scenario),
+                    task,
+                    ablation: opts.ablation,
+                    preset,
+                    interference: world.channel.interference,
                 })
                 .collect())
         }
         ScenarioSource::File(path) => read_scenario_file(path)?
             .into_iter()
-            .map(|s| Ok((s.scenario, apply(s.task)?, s.ablation)))
+            .map(|s| {
+                let preset = s.preset.unwrap_or(preset);
+                Ok(Planned {
+                    task: apply(s.spec.task)?,
+                    scenario: s.spec.scenario,
+                    ablation: s.spec.ablation,
+                    preset,
+                    interference: s
+                        .interference
+                        .unwrap_or(preset.world().channel.interference),
+                })
+            })
             .collect(),
     }
 }
@@ -311,13 +347,26 @@ fn fly_with(
     mut out: impl Write,
 ) -> Result<FlyResult, FlyError> {
     let plan = plan(opts)?;
-    let world = opts.preset.unwrap_or_default().world();
-    let mut runner = EpisodeRunner::new(world, opts.ablation, 0)?;
     let mut latency = LatencyRecorder::new();
     let mut reports = Vec::with_capacity(plan.len());
-    for (i, (scenario, task, ablation)) in plan.into_iter().enumerate() {
-        runner.set_ablation(ablation);
-        runner.begin(scenario, task, ExplorationMode::Mean)?;
+    let mut runner: Option<(Preset, Interference, EpisodeRunner)> = None;
+    for (i, p) in plan.into_iter().enumerate() {
+        // (Re)build the world where a line asks for another preset or interference.
+        if runner
+            .as_ref()
+            .is_none_or(|(pr, int, _)| (*pr, *int) != (p.preset, p.interference))
+        {
+            let mut world = p.preset.world();
+            world.channel.interference = p.interference;
+            runner = Some((
+                p.preset,
+                p.interference,
+                EpisodeRunner::new(world, p.ablation, 0)?,
+            ));
+        }
+        let (_, _, runner) = runner.as_mut().expect("built above");
+        runner.set_ablation(p.ablation);
+        runner.begin(p.scenario, p.task, ExplorationMode::Mean)?;
         while runner.is_running() {
             let t0 = Instant::now();
             let (a, lp) = match &mut pilot {
@@ -499,6 +548,36 @@ mod tests {
         )
         .unwrap();
         path
+    }
+
+    #[test]
+    fn a_scenario_lines_own_preset_and_interference_are_flown() {
+        let dir = tempfile::tempdir().unwrap();
+        let w = weights_file(dir.path());
+        let base =
+            r#""cus":[[100,100],[300,400],[700,200]],"targets":[[200,700],[600,600],[800,800]]"#;
+        let fly_lines = |lines: &[String]| {
+            let f = dir.path().join("s.jsonl");
+            std::fs::write(&f, lines.join("\n")).unwrap();
+            fly(&opts(w.clone(), ScenarioSource::File(f)), Vec::new())
+                .unwrap()
+                .reports
+        };
+        let plain = format!("{{{base}}}");
+        let guided = format!(r#"{{{base},"preset":"guided"}}"#);
+        let broadcast = format!(r#"{{{base},"interference":"broadcast"}}"#);
+        let r = fly_lines(&[plain.clone(), guided.clone(), plain.clone(), broadcast]);
+        // the same scenario under --preset paper, then in guided's world (another frame and
+        // reward), back in paper's, then under the broadcast SINR
+        assert_eq!(r[0], r[2]);
+        assert_ne!(r[0].episode_return, r[1].episode_return);
+        assert_ne!(r[0].bits, r[3].bits);
+        // a line's preset is the same world `--preset` gives
+        let mut o = opts(w.clone(), ScenarioSource::File(dir.path().join("s.jsonl")));
+        std::fs::write(dir.path().join("s.jsonl"), &plain).unwrap();
+        o.preset = Some(Preset::Guided);
+        let by_flag = fly(&o, Vec::new()).unwrap().reports;
+        assert_eq!(by_flag[0], fly_lines(&[guided])[0]);
     }
 
     fn opts(weights: PathBuf, source: ScenarioSource) -> FlyOptions {

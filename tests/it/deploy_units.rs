@@ -138,6 +138,9 @@ fn fleet_of(argv: &[String]) -> String {
 fn unit_command_lines_parse_with_the_real_clis() {
     let all = units();
     let mut fleets = Vec::new();
+    // the onboard unit's steps per second, and the server profile's warm-up and budget
+    let mut onboard_pace = None;
+    let mut server_profile = None;
     for (path, unit) in &all {
         let argv = exec_start(unit);
         let bin = Path::new(&argv[0])
@@ -163,9 +166,10 @@ fn unit_command_lines_parse_with_the_real_clis() {
                     path.display(),
                     profile.display()
                 );
-                server::train::TrainProfile::from_file(&profile)
+                let p = server::train::TrainProfile::from_file(&profile)
                     .and_then(|p| p.validate().map(|()| p))
                     .unwrap_or_else(|e| panic!("{}: {e}", profile.display()));
+                server_profile = Some(p);
                 assert!(
                     train.resume_existing,
                     "{}: a restarted learner must continue its checkpoint (--resume-existing)",
@@ -187,12 +191,7 @@ fn unit_command_lines_parse_with_the_real_clis() {
                     "{}: the UAV flies in real time",
                     path.display()
                 );
-                assert_eq!(
-                    train.speedup,
-                    1.0,
-                    "{}: one control step per δt",
-                    path.display()
-                );
+                onboard_pace = Some(train.speedup);
             }
             other => panic!(
                 "{}: ExecStart runs `{other}`, not server or onboard",
@@ -204,5 +203,18 @@ fn unit_command_lines_parse_with_the_real_clis() {
     assert!(
         fleets.windows(2).all(|w| w[0] == w[1]),
         "the units join different fleets: {fleets:?}"
+    );
+    // A pair that can learn: at the daemon's pace (δt = 1 s of world time a step) the
+    // warm-up takes at most a tenth of the server's time budget.
+    let (pace, p) = (
+        onboard_pace.expect("an onboard unit"),
+        server_profile.expect("a server unit"),
+    );
+    let warmup_s = p.learner.warmup_steps as f64 / pace;
+    assert!(
+        p.run.time_budget_s == 0 || warmup_s <= 0.1 * p.run.time_budget_s as f64,
+        "at --speedup {pace} the warm-up of {} steps takes {warmup_s:.0} s of a {} s budget",
+        p.learner.warmup_steps,
+        p.run.time_budget_s
     );
 }
