@@ -104,6 +104,8 @@ pub struct DaemonReport {
     pub per_version: Vec<VersionLatency>,
     /// Versions flown before the newest `per_version` holds (it keeps the last 1024).
     pub versions_not_listed: u64,
+    /// The last task refused as unflyable, and why (sent with every telemetry report).
+    pub refused_task: Option<proto::TaskRefusal>,
     pub swaps: u64,
     /// Message arrival → first step flown on the new weights, largest seen.
     pub swap_max_us: f64,
@@ -385,6 +387,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 last_swap_us: report.swap_last_us as f32,
                 weights_rejected: report.weights_rejected,
                 link: link.counters(),
+                refused_task: report.refused_task.clone(),
             };
             if let Err(e) = link.send_telemetry(&t) {
                 tracing::warn!(error = %e, "telemetry not sent");
@@ -473,6 +476,10 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
             tracing::warn!(task = tc.task_id, error = %e, "refused a task the world model cannot fly; waiting for another");
             task = None;
             refused_task = Some(tc.task_id);
+            // the server hears why at once, not at the next telemetry period
+            report.refused_task = Some(proto::TaskRefusal::new(tc.task_id, &e.to_string()));
+            send_telemetry(&mut link, &report, &overall, policy.version());
+            last_telemetry = Instant::now();
             continue;
         }
         episodes_on_task += 1;

@@ -10,11 +10,10 @@ use crate::trace::{ScenarioSpec, TraceError, scenario_spec};
 use proto::ExplorationMode;
 use proto::actor::ActorError;
 use serde::{Deserialize, Serialize};
-use shared::metrics::ArrivalRecord;
 use shared::planner::MissionPlanner;
 use shared::{
-    Ablation, ConfigError, EpisodeReport, EvalSummary, Interference, Outcome, Preset, Scenario,
-    ScenarioSet, Task,
+    Ablation, Arrival, ConfigError, EpisodeReport, EvalSummary, Interference, Outcome, Preset,
+    Scenario, ScenarioSet, Task,
 };
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -233,7 +232,7 @@ pub struct EpisodeLine<'a> {
     pub ee_mbit_per_j: f64,
     pub mean_speed_mps: f64,
     pub episode_return: f64,
-    pub arrivals: &'a [ArrivalRecord],
+    pub arrivals: &'a [Arrival],
 }
 
 /// The summary line of `fly --json`.

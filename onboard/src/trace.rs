@@ -244,7 +244,7 @@ impl From<&StepResult> for TraceLine {
                 .iter()
                 .map(|a| TraceArrival {
                     node: a.node,
-                    value: finite(a.value),
+                    value: a.value,
                     met: a.met,
                 })
                 .collect(),

@@ -353,6 +353,7 @@ fn onboard(
             let t = proto::Telemetry {
                 actor_id: actor,
                 link: link.counters(),
+                refused_task: None,
                 ..samples::telemetry()
             };
             link.send_telemetry(&t)?;

@@ -12,7 +12,7 @@
 //! # One definition per concept
 //! This crate depends on `shared` (the pure world model) and carries its types where the
 //! wire form is the model's: [`Outcome`], [`Preset`], [`Ablation`], [`Interference`] and
-//! [`ArrivalRecord`] travel as they are, and [`OBS_DIM`] / [`ACT_DIM`] are `shared`'s.
+//! [`Arrival`] travel as they are, and [`OBS_DIM`] / [`ACT_DIM`] are `shared`'s.
 //! Mirrors kept in step by hand let a variant be added on one side and swapped in both
 //! conversions without any test noticing; a single type cannot drift. The price is that
 //! postcard encodes a variant by its index and a struct by field order, so the order of

@@ -165,7 +165,7 @@ pub struct TaskConfig {
 }
 
 /// One arrival record (spec §3.7), as the world model's metrics keep it.
-pub use shared::metrics::ArrivalRecord;
+pub use shared::Arrival;
 
 /// Policy versions that acted during an episode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -208,7 +208,7 @@ pub struct EpisodeSummary {
     /// Horizontal speed of every step in m/s.
     pub speeds_mps: Vec<f32>,
     /// Arrival records.
-    pub arrivals: Vec<ArrivalRecord>,
+    pub arrivals: Vec<Arrival>,
     /// Curriculum values the episode ran with.
     pub curriculum: Curriculum,
     /// The sender's transition stream when this summary was sent (schema 4), so the server
@@ -263,7 +263,7 @@ pub struct LinkCounters {
 }
 
 /// Periodic health report of an onboard actor.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct Telemetry {
     /// Actor id.
     pub actor_id: u32,
@@ -283,6 +283,34 @@ pub struct Telemetry {
     pub weights_rejected: u64,
     /// Link counters of the onboard side.
     pub link: LinkCounters,
+    /// The last task this daemon refused as unflyable, and why (schema 6).
+    pub refused_task: Option<TaskRefusal>,
+}
+
+/// A task the daemon cannot fly, and why (the world model's words).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskRefusal {
+    /// The task's id.
+    pub task_id: u64,
+    /// Why, cut to [`TaskRefusal::MAX_REASON`] bytes so telemetry stays one small frame.
+    pub reason: String,
+}
+
+impl TaskRefusal {
+    /// Longest reason carried.
+    pub const MAX_REASON: usize = 256;
+
+    /// A refusal of `task_id` for `reason`, cut at a character boundary.
+    pub fn new(task_id: u64, reason: &str) -> Self {
+        let mut end = reason.len().min(Self::MAX_REASON);
+        while !reason.is_char_boundary(end) {
+            end -= 1;
+        }
+        TaskRefusal {
+            task_id,
+            reason: reason[..end].to_string(),
+        }
+    }
 }
 
 /// Which side of the link.
@@ -350,5 +378,81 @@ impl Control {
                 actor.is_none_or(|a| a == actor_id)
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod wire_order {
+    //! The types this crate takes from `shared` encode by variant index and field order, so
+    //! their order in `shared` is part of the contract. The golden frames pin one value of
+    //! each message; these pin every variant and the field order, so a reordering in `shared`
+    //! fails here by name.
+    use super::*;
+    use crate::actor::HeadKind;
+    use crate::weights::Activation;
+
+    fn bytes<T: Serialize>(v: &T) -> Vec<u8> {
+        postcard::to_allocvec(v).unwrap()
+    }
+
+    #[test]
+    fn every_variant_keeps_its_index() {
+        let presets = [
+            Preset::Paper,
+            Preset::Finish,
+            Preset::FinishTracked,
+            Preset::Guided,
+            Preset::Efficient,
+            Preset::EfficientRadio,
+        ];
+        let outcomes = [
+            Outcome::Running,
+            Outcome::Success,
+            Outcome::OutOfArea,
+            Outcome::Energy,
+            Outcome::Timeout,
+        ];
+        let ablations = [
+            Ablation::None,
+            Ablation::NoNav,
+            Ablation::NoRate,
+            Ablation::NoSens,
+            Ablation::NoEe,
+        ];
+        for (i, p) in presets.iter().enumerate() {
+            assert_eq!(bytes(p), [i as u8], "{p:?}");
+        }
+        for (i, o) in outcomes.iter().enumerate() {
+            assert_eq!(bytes(o), [i as u8], "{o:?}");
+        }
+        for (i, a) in ablations.iter().enumerate() {
+            assert_eq!(bytes(a), [i as u8], "{a:?}");
+        }
+        assert_eq!(bytes(&Interference::Paper), [0]);
+        assert_eq!(bytes(&Interference::Broadcast), [1]);
+        assert_eq!(bytes(&HeadKind::SquashedGaussian), [0]);
+        assert_eq!(bytes(&HeadKind::Deterministic), [1]);
+        assert_eq!(bytes(&Activation::Relu), [0]);
+        assert_eq!(bytes(&ExplorationMode::Stochastic), [0]);
+        assert_eq!(
+            bytes(&ExplorationMode::MeanPlusNoise { sigma: 0.0 }),
+            [1, 0, 0, 0, 0]
+        );
+        assert_eq!(bytes(&ExplorationMode::Mean), [2]);
+        assert_eq!(bytes(&ExplorationMode::Uniform), [3]);
+    }
+
+    #[test]
+    fn arrival_records_keep_their_field_order() {
+        let a = Arrival {
+            node: 3,
+            value: Some(2.0),
+            met: true,
+            step: 5,
+        };
+        let mut want = vec![3, 1];
+        want.extend_from_slice(&2.0f64.to_le_bytes());
+        want.extend_from_slice(&[1, 5]);
+        assert_eq!(bytes(&a), want);
     }
 }

@@ -112,13 +112,13 @@ pub fn summary() -> EpisodeSummary {
         episode_return: 512.25,
         speeds_mps: vec![20.0, 24.5, 23.0],
         arrivals: vec![
-            ArrivalRecord {
+            Arrival {
                 node: 0,
                 value: Some(3.0e7),
                 met: true,
                 step: 1,
             },
-            ArrivalRecord {
+            Arrival {
                 node: 4,
                 value: None,
                 met: false,
@@ -160,6 +160,10 @@ pub fn telemetry() -> Telemetry {
             frames_lost: 0,
             peer_losses: 0,
         },
+        refused_task: Some(crate::TaskRefusal::new(
+            4,
+            "task: `d_th_m` must be a finite number > 0, got -5",
+        )),
     }
 }
 

@@ -1,5 +1,5 @@
 //! The one place where the learner's actor becomes plain parameters: from its `VarStore`
-//! (by the onboard tensor names) to [`ActorParams`], to the wire message
+//! (by the actor file's tensor names, `proto::actor`) to [`ActorParams`], to the wire message
 //! `proto::weights::ActorWeights`, and to the safetensors file `onboard fly --weights` reads
 //! (written by `proto::actor::write_safetensors_file`, so both sides share one format).
 
@@ -29,9 +29,9 @@ pub enum WeightsError {
     /// libtorch failed copying to the host.
     #[error("libtorch: {0}")]
     Torch(#[from] tch::TchError),
-    /// The onboard writer refused the parameters or could not write the file.
+    /// The actor-file writer (`proto::actor`) refused the parameters or could not write.
     #[error("writing the actor file: {0}")]
-    Onboard(#[from] proto::actor::ActorError),
+    ActorFile(#[from] proto::actor::ActorError),
 }
 
 /// Reads the actor from its VarStore in the plain layout: for each layer (names

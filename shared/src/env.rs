@@ -74,14 +74,25 @@ pub struct RewardParts {
 }
 
 /// An arrival at node j: j was unserved, is within d_th now and was not before (spec §3.7).
+/// The same record serves the step, the episode's metrics and the wire
+/// (`proto::EpisodeSummary`), so its field order is wire order.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Arrival {
     /// Node index in node order (CUs 0..2, targets 3..5).
     pub node: u8,
-    /// R_m in bit/s for a CU, ε for a target (+∞ when the target is not illuminated).
-    pub value: f64,
+    /// R_m in bit/s for a CU, ε for a target; `None` where ε is infinite (the target is not
+    /// illuminated).
+    pub value: Option<f64>,
     /// Whether the service requirement held at the arrival.
     pub met: bool,
+    /// Step index of the arrival (the `t + 1` of the step).
+    pub step: u32,
+}
+
+impl Arrival {
+    pub fn is_cu(&self) -> bool {
+        (self.node as usize) < NUM_CUS
+    }
 }
 
 /// The arrivals of one step; at most one per node, kept inline so stepping never allocates.
@@ -96,8 +107,9 @@ impl Default for Arrivals {
         Self {
             items: [Arrival {
                 node: 0,
-                value: 0.0,
+                value: None,
                 met: false,
+                step: 0,
             }; NUM_NODES],
             len: 0,
         }
@@ -682,8 +694,9 @@ impl UavIsacEnv {
                 if self.dist_t[j] > task.d_th_m {
                     arrivals.push(Arrival {
                         node: j as u8,
-                        value,
+                        value: value.is_finite().then_some(value),
                         met,
+                        step: self.state.t + 1,
                     });
                 }
             }

@@ -2,29 +2,9 @@
 //! every [`StepResult`] of one episode by whatever policy runs it; [`EvalSummary`]
 //! aggregates finished episodes over a test set.
 
-use crate::config::{NUM_CUS, NUM_NODES};
-use crate::env::{Outcome, StepResult};
+use crate::config::NUM_NODES;
+use crate::env::{Arrival, Outcome, StepResult};
 use serde::{Deserialize, Serialize};
-
-/// One arrival as recorded in an episode (spec §3.7), with the step it happened at.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct ArrivalRecord {
-    /// Node index: CUs 0..2, targets 3..5.
-    pub node: u8,
-    /// R_m (bit/s) or ε; `None` when ε is infinite.
-    pub value: Option<f64>,
-    /// Whether the requirement held at the arrival.
-    pub met: bool,
-    /// Step index of the arrival (the `t + 1` of the step). Field order is wire order
-    /// (`proto::EpisodeSummary` carries this type).
-    pub step: u32,
-}
-
-impl ArrivalRecord {
-    pub fn is_cu(&self) -> bool {
-        (self.node as usize) < NUM_CUS
-    }
-}
 
 /// The metrics of one finished (or cut) episode.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -42,7 +22,7 @@ pub struct EpisodeReport {
     pub mean_speed_mps: f64,
     /// ‖v_xy‖ of every step.
     pub speeds_mps: Vec<f64>,
-    pub arrivals: Vec<ArrivalRecord>,
+    pub arrivals: Vec<Arrival>,
     /// Undiscounted return Σ r_t.
     pub episode_return: f64,
 }
@@ -57,7 +37,7 @@ pub struct EpisodeMetrics {
     bits: f64,
     energy_j: f64,
     speeds: Vec<f64>,
-    arrivals: Vec<ArrivalRecord>,
+    arrivals: Vec<Arrival>,
     episode_return: f64,
 }
 
@@ -96,14 +76,7 @@ impl EpisodeMetrics {
         self.energy_j += s.p_total_w * self.dt_s;
         self.speeds.push(s.speed_xy_mps);
         self.episode_return += s.reward.total;
-        for a in s.arrivals.as_slice() {
-            self.arrivals.push(ArrivalRecord {
-                node: a.node,
-                step: s.t,
-                value: a.value.is_finite().then_some(a.value),
-                met: a.met,
-            });
-        }
+        self.arrivals.extend_from_slice(s.arrivals.as_slice());
     }
 
     pub fn steps(&self) -> u32 {
@@ -250,7 +223,7 @@ mod tests {
         steps: u32,
         bits: f64,
         energy: f64,
-        arrivals: Vec<ArrivalRecord>,
+        arrivals: Vec<Arrival>,
     ) -> EpisodeReport {
         EpisodeReport {
             outcome,
@@ -269,7 +242,7 @@ mod tests {
 
     #[test]
     fn aggregates_by_hand() {
-        let a = |node, value: Option<f64>| ArrivalRecord {
+        let a = |node, value: Option<f64>| Arrival {
             node,
             step: 1,
             value,

@@ -3,26 +3,16 @@
 //! over, corrupted frames on every topic the daemon and the server read, and a task the
 //! world model cannot fly. The processes keep running and say what they skipped.
 
+use crate::common::{server_train, weights};
 use integration::{cargo_bin, workspace_root};
 use proto::link::{Fleet, LinkConfig, RawInjector, ServerLink, remove_fleet_files};
-use proto::{ActorArch, ActorWeights, TaskConfig, Transition};
+use proto::{TaskConfig, Transition};
 use std::io::Read;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn fleet(tag: &str) -> Fleet {
-    Fleet::new(format!("it-fault-{tag}-{}", std::process::id())).unwrap()
-}
-
-fn weights(version: u64, salt: u32) -> ActorWeights {
-    let arch = ActorArch::paper();
-    let n = arch.param_count().unwrap();
-    let params = (0..n)
-        .map(|i| {
-            ((((i as u32).wrapping_mul(2_654_435_761) ^ salt) % 1000) as f32 / 1000.0 - 0.5) * 0.06
-        })
-        .collect();
-    ActorWeights::new(version, version * 100, arch, params)
+    crate::common::fleet("fault", tag)
 }
 
 fn task(task_id: u64) -> TaskConfig {
@@ -208,13 +198,18 @@ fn bad_frames_and_an_unflyable_task_do_not_end_the_daemon() {
     server.publish_task(task(2));
     let got = wait_for(&mut server, Duration::from_secs(30), |_| true);
     let mut rejected = 0;
+    let mut refusal = None;
     let end = Instant::now() + Duration::from_secs(10);
-    while rejected == 0 && Instant::now() < end {
+    while (rejected == 0 || refusal.is_none()) && Instant::now() < end {
         while let Some(t) = server.try_recv_telemetry().unwrap() {
             rejected = rejected.max(t.link.frames_rejected);
+            refusal = refusal.or(t.refused_task);
         }
         std::thread::sleep(Duration::from_millis(50));
     }
+    let refusal = refusal.expect("telemetry names the refused task");
+    assert_eq!(refusal.task_id, 1);
+    assert!(refusal.reason.contains("d_th"), "{refusal:?}");
     let log = daemon.log();
     assert!(got.is_some(), "the daemon flies the next good task: {log}");
     assert!(log.contains("refused a task"), "{log}");
@@ -242,21 +237,15 @@ fn server_train_skips_corrupted_frames_and_finishes() {
         .stderr(Stdio::null())
         .spawn()
         .unwrap();
-    let server = Command::new(cargo_bin("server"))
-        .args([
-            "train",
-            "--fleet",
-            fleet.as_str(),
-            "--no-progress",
-            "--profile",
-        ])
-        .arg(workspace_root().join("deploy/profiles/smoke.toml"))
-        .arg("--out")
-        .arg(out.path())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let server = server_train(
+        &fleet,
+        &workspace_root().join("deploy/profiles/smoke.toml"),
+        out.path(),
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
     let good_batch = proto::wire::encode(&proto::samples::transition_batch(), 0, 0xbad).unwrap();
     let good_summary = proto::wire::encode(&proto::samples::summary(), 0, 0xbad).unwrap();
     let mut transitions = RawInjector::open(&cfg, "transitions").unwrap();

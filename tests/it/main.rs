@@ -13,6 +13,7 @@
 //! | `learning_regression` | the SAC learner (`LearnerCore`, the onboard actor acting) beats the random policy by 50 points on the one-node task |
 //! | `link` | server and onboard processes exchange every message kind over iceoryx2; either side survives the other's `kill -9` with every transition accounted for; another schema gets an error naming both versions; corrupted frames are refused; stale files never block a start |
 
+mod common;
 mod decode_arbitrary;
 mod deploy_units;
 mod faults;

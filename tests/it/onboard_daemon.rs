@@ -2,26 +2,15 @@
 //! tasks and weights in, transitions tagged with the policy version out, runtime swaps,
 //! a refused stale update, and SIGTERM handling.
 
+use crate::common::weights;
 use integration::cargo_bin;
+use proto::TaskConfig;
 use proto::link::{Fleet, LinkConfig, ServerLink, remove_fleet_files};
-use proto::{ActorArch, ActorWeights, TaskConfig};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 fn fleet(tag: &str) -> Fleet {
-    Fleet::new(format!("it-onb-{tag}-{}", std::process::id())).unwrap()
-}
-
-/// Small deterministic weights that make the actor move (not all zero).
-fn weights(version: u64, salt: u32) -> ActorWeights {
-    let arch = ActorArch::paper();
-    let n = arch.param_count().unwrap();
-    let params = (0..n)
-        .map(|i| {
-            ((((i as u32).wrapping_mul(2_654_435_761) ^ salt) % 1000) as f32 / 1000.0 - 0.5) * 0.06
-        })
-        .collect();
-    ActorWeights::new(version, version * 100, arch, params)
+    crate::common::fleet("onb", tag)
 }
 
 fn task(seed: u64) -> TaskConfig {

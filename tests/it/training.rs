@@ -70,17 +70,7 @@ fn server_train_with(
     out: &std::path::Path,
     extra: &[&str],
 ) -> std::process::Output {
-    Command::new(cargo_bin("server"))
-        .args([
-            "train",
-            "--fleet",
-            fleet.as_str(),
-            "--no-progress",
-            "--profile",
-        ])
-        .arg(profile)
-        .arg("--out")
-        .arg(out)
+    crate::common::server_train(fleet, profile, out)
         .args(extra)
         .output()
         .unwrap()

@@ -44,8 +44,9 @@ pub struct ServerCounters {
     pub frames_dropped: u64,
     /// Times an onboard was declared dead.
     pub peer_losses: u64,
-    /// Streams dropped from the per-stream table (full at [`MAX_STREAMS`]; the one silent
-    /// longest goes, its loss counts kept in the totals).
+    /// Streams dropped from the per-stream table: silent past [`STREAM_SILENCE`], or the
+    /// longest silent of a table full at [`MAX_STREAMS`]; their loss counts stay in the
+    /// totals.
     pub streams_evicted: u64,
 }
 
@@ -54,18 +55,58 @@ pub struct ServerCounters {
 /// without bound).
 pub const MAX_STREAMS: usize = 1024;
 
-/// The per-stream table, bounded at [`MAX_STREAMS`]: a new stream into a full table evicts
-/// the one silent longest, whose loss counts stay in the totals.
-#[derive(Debug, Default)]
+/// A stream silent this long is done (its link closed or died): the next new stream evicts it.
+pub const STREAM_SILENCE: Duration = Duration::from_secs(600);
+
+/// The per-stream table, bounded: a new stream evicts the streams silent past
+/// [`STREAM_SILENCE`], and into a table still full at [`MAX_STREAMS`] the one silent longest.
+/// What evicted streams counted stays in the totals.
+#[derive(Debug)]
 struct StreamTable {
     map: HashMap<u64, StreamStats>,
+    silence: Duration,
     evicted_lost: u64,
     evicted_dropped: u64,
     evictions: u64,
 }
 
+impl Default for StreamTable {
+    fn default() -> Self {
+        StreamTable {
+            map: HashMap::new(),
+            silence: STREAM_SILENCE,
+            evicted_lost: 0,
+            evicted_dropped: 0,
+            evictions: 0,
+        }
+    }
+}
+
 impl StreamTable {
+    fn evict(&mut self, stream_id: u64) {
+        if let Some(gone) = self.map.remove(&stream_id) {
+            self.evicted_lost += gone.not_received();
+            self.evicted_dropped += gone.reported.dropped;
+            self.evictions += 1;
+            tracing::debug!(
+                stream = format_args!("{stream_id:#x}"),
+                "stream evicted from the table"
+            );
+        }
+    }
+
     fn entry(&mut self, stream_id: u64, actor_id: u32, first_index: u64) -> &mut StreamStats {
+        if !self.map.contains_key(&stream_id) {
+            let silent: Vec<u64> = self
+                .map
+                .values()
+                .filter(|s| s.last_seen.elapsed() > self.silence)
+                .map(|s| s.stream_id)
+                .collect();
+            for id in silent {
+                self.evict(id);
+            }
+        }
         if self.map.len() >= MAX_STREAMS
             && !self.map.contains_key(&stream_id)
             && let Some(oldest) = self
@@ -73,15 +114,8 @@ impl StreamTable {
                 .values()
                 .min_by_key(|s| s.last_seen)
                 .map(|s| s.stream_id)
-            && let Some(gone) = self.map.remove(&oldest)
         {
-            self.evicted_lost += gone.not_received();
-            self.evicted_dropped += gone.reported.dropped;
-            self.evictions += 1;
-            tracing::debug!(
-                stream = format_args!("{oldest:#x}"),
-                "stream table full: the longest silent stream evicted"
-            );
+            self.evict(oldest);
         }
         let s = self
             .map
@@ -365,5 +399,20 @@ mod stream_table {
         assert_eq!(t.map.len(), MAX_STREAMS);
         assert!(!t.map.contains_key(&0) && t.map.contains_key(&1));
         assert_eq!((t.evictions, t.lost()), (1, 1));
+    }
+
+    #[test]
+    fn streams_silent_past_the_deadline_go_when_a_new_one_comes() {
+        let mut t = StreamTable {
+            silence: Duration::from_millis(5),
+            ..StreamTable::default()
+        };
+        t.entry(1, 1, 0).next_index = 4; // 4 sent, none received: lost
+        t.entry(2, 1, 0);
+        std::thread::sleep(Duration::from_millis(10));
+        t.entry(2, 1, 0); // heard again: stays
+        t.entry(3, 1, 0); // new: stream 1 is past the deadline
+        assert!(!t.map.contains_key(&1) && t.map.contains_key(&2));
+        assert_eq!((t.evictions, t.lost()), (1, 4));
     }
 }

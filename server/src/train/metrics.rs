@@ -8,9 +8,21 @@ use std::path::PathBuf;
 pub struct LagHistogram {
     /// Buckets: 0, 1, 2–3, 4–7, 8–15, 16–31, ≥ 32 versions behind.
     pub buckets: [u64; 7],
+    /// Transitions acted by a version this run has not published: another run's weights (a
+    /// daemon still flying what its previous server sent, before it takes this run's). Kept
+    /// out of the buckets, where they would read as lag 0.
+    pub other_run: u64,
 }
 
 impl LagHistogram {
+    /// A transition acted by `acted` while the learner is at `learner`.
+    pub fn record_versions(&mut self, learner: u64, acted: u64) {
+        match learner.checked_sub(acted) {
+            Some(lag) => self.record(lag),
+            None => self.other_run += 1,
+        }
+    }
+
     pub fn record(&mut self, lag: u64) {
         let i = match lag {
             0 => 0,
@@ -41,6 +53,14 @@ impl LagHistogram {
             })
             .collect::<Vec<_>>()
             .join(" ")
+            + &if self.other_run > 0 {
+                format!(
+                    " (and {} transitions acted by another run's weights)",
+                    self.other_run
+                )
+            } else {
+                String::new()
+            }
     }
 }
 
@@ -154,5 +174,13 @@ mod tests {
             h.record(l);
         }
         assert_eq!(h.buckets, [1, 1, 2, 1, 1, 1, 2]);
+        // a version ahead of the learner is another run's, not lag 0
+        h.record_versions(5, 133);
+        h.record_versions(5, 5);
+        assert_eq!((h.buckets[0], h.other_run), (2, 1));
+        assert!(
+            h.mean_bucket_label()
+                .contains("1 transitions acted by another run")
+        );
     }
 }

@@ -126,6 +126,14 @@ fn export_actor(
 /// draining transitions again: issue 14.)
 const SUMMARIES_PER_TURN: usize = 8;
 
+/// The fields of a learner config as (name, value) text, in key order.
+fn toml_fields(c: &crate::config::LearnerConfig) -> Vec<(String, String)> {
+    match toml::Value::try_from(c) {
+        Ok(toml::Value::Table(t)) => t.into_iter().map(|(k, v)| (k, v.to_string())).collect(),
+        _ => Vec::new(),
+    }
+}
+
 /// How often the server repeats the current hold state (`Stop` or `Start`) to its daemons.
 const HOLD_REFRESH: Duration = Duration::from_millis(250);
 
@@ -174,10 +182,30 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let validation_path = opts.out_dir.join("validation.jsonl");
     let actor_path = opts.out_dir.join("actor.safetensors");
     let last_actor_path = opts.out_dir.join("actor-last.safetensors");
-    profile.learner.device.available()?;
     let mut core = match &opts.resume {
-        Some(dir) => LearnerCore::resume_sac(dir, profile.learner.threads)?,
-        None => LearnerCore::sac(profile.learner.clone()),
+        Some(dir) => {
+            let core = LearnerCore::resume_sac(dir, profile.learner.threads)?;
+            // A resumed learner is the checkpoint's (its nets, optimisers and replay were
+            // built with those settings); say so where the profile asks for others.
+            let (ckpt, asked) = (core.config(), &profile.learner);
+            if ckpt != asked {
+                let differ: Vec<String> = toml_fields(ckpt)
+                    .into_iter()
+                    .zip(toml_fields(asked))
+                    .filter(|(a, b)| a != b)
+                    .map(|((k, a), (_, b))| format!("{k}: checkpoint {a}, profile {b}"))
+                    .collect();
+                tracing::warn!(
+                    differences = %differ.join("; "),
+                    "resuming with the checkpoint's [learner] settings; the profile's differ and are not applied"
+                );
+            }
+            core
+        }
+        None => {
+            profile.learner.device.available()?;
+            LearnerCore::sac(profile.learner.clone())
+        }
     };
     // A fresh run starts its curves afresh; a resumed one continues them.
     let open_log = |path: &Path| {
@@ -264,6 +292,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let mut paused = false;
     let mut hold_sent = Instant::now();
     let mut skipped = SkippedInput::default();
+    let mut refusals_said = std::collections::HashSet::new();
     let mut warmup = if core.in_warmup() {
         Warmup::Collecting
     } else {
@@ -344,7 +373,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         let version = core.weights_version();
         for t in &buf {
             match core.insert(t) {
-                Ok(()) => lag.record(version.saturating_sub(t.policy_version)),
+                Ok(()) => lag.record_versions(version, t.policy_version),
                 Err(CoreError::Replay(e)) => skipped.transition(&e),
                 Err(e) => return Err(e.into()),
             }
@@ -425,6 +454,22 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         {
             validate(&mut core, &mut best, &mut validation_log)?;
             last_validation = Instant::now();
+        }
+        // Telemetry: what the daemons refuse is said here, once per task.
+        for _ in 0..SUMMARIES_PER_TURN {
+            let Some(t) = skipped.frame(link.try_recv_telemetry())?.flatten() else {
+                break;
+            };
+            if let Some(r) = &t.refused_task
+                && refusals_said.insert((t.actor_id, r.task_id))
+            {
+                tracing::warn!(
+                    actor = t.actor_id,
+                    task = r.task_id,
+                    reason = %r.reason,
+                    "a daemon refused a task it cannot fly"
+                );
+            }
         }
         for _ in 0..SUMMARIES_PER_TURN {
             if !within_episodes(episode) {

@@ -233,7 +233,7 @@ fn arrival_is_recorded_once_and_unmet_requirement_does_not_serve() {
     let cu0: Vec<_> = arrivals.iter().filter(|a| a.node == 0).collect();
     assert_eq!(cu0.len(), 1, "{arrivals:?}");
     assert!(!cu0[0].met);
-    assert_eq!(cu0[0].value, 0.0);
+    assert_eq!(cu0[0].value, Some(0.0));
     assert!(!env.state().served[0]);
 }
 
