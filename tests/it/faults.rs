@@ -286,3 +286,59 @@ fn server_train_skips_corrupted_frames_and_finishes() {
     assert!(refused >= 1, "{stdout}");
     remove_fleet_files(&fleet);
 }
+
+#[test]
+fn a_fresh_server_after_a_kill_9_gets_its_episodes() {
+    // What a user saw before: kill -9 of `server train` beside a live daemon, then a fresh
+    // `server train` on the same fleet got none of its episodes (the daemon stayed held,
+    // and refused the new run's weights as stale).
+    let fleet = fleet("kill");
+    let dir = tempfile::tempdir().unwrap();
+    let smoke =
+        std::fs::read_to_string(workspace_root().join("deploy/profiles/smoke.toml")).unwrap();
+    let long = smoke
+        .replace("episodes = 12\n", "episodes = 100000\n")
+        .replace("time_budget_s = 120\n", "time_budget_s = 60\n");
+    assert_ne!(long, smoke, "smoke.toml changed shape; adjust this test");
+    let long_profile = dir.path().join("long.toml");
+    std::fs::write(&long_profile, long).unwrap();
+    let mut daemon = Daemon::spawn(&fleet);
+    let mut first = server_train(&fleet, &long_profile, &dir.path().join("first"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    // past its warm-up, with episodes coming in (metrics.jsonl has a line per episode)
+    let metrics = dir.path().join("first/metrics.jsonl");
+    let end = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < end
+        && std::fs::read_to_string(&metrics).map_or(0, |s| s.lines().count()) < 5
+    {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    first.kill().unwrap(); // SIGKILL
+    first.wait().unwrap();
+    let out = server_train(
+        &fleet,
+        &workspace_root().join("deploy/profiles/smoke.toml"),
+        &dir.path().join("second"),
+    )
+    .output()
+    .unwrap();
+    daemon.assert_running();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        daemon.log()
+    );
+    let episodes: u64 = stdout
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("episodes="))
+        .unwrap_or_else(|| panic!("no episodes= in {stdout}"))
+        .parse()
+        .unwrap();
+    assert_eq!(episodes, 12, "{stdout}\n{}", daemon.log());
+    remove_fleet_files(&fleet);
+}

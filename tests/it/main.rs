@@ -9,7 +9,7 @@
 //! | `no_libtorch` | `onboard` neither links nor depends on libtorch; `server` finds it without LD_LIBRARY_PATH |
 //! | `decode_arbitrary` | arbitrary and mutated bytes decode as every message without a panic; what decodes re-encodes to the same bytes (stable twin of `fuzz/`; `PROTO_FUZZ_CASES`) |
 //! | `deploy_units` | the systemd units under `deploy/systemd/` parse with the binaries' own command lines and name profiles that validate |
-//! | `faults` | the real binaries under injected faults: a daemon held by a server that dies flies on, and takes a restarted server's versions (a new epoch); corrupted command and task frames and an unflyable task do not end `onboard train`; corrupted transition and summary frames do not end `server train`, which counts them |
+//! | `faults` | the real binaries under injected faults: a fresh `server train` after a `kill -9` of the last one gets all its episodes; a daemon held by a server that dies flies on, and takes a restarted server's versions (a new epoch); corrupted command and task frames and an unflyable task do not end `onboard train`; corrupted transition and summary frames do not end `server train`, which counts them |
 //! | `learning_regression` | the SAC learner (`LearnerCore`, the onboard actor acting) beats the random policy by 50 points on the one-node task |
 //! | `link` | server and onboard processes exchange every message kind over iceoryx2; either side survives the other's `kill -9` with every transition accounted for; another schema gets an error naming both versions; corrupted frames are refused; stale files never block a start |
 
