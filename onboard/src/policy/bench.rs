@@ -49,21 +49,7 @@ pub struct PathTiming {
 /// Random weights for the paper's actor (U(±1/√in), PyTorch's default init),
 /// deterministic in `seed`.
 pub fn paper_params(seed: u64) -> Vec<f32> {
-    let mut s = seed | 1;
-    let mut next = move || {
-        s ^= s >> 12;
-        s ^= s << 25;
-        s ^= s >> 27;
-        let r = s.wrapping_mul(0x2545_f491_4f6c_dd1d);
-        ((r >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-    };
-    let mut p = Vec::new();
-    for pair in PAPER_LAYER_SIZES.windows(2) {
-        let (i, o) = (pair[0] as usize, pair[1] as usize);
-        let k = 1.0 / (i as f32).sqrt();
-        p.extend((0..o * i + o).map(|_| next() * k));
-    }
-    p
+    proto::actor::init_params(&PAPER_LAYER_SIZES, seed)
 }
 
 /// 64 deterministic observations in `[-3, 3]`.

@@ -318,16 +318,7 @@ pub(crate) mod test_util {
 
     /// PyTorch-like `nn.Linear` init: U(-1/√in, 1/√in) for weights and biases.
     pub fn random_params(sizes: &[u32], seed: u64) -> Vec<f32> {
-        let mut rng = Rng(seed | 1);
-        let mut p = Vec::new();
-        for pair in sizes.windows(2) {
-            let (i, o) = (pair[0] as usize, pair[1] as usize);
-            let k = 1.0 / (i as f32).sqrt();
-            for _ in 0..(o * i + o) {
-                p.push(rng.sym() * k);
-            }
-        }
-        p
+        proto::actor::init_params(sizes, seed)
     }
 
     pub fn random_obs(seed: u64) -> [f32; OBS_DIM] {

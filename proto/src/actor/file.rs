@@ -414,7 +414,7 @@ pub fn write_safetensors_file(
 
 #[cfg(test)]
 mod tests {
-    use super::super::test_util::random_params;
+    use super::super::init_params as random_params;
     use super::super::{PAPER_LAYER_SIZES, RejectReason};
     use super::*;
 

@@ -371,26 +371,23 @@ pub fn validate_parts(
     Ok(expected)
 }
 
-#[cfg(test)]
-pub(crate) mod test_util {
-    /// PyTorch-like `nn.Linear` init from a xorshift64* stream: U(-1/√in, 1/√in).
-    pub fn random_params(sizes: &[u32], seed: u64) -> Vec<f32> {
-        let mut x = seed | 1;
-        let mut sym = || {
-            x ^= x >> 12;
-            x ^= x << 25;
-            x ^= x >> 27;
-            let r = x.wrapping_mul(0x2545_f491_4f6c_dd1d);
-            ((r >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
-        };
-        let mut p = Vec::new();
-        for pair in sizes.windows(2) {
-            let (i, o) = (pair[0] as usize, pair[1] as usize);
-            let k = 1.0 / (i as f32).sqrt();
-            for _ in 0..(o * i + o) {
-                p.push(sym() * k);
-            }
-        }
-        p
+/// Deterministic weights in the plain layout for `layer_sizes`, drawn like PyTorch's default
+/// `nn.Linear` init (U(±1/√in) for weights and biases) from a xorshift64* stream seeded by
+/// `seed`: what the benches and tests fly when they need an actor that is not all zeros.
+pub fn init_params(layer_sizes: &[u32], seed: u64) -> Vec<f32> {
+    let mut x = seed | 1;
+    let mut sym = move || {
+        x ^= x >> 12;
+        x ^= x << 25;
+        x ^= x >> 27;
+        let r = x.wrapping_mul(0x2545_f491_4f6c_dd1d);
+        ((r >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
+    };
+    let mut p = Vec::new();
+    for pair in layer_sizes.windows(2) {
+        let (i, o) = (pair[0] as usize, pair[1] as usize);
+        let k = 1.0 / (i as f32).sqrt();
+        p.extend((0..o * i + o).map(|_| sym() * k));
     }
+    p
 }
