@@ -36,6 +36,7 @@ impl StepRecord {
         actor_id: u32,
         episode_id: u64,
         policy_version: u64,
+        policy_run: u64,
         stochastic: bool,
         truncated: bool,
     ) -> proto::Transition {
@@ -52,6 +53,7 @@ impl StepRecord {
             terminated: self.terminated,
             truncated,
             outcome: self.outcome,
+            policy_run,
         }
     }
 }

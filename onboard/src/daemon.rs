@@ -18,8 +18,8 @@ use proto::link::{LinkConfig, LinkError, OnboardLink, spawn_weights_receiver};
 use shared::scenario::mix_seed;
 use shared::{ConfigError, Scenario};
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 #[derive(Debug, thiserror::Error)]
@@ -184,6 +184,29 @@ fn placeholder_policy() -> ActorPolicy {
     .expect("the paper architecture with zero weights is valid")
 }
 
+/// What versions compare within: the publishing run and epoch, or for weights of no run
+/// (`RunIdentity::NONE`, a test peer) the publishing link.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum WeightsKey {
+    Run(proto::RunIdentity),
+    Link(proto::link::WeightsSource),
+}
+
+impl WeightsKey {
+    fn of(w: &proto::ActorWeights, source: proto::link::WeightsSource) -> Self {
+        if w.run.id != 0 {
+            WeightsKey::Run(w.run)
+        } else {
+            WeightsKey::Link(source)
+        }
+    }
+
+    /// The same run, an epoch before `other`'s.
+    fn is_earlier_epoch_of(&self, other: &WeightsKey) -> bool {
+        matches!((self, other), (WeightsKey::Run(a), WeightsKey::Run(b)) if a.id == b.id && a.epoch < b.epoch)
+    }
+}
+
 /// Bad input on the wire is skipped, never fatal: a refused frame (the link counts it in
 /// `frames_rejected`, which telemetry carries) is logged the first time and the receive
 /// goes on. `Ok(Some(None))`: a frame was refused, try again; `Ok(None)`: nothing waits.
@@ -332,27 +355,50 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         None => placeholder_policy(),
     };
     // Only weights newer than the flying ones may replace them, where newer means a later
-    // version of the same server run; another run's weights start a new epoch (a restarted
-    // server counts from 1 again), and so do the first server's over weights from a file.
+    // version of the same run and epoch (`proto::RunIdentity`); a new run, or a later epoch
+    // of this one (a resumed server may count again from an older checkpoint's version),
+    // starts a new epoch in the slot, and so do the first server's weights over a file's.
+    // An earlier epoch of the flying run is a dead process's: refused as stale.
     let slot = Arc::new(WeightSlot::new(policy.version(), opts.swap_policy));
     let slot_rx = slot.clone();
-    let mut last_source = None;
+    let weights_run = Arc::new(Mutex::new(proto::RunIdentity::NONE));
+    let weights_run_rx = weights_run.clone();
+    let mut last_key: Option<WeightsKey> = None;
     let from_file = opts.initial_weights.is_some();
     let weights_thread = spawn_weights_receiver(&opts.link, move |w, source| {
         let arrived = Instant::now();
-        if last_source != Some(source) {
-            if last_source.is_some() || from_file {
-                tracing::info!(
-                    source = format_args!("{:#x}", source.0),
+        let key = WeightsKey::of(&w, source);
+        match last_key {
+            Some(last) if last == key => {}
+            Some(last) if key.is_earlier_epoch_of(&last) => {
+                slot_rx.record_reject(proto::actor::RejectReason::StaleVersion);
+                tracing::warn!(
+                    run = %w.run,
                     version = w.version,
-                    "weights from a new server run: its versions start a new epoch"
+                    "weights from an earlier epoch of the flying run refused as stale"
                 );
-                slot_rx.begin_epoch();
+                return;
             }
-            last_source = Some(source);
+            _ => {
+                if last_key.is_some() || from_file {
+                    tracing::info!(
+                        run = %w.run,
+                        source = format_args!("{:#x}", source.0),
+                        version = w.version,
+                        "weights from a new server run or epoch: its versions start a new epoch"
+                    );
+                    slot_rx.begin_epoch();
+                }
+                last_key = Some(key);
+            }
         }
         // A refusal is counted and logged by the slot; the flying weights stay.
-        let _ = slot_rx.submit(&ActorUpdate::from_wire(&w), arrived);
+        if slot_rx
+            .submit_from_run(&ActorUpdate::from_wire(&w), arrived, w.run.id)
+            .is_ok()
+        {
+            *weights_run_rx.lock().unwrap_or_else(|p| p.into_inner()) = w.run;
+        }
     })?;
     let _weights_thread = weights_thread;
 
@@ -388,6 +434,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 weights_rejected: report.weights_rejected,
                 link: link.counters(),
                 refused_task: report.refused_task.clone(),
+                weights_run: *weights_run.lock().unwrap_or_else(|p| p.into_inner()),
             };
             if let Err(e) = link.send_telemetry(&t) {
                 tracing::warn!(error = %e, "telemetry not sent");
@@ -565,6 +612,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
                 actor_id,
                 episode_id,
                 policy.version(),
+                policy.run_id(),
                 stochastic,
                 (stopping || cut) && !step.terminated,
             ));

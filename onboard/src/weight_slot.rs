@@ -321,9 +321,20 @@ impl WeightSlot {
         update: &ActorUpdate<'_>,
         arrived_at: Instant,
     ) -> Result<Offered, UpdateRejected> {
+        self.submit_from_run(update, arrived_at, 0)
+    }
+
+    /// [`WeightSlot::submit`] for weights that learner run `run_id` published: the policy
+    /// carries the id, so what it acts can be attributed to its run. Decoder thread.
+    pub fn submit_from_run(
+        &self,
+        update: &ActorUpdate<'_>,
+        arrived_at: Instant,
+        run_id: u64,
+    ) -> Result<Offered, UpdateRejected> {
         match validate_update(update, self.newest_version()) {
             // `offer` counts and logs its own (stale) rejections.
-            Ok(policy) => self.offer(policy, arrived_at),
+            Ok(policy) => self.offer(policy.with_run_id(run_id), arrived_at),
             Err(e) => {
                 self.reject(&e);
                 Err(e)

@@ -109,6 +109,50 @@ pub struct Transition {
     pub truncated: bool,
     /// Outcome after this step.
     pub outcome: Outcome,
+    /// [`RunIdentity::id`] of the weights that chose the action (0: weights of no run, an
+    /// actor file or the untrained placeholder; schema 7). With `policy_version` it says
+    /// whose policy acted, so policy lag is counted against the right run.
+    pub policy_run: u64,
+}
+
+/// Which learner run published a set of weights. A run keeps its `id` across resumes (it is
+/// in its checkpoints); each resume is a new `epoch`. Versions compare only within one
+/// (id, epoch): a daemon takes any version of a new run or of a later epoch of its run
+/// (a resumed server may count again from an older checkpoint's version), and refuses an
+/// earlier epoch's as stale (schema 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub struct RunIdentity {
+    /// Drawn when the run starts fresh; never 0 for a run (0: no run).
+    pub id: u64,
+    /// 0 at the fresh start, one more with each resume.
+    pub epoch: u32,
+}
+
+impl RunIdentity {
+    /// Weights of no run: an actor file, the untrained placeholder.
+    pub const NONE: RunIdentity = RunIdentity { id: 0, epoch: 0 };
+
+    /// A new run: a random non-zero id, epoch 0.
+    pub fn fresh() -> Self {
+        RunIdentity {
+            id: crate::link::random_run_id(),
+            epoch: 0,
+        }
+    }
+
+    /// The same run resumed: the next epoch.
+    pub fn resumed(self) -> Self {
+        RunIdentity {
+            id: self.id,
+            epoch: self.epoch.saturating_add(1),
+        }
+    }
+}
+
+impl std::fmt::Display for RunIdentity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:#018x}.{}", self.id, self.epoch)
+    }
 }
 
 /// A run of transitions from one actor, as one wire frame.
@@ -260,6 +304,11 @@ pub struct LinkCounters {
     pub frames_lost: u64,
     /// Times the peer was declared dead.
     pub peer_losses: u64,
+    /// Loans, sends and receives that iceoryx2 itself failed (not refused frames): each
+    /// counted, logged once per operation; the frame is dropped (sends, also counted in
+    /// `frames_dropped`) or read as nothing waiting (receives), and the process goes on
+    /// (schema 7).
+    pub transport_errors: u64,
 }
 
 /// Periodic health report of an onboard actor.
@@ -285,6 +334,9 @@ pub struct Telemetry {
     pub link: LinkCounters,
     /// The last task this daemon refused as unflyable, and why (schema 6).
     pub refused_task: Option<TaskRefusal>,
+    /// The run of the newest weights this daemon took ([`RunIdentity::NONE`] before any;
+    /// schema 7).
+    pub weights_run: RunIdentity,
 }
 
 /// A task the daemon cannot fly, and why (the world model's words).
@@ -404,6 +456,8 @@ mod wire_order {
             Preset::Guided,
             Preset::Efficient,
             Preset::EfficientRadio,
+            Preset::EfficientTour,
+            Preset::EfficientHover,
         ];
         let outcomes = [
             Outcome::Running,

@@ -38,6 +38,15 @@ pub fn transition(actor_id: u32, episode_id: u64, i: u32) -> Transition {
         terminated: false,
         truncated: false,
         outcome: Outcome::Running,
+        policy_run: sample_run().id,
+    }
+}
+
+/// The learner run of the samples: resumed once.
+pub fn sample_run() -> RunIdentity {
+    RunIdentity {
+        id: 0x00C0_FFEE_0000_0001,
+        epoch: 1,
     }
 }
 
@@ -81,6 +90,7 @@ pub fn weights_small() -> ActorWeights {
     };
     let n = arch.param_count().expect("small");
     ActorWeights::new(7, 700, arch, (0..n).map(|i| i as f32 * 0.5 - 4.0).collect())
+        .with_run(sample_run())
 }
 
 /// Paper-sized weights (75 278 parameters), values derived from `version`.
@@ -159,11 +169,13 @@ pub fn telemetry() -> Telemetry {
             frames_rejected: 0,
             frames_lost: 0,
             peer_losses: 0,
+            transport_errors: 1,
         },
         refused_task: Some(crate::TaskRefusal::new(
             4,
             "task: `d_th_m` must be a finite number > 0, got -5",
         )),
+        weights_run: sample_run(),
     }
 }
 

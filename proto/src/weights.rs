@@ -198,10 +198,13 @@ pub struct ActorWeights {
     pub params: Vec<f32>,
     /// CRC32 over the little-endian bytes of `params`.
     pub checksum: u32,
+    /// The learner run that published them (schema 7): `version` counts within it.
+    pub run: crate::RunIdentity,
 }
 
 impl ActorWeights {
-    /// Builds the message and fills in the checksum.
+    /// Builds the message and fills in the checksum; of no run ([`crate::RunIdentity::NONE`]
+    /// until [`ActorWeights::with_run`]).
     pub fn new(version: u64, learner_step: u64, arch: ActorArch, params: Vec<f32>) -> Self {
         let checksum = Self::compute_checksum(&params);
         ActorWeights {
@@ -210,7 +213,14 @@ impl ActorWeights {
             arch,
             params,
             checksum,
+            run: crate::RunIdentity::NONE,
         }
+    }
+
+    /// The same weights, published by `run`.
+    pub fn with_run(mut self, run: crate::RunIdentity) -> Self {
+        self.run = run;
+        self
     }
 
     /// CRC32 (crc32fast) over the little-endian bytes of `params`.

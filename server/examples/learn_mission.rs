@@ -12,6 +12,7 @@
 //! `LM_TIME` (training seconds, 300), `LM_HORIZON` (curriculum horizon episodes, 300),
 //! `LM_THREADS` (1), `LM_BATCH` (256), `LM_WARMUP` (5000), `LM_EVAL` (held-out scenarios, 100),
 //! `LM_SEED` (7), `LM_UTD` (updates per insert, 1), `LM_GAMMA` (0.99), `LM_TAU` (0.005), `LM_LR` (3e-4),
+//! `LM_SET` (`test` or `validation`: the scenarios evaluated, test),
 //! `LM_DUMP` (print every 5th step of the first two evaluation episodes).
 
 use std::time::Instant;
@@ -244,13 +245,19 @@ fn main() -> anyhow::Result<()> {
         w.version,
     )?;
     let final_task = Task::final_for(&world);
+    // Design choices are made on the validation set; the test set is for reported figures.
+    let eval_set = match std::env::var("LM_SET").as_deref() {
+        Ok("validation") => ScenarioSet::Validation,
+        Ok("test") | Err(_) => ScenarioSet::Test,
+        Ok(other) => anyhow::bail!("LM_SET must be `test` or `validation`, got `{other}`"),
+    };
     let mut reports = Vec::new();
     for i in 0..n_eval {
         DUMP.store(
             i < 2 && std::env::var("LM_DUMP").is_ok(),
             std::sync::atomic::Ordering::Relaxed,
         );
-        let scen = Scenario::from_set(ScenarioSet::Test, i, &world.area, &world.scenario);
+        let scen = Scenario::from_set(eval_set, i, &world.area, &world.scenario);
         let ep = run_episode(
             &mut env,
             &mut metrics,

@@ -89,6 +89,9 @@ pub struct CheckpointMeta {
     pub replay_file: Option<String>,
     /// The learner configuration of the run.
     pub config: LearnerConfig,
+    /// The run's identity (absent in checkpoints written before it existed).
+    #[serde(default)]
+    pub run: Option<proto::RunIdentity>,
     /// Free-form state of the training loop (task ids, curriculum schedule, …).
     pub extra: serde_json::Value,
 }
@@ -356,6 +359,7 @@ mod tests {
             limiter_min_size: Some(20),
             replay_file: None,
             config: LearnerConfig::default(),
+            run: None,
             extra: serde_json::Value::Null,
         }
     }

@@ -61,6 +61,9 @@ pub struct LearnerCore {
     last_published_update: u64,
     episodes_since_checkpoint: u64,
     last_checkpoint: std::time::Instant,
+    /// This run's identity: drawn fresh, kept by checkpoints, a new epoch per resume. The
+    /// weights it publishes carry it, so daemons compare versions within it.
+    run: proto::RunIdentity,
     /// Free-form loop state saved with checkpoints.
     pub extra: serde_json::Value,
 }
@@ -78,6 +81,7 @@ impl LearnerCore {
             last_published_update: 0,
             episodes_since_checkpoint: 0,
             last_checkpoint: std::time::Instant::now(),
+            run: proto::RunIdentity::fresh(),
             extra: serde_json::Value::Null,
             device,
             learner,
@@ -226,11 +230,15 @@ impl LearnerCore {
         let p = self.learner.actor_params()?;
         self.weights_version += 1;
         self.last_published_update = self.learner.updates();
-        Ok(crate::weights::to_actor_weights(
-            &p,
-            self.weights_version,
-            self.last_published_update,
-        ))
+        Ok(
+            crate::weights::to_actor_weights(&p, self.weights_version, self.last_published_update)
+                .with_run(self.run),
+        )
+    }
+
+    /// This run's identity (`proto::RunIdentity`).
+    pub fn run(&self) -> proto::RunIdentity {
+        self.run
     }
 
     /// Starts an episode at curriculum progress `progress` (Algorithm 1 line 7: α_min from
@@ -272,6 +280,7 @@ impl LearnerCore {
             limiter_min_size: Some(self.limiter.min_size()),
             replay_file: None,
             config: self.cfg.clone(),
+            run: Some(self.run),
             extra: self.extra.clone(),
         };
         let replay = self.cfg.checkpoint_replay.then(|| self.replay.state());
@@ -321,6 +330,10 @@ impl LearnerCore {
         core.progress = meta.progress;
         core.weights_version = meta.weights_version;
         core.last_published_update = meta.last_published_update;
+        // The same run, one epoch on; a checkpoint from before run identities starts one.
+        core.run = meta
+            .run
+            .map_or_else(proto::RunIdentity::fresh, |r| r.resumed());
         core.extra = meta.extra;
         Ok(core)
     }
@@ -447,6 +460,10 @@ mod tests {
         a.save_checkpoint(dir.path()).unwrap();
         let mut b = LearnerCore::resume_sac(dir.path(), 1).unwrap();
         assert_eq!(b.progress(), a.progress());
+        // The same run, one epoch on; its weights say so.
+        assert_ne!(a.run().id, 0);
+        assert_eq!(b.run(), a.run().resumed());
+        assert_eq!(b.run().epoch, 1);
         let mut rng_b = rng.clone();
         for i in 60..90 {
             a.insert(&transition(&mut rng, i)).unwrap();
@@ -459,10 +476,11 @@ mod tests {
                 }
             }
         }
-        assert_eq!(
-            a.publish_weights().unwrap().params,
-            b.publish_weights().unwrap().params
-        );
+        let (wa, wb) = (a.publish_weights().unwrap(), b.publish_weights().unwrap());
+        assert_eq!(wa.params, wb.params);
+        assert_eq!((wa.run, wb.run), (a.run(), b.run()));
+        // Two fresh runs never share an identity.
+        assert_ne!(LearnerCore::sac(cfg()).run().id, a.run().id);
     }
 
     #[test]

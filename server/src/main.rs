@@ -82,7 +82,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let s = server::train::train(&opts, &stop)?;
             println!(
-                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={} frames_refused={} transitions_refused={}",
+                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={} frames_refused={} transitions_refused={} transport_errors={} run={}",
                 s.episodes,
                 s.env_steps,
                 s.updates,
@@ -98,6 +98,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     .map_or("-".into(), |v| format!("{v:.0}")),
                 s.input_skipped.frames_refused,
                 s.input_skipped.transitions_refused,
+                s.transport_errors,
+                s.run,
             );
             println!(
                 "policy lag (versions behind): {}",

@@ -70,6 +70,37 @@ fn run(
     }
 }
 
+/// One step of hover over CU 1 at H_min with the whole RF budget for it, after it is served:
+/// (Σ R_m in Mbps, P_total in W, the weighted EE term, the weighted speed term, the total).
+fn hover_step(preset: Preset) -> (f64, f64, f64, f64, f64) {
+    let cfg = preset.world();
+    let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
+    let mut sc = Scenario::from_set(ScenarioSet::Test, 0, &cfg.area, &cfg.scenario);
+    let cu = sc.node_xy(0);
+    sc.start = [cu[0], cu[1], cfg.area.altitude_min_m];
+    env.reset_with(sc, Task::final_for(&cfg)).unwrap();
+    let a3 = env.split_action_for_sensing_power(0.0);
+    let mut out = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for _ in 0..3 {
+        let a = env.action_from_world(&[0.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0]);
+        let s = env.step(&a).unwrap();
+        let w = &cfg.reward;
+        let p = &s.reward;
+        let spd = w.lambda_spd * (p.spd - w.spd_baseline);
+        let others = w.lambda_nav * p.nav + w.lambda_visit * p.visit + spd
+            - Task::final_for(&cfg).w_pen * (p.pen_rate + p.pen_sens)
+            + p.term;
+        out = (
+            s.rates_bps.iter().sum::<f64>() / 1e6,
+            s.p_total_w,
+            p.total - others,
+            spd,
+            p.total,
+        );
+    }
+    out
+}
+
 fn main() {
     let n: u64 = std::env::args()
         .nth(1)
@@ -85,14 +116,26 @@ fn main() {
         Preset::Finish,
         Preset::Guided,
         Preset::Efficient,
+        Preset::EfficientRadio,
+        Preset::EfficientTour,
+        Preset::EfficientHover,
     ] {
-        let cfg = preset.world();
+        let mut cfg = preset.world();
+        if let Ok(v) = std::env::var("RA_EE_PRICE") {
+            cfg.reward.ee_price_bit_per_j = v.parse().unwrap();
+        }
+        if let Ok(v) = std::env::var("RA_WINDOW") {
+            cfg.reward.cu_window_bit = v.parse().unwrap();
+        }
+        if let Ok(v) = std::env::var("RA_EE") {
+            cfg.reward.lambda_ee = v.parse().unwrap();
+        }
         let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
         let planner = |hover: u32| {
             let p = RefCell::new(MissionPlanner::new(hover));
             move |e: &UavIsacEnv| p.borrow_mut().act(e)
         };
-        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 7] = [
+        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 9] = [
             (
                 "greedy planner (completes)",
                 Box::new(greedy_nearest_action),
@@ -102,7 +145,9 @@ fn main() {
                 Box::new(|e: &UavIsacEnv| loiter_action(e, 150.0)),
             ),
             ("mission planner, no hover", Box::new(planner(0))),
+            ("mission planner, hover 5", Box::new(planner(5))),
             ("mission planner, hover 10", Box::new(planner(10))),
+            ("mission planner, hover 20", Box::new(planner(20))),
             (
                 // The same path with 20 % of the RF power for communication: what the
                 // reward pays for the power split.
@@ -140,6 +185,11 @@ fn main() {
         println!(
             "\n{} preset, final curriculum, first {n} test scenarios, γ = {gamma}",
             preset.name()
+        );
+        let (rate, p_total, ee_w, spd_w, total) = hover_step(preset);
+        println!(
+            "a hover step over a served CU at H_min, whole RF budget to it: Σ R = {rate:.1} Mbps, \
+             P_total = {p_total:.1} W, EE term {ee_w:.1}, speed term {spd_w:.1}, reward {total:.1}"
         );
         println!(
             "{:<32} {:>12} {:>14} {:>11} {:>8} {:>9} | {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}",
@@ -193,11 +243,13 @@ fn main() {
                     "planner",
                     "loiter",
                     "mission",
+                    "mission_hover5",
                     "mission_hover10",
+                    "mission_hover20",
                     "split20",
                     "fast",
                     "leave"
-                ][line.len() % 7]
+                ][line.len() % 9]
             ));
         }
     }

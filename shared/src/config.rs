@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -108,16 +108,35 @@ pub enum Preset {
     /// On the linear split a3 ≈ 0 is half the budget for sensing; here it is 0.16 W, and the
     /// 0.5–1.2 W a service needs sits at a3 ≈ −0.4 … −0.6.
     EfficientRadio,
+    /// `efficient_radio` with the tracked node taken from the shortest path through the
+    /// unserved nodes (TrackedOrder::Tour) instead of the nearest one: the learner sees and
+    /// is paid for the planner's visiting order, not the greedy one.
+    EfficientTour,
+    /// `efficient_tour` that pays a finite hover over each CU after serving it: a service
+    /// window of 2 Gbit per CU (≈ 14 steps at 145 Mbps, part of it spent on the way in and
+    /// out of d_th) paid by the EE term, and no speed term while the UAV is in an open window
+    /// (SpeedForm::SymmetricOutsideWindows), since the symmetric term charges a hover 31 a
+    /// step, more than the 24 its bits earn over the priced energy. The planner frontier
+    /// gains EE only by hovering; a learner that never hovers cannot reach it. Sized with
+    /// `examples/reward_analysis.rs` at γ = 0.95: the mission planner's discounted return is
+    /// −205.8 without hover, −173.6 / −158.2 / −276.2 with 5 / 10 / 20 steps (107 steps at
+    /// 0.69 Mbit/J is the best of them), a loiterer's −958 and a leaver's −3646; with a
+    /// 1 Gbit window no hover is best. (Charging only speed above V_eco everywhere,
+    /// SpeedForm::OverOnly, was tried first: the learner then flew at 12 m/s, 92 % at 166.5
+    /// steps and 0.43 Mbit/J, README "Making it learn".)
+    EfficientHover,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 6] = [
+    pub const ALL: [Preset; 8] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
         Preset::Guided,
         Preset::Efficient,
         Preset::EfficientRadio,
+        Preset::EfficientTour,
+        Preset::EfficientHover,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -128,6 +147,8 @@ impl Preset {
             "guided" => Ok(Preset::Guided),
             "efficient" => Ok(Preset::Efficient),
             "efficient_radio" => Ok(Preset::EfficientRadio),
+            "efficient_tour" => Ok(Preset::EfficientTour),
+            "efficient_hover" => Ok(Preset::EfficientHover),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -140,6 +161,8 @@ impl Preset {
             Preset::Guided => "guided",
             Preset::Efficient => "efficient",
             Preset::EfficientRadio => "efficient_radio",
+            Preset::EfficientTour => "efficient_tour",
+            Preset::EfficientHover => "efficient_hover",
         }
     }
 
@@ -152,6 +175,8 @@ impl Preset {
                 | Preset::Guided
                 | Preset::Efficient
                 | Preset::EfficientRadio
+                | Preset::EfficientTour
+                | Preset::EfficientHover
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -165,21 +190,41 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::Guided | Preset::Efficient | Preset::EfficientRadio
+            Preset::Guided
+                | Preset::Efficient
+                | Preset::EfficientRadio
+                | Preset::EfficientTour
+                | Preset::EfficientHover
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
         }
-        if matches!(self, Preset::Efficient | Preset::EfficientRadio) {
+        if matches!(
+            self,
+            Preset::Efficient
+                | Preset::EfficientRadio
+                | Preset::EfficientTour
+                | Preset::EfficientHover
+        ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
             w.reward.ee_bits_scale_bps = 1.0e8;
             w.reward.lambda_ee = 40.0;
         }
-        if self == Preset::EfficientRadio {
+        if matches!(
+            self,
+            Preset::EfficientRadio | Preset::EfficientTour | Preset::EfficientHover
+        ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
             w.power.beta_softmax_sharpness = 10.0;
+        }
+        if matches!(self, Preset::EfficientTour | Preset::EfficientHover) {
+            w.tracked_order = TrackedOrder::Tour;
+        }
+        if self == Preset::EfficientHover {
+            w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
+            w.reward.cu_window_bit = 2.0e9;
         }
         w
     }
@@ -490,6 +535,36 @@ pub struct RewardConfig {
     pub ee_price_bit_per_j: f64,
     /// Bit rate that counts as one unit of the `bits_minus_energy` term.
     pub ee_bits_scale_bps: f64,
+    /// How the speed term reads the horizontal speed (spec: `symmetric`).
+    pub spd_form: SpeedForm,
+    /// A served CU's service window, in bits: what a CU receives after it is served while
+    /// the UAV is within d_th of it is paid by the `bits_minus_energy` term up to this many
+    /// bits per CU, beyond that not at all (0: no window, every bit paid, the spec's count).
+    /// Hovering over a served CU is the most efficient thing the UAV can do (≈ 145 Mbps at
+    /// 95 W, 1.5 Mbit/J, above any η*), so with every bit paid a hover pays without end and
+    /// a policy that hovers until the step cap beats one that finishes; a window pays a
+    /// finite hover over each CU, the planner's hover knob, and the observation shows each
+    /// window's use (the CU's served slot: 0.5 at service, 1 when used up). The metrics
+    /// count every bit either way.
+    pub cu_window_bit: f64,
+}
+
+/// How R_spd reads the horizontal speed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SpeedForm {
+    /// Spec §3.8: R_spd = 1 − |‖v_xy‖ − V_eco| / V_max; hovering costs as much as flying
+    /// V_eco too fast.
+    #[default]
+    Symmetric,
+    /// R_spd = 1 − max(0, ‖v_xy‖ − V_eco) / V_max: only speed above V_eco costs. Slower
+    /// flight and hover are priced by the energy they use (with `bits_minus_energy`) and
+    /// by the steps they take, not by this term.
+    OverOnly,
+    /// The spec's symmetric term, except within a served CU's open service window
+    /// (`reward.cu_window_bit`: within d_th of it, window not used up), where R_spd = 1:
+    /// the term prices transit, and a hover that serves is not transit.
+    SymmetricOutsideWindows,
 }
 
 /// How the per-step EE term enters the reward total.
@@ -525,6 +600,8 @@ impl Default for RewardConfig {
             ee_form: EeForm::Normalised,
             ee_price_bit_per_j: 0.9e6,
             ee_bits_scale_bps: 1.0e8,
+            spd_form: SpeedForm::Symmetric,
+            cu_window_bit: 0.0,
         }
     }
 }
@@ -588,6 +665,28 @@ pub struct WorldConfig {
     pub scenario: ScenarioConfig,
     pub task: TaskDefaults,
     pub observation: ObservationMode,
+    /// Which unserved node the tracked-node observations (and, under `tour`, the nav term)
+    /// refer to.
+    pub tracked_order: TrackedOrder,
+}
+
+/// Which unserved node is "tracked": the one slots 12–14 of the tracked observation modes
+/// describe and the tracked frame is aligned with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrackedOrder {
+    /// The unserved node nearest in 3-D (the nav term's node in spec §3.8): a greedy
+    /// visiting order, 106.6 steps a mission for the planner that follows it against 83.5 on
+    /// the shortest of the 720 orders.
+    #[default]
+    Nearest,
+    /// The first node of the shortest horizontal path from the UAV's position through every
+    /// unserved node (all orders of the remaining nodes), and the nav term pays progress
+    /// towards that node instead of the nearest. A pure function of the state: while the UAV
+    /// flies straight at that node the same path stays the shortest (its length falls by
+    /// the distance flown; no other path's can fall faster), so the tracked node does not
+    /// flicker.
+    Tour,
 }
 
 impl WorldConfig {
@@ -707,6 +806,7 @@ impl WorldConfig {
         positive("reward.eta_ref_bit_per_j", r.eta_ref_bit_per_j)?;
         non_negative("reward.ee_price_bit_per_j", r.ee_price_bit_per_j)?;
         positive("reward.ee_bits_scale_bps", r.ee_bits_scale_bps)?;
+        non_negative("reward.cu_window_bit", r.cu_window_bit)?;
         let sc = &self.scenario;
         non_negative("scenario.node_margin_m", sc.node_margin_m)?;
         non_negative("scenario.min_node_separation_m", sc.min_node_separation_m)?;

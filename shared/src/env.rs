@@ -4,7 +4,7 @@
 
 use crate::config::{
     ACT_DIM, Ablation, ConfigError, EeForm, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM,
-    ObservationMode, SensingSplit, Task, WorldConfig,
+    ObservationMode, SensingSplit, SpeedForm, Task, TrackedOrder, WorldConfig,
 };
 use crate::physics::{self, Derived};
 use crate::scenario::{Scenario, ScenarioSet};
@@ -177,6 +177,9 @@ pub struct UavState {
     pub t: u32,
     /// Σ η̂ over the episode so far (for the terminal EE bonus).
     pub ee_norm_sum: f64,
+    /// Bits each CU has received within d_th after it was served (its service window's
+    /// use, `reward.cu_window_bit`).
+    pub window_bits: [f64; NUM_CUS],
     /// `Running` until the episode ends.
     pub outcome: Outcome,
 }
@@ -191,6 +194,7 @@ impl UavState {
             energy_j: 0.0,
             t: 0,
             ee_norm_sum: 0.0,
+            window_bits: [0.0; NUM_CUS],
             outcome: Outcome::Running,
         }
     }
@@ -230,6 +234,8 @@ pub struct UavIsacEnv {
     nodes: [[f64; 3]; NUM_NODES],
     /// 3-D distance from q_t to every node, kept from the last step (nav and arrivals need it).
     dist_t: [f64; NUM_NODES],
+    /// Horizontal node-to-node distances of the scenario (the tour order needs them).
+    pair_xy: [[f64; NUM_NODES]; NUM_NODES],
 }
 
 #[inline]
@@ -265,15 +271,61 @@ fn nearest_unserved(dist: &[f64; NUM_NODES], served: &[bool; NUM_NODES]) -> Opti
     best
 }
 
-/// [`nearest_unserved`] as (index, unit horizontal bearing from `q`, horizontal distance);
-/// the bearing is (1, 0) when the UAV is exactly above the node.
-fn tracked_node(
+/// The first node of the shortest horizontal path from `q` through every unserved node
+/// (all orders of the remaining nodes, at most 720; ties to the first order found, which
+/// tries lower indices first); `None` when all are served.
+fn tour_first(
     q: [f64; 3],
     nodes: &[[f64; 3]; NUM_NODES],
-    dist: &[f64; NUM_NODES],
+    pair_xy: &[[f64; NUM_NODES]; NUM_NODES],
     served: &[bool; NUM_NODES],
-) -> Option<(usize, [f64; 2], f64)> {
-    let j = nearest_unserved(dist, served)?;
+) -> Option<usize> {
+    // Depth-first over the remaining nodes with the path so far as a bound.
+    fn rest(
+        from: usize,
+        left: &mut [bool; NUM_NODES],
+        n_left: usize,
+        pair_xy: &[[f64; NUM_NODES]; NUM_NODES],
+        so_far: f64,
+        best: f64,
+    ) -> f64 {
+        if n_left == 0 {
+            return so_far;
+        }
+        let mut best = best;
+        for j in 0..NUM_NODES {
+            if left[j] {
+                let len = so_far + pair_xy[from][j];
+                if len < best {
+                    left[j] = false;
+                    best = best.min(rest(j, left, n_left - 1, pair_xy, len, best));
+                    left[j] = true;
+                }
+            }
+        }
+        best
+    }
+    let mut left = served.map(|b| !b);
+    let n_left = left.iter().filter(|&&b| b).count();
+    let mut best: Option<(usize, f64)> = None;
+    for j in 0..NUM_NODES {
+        if left[j] {
+            let first = ((nodes[j][0] - q[0]).powi(2) + (nodes[j][1] - q[1]).powi(2)).sqrt();
+            let bound = best.map_or(f64::INFINITY, |(_, b)| b);
+            left[j] = false;
+            let len = rest(j, &mut left, n_left - 1, pair_xy, first, bound);
+            left[j] = true;
+            if len < bound {
+                best = Some((j, len));
+            }
+        }
+    }
+    best.map(|(j, _)| j)
+}
+
+/// The node at index `j` as (index, unit horizontal bearing from `q`, horizontal distance);
+/// the bearing is (1, 0) when the UAV is exactly above the node.
+fn bearing_to(q: [f64; 3], nodes: &[[f64; 3]; NUM_NODES], j: usize) -> (usize, [f64; 2], f64) {
     let (dx, dy) = (nodes[j][0] - q[0], nodes[j][1] - q[1]);
     let r = (dx * dx + dy * dy).sqrt();
     let u = if r > 1e-9 {
@@ -281,10 +333,36 @@ fn tracked_node(
     } else {
         [1.0, 0.0]
     };
-    Some((j, u, r))
+    (j, u, r)
 }
 
 impl UavIsacEnv {
+    /// The tracked node at position `q` with 3-D distances `dist` and served mask `served`
+    /// ([`TrackedOrder`]); `None` when all are served.
+    fn tracked_index(
+        &self,
+        q: [f64; 3],
+        dist: &[f64; NUM_NODES],
+        served: &[bool; NUM_NODES],
+    ) -> Option<usize> {
+        match self.cfg.tracked_order {
+            TrackedOrder::Nearest => nearest_unserved(dist, served),
+            TrackedOrder::Tour => tour_first(q, &self.nodes, &self.pair_xy, served),
+        }
+    }
+
+    /// [`Self::tracked_index`] as (index, unit horizontal bearing from `q`, horizontal
+    /// distance).
+    fn tracked_node(
+        &self,
+        q: [f64; 3],
+        dist: &[f64; NUM_NODES],
+        served: &[bool; NUM_NODES],
+    ) -> Option<(usize, [f64; 2], f64)> {
+        self.tracked_index(q, dist, served)
+            .map(|j| bearing_to(q, &self.nodes, j))
+    }
+
     /// A validated environment, reset to scenario 0 of the training set at the final task.
     pub fn new(cfg: WorldConfig, ablation: Ablation) -> Result<Self, ConfigError> {
         cfg.validate()?;
@@ -299,6 +377,7 @@ impl UavIsacEnv {
             task,
             state: UavState::at_start(scenario.start),
             nodes: [[0.0; 3]; NUM_NODES],
+            pair_xy: [[0.0; NUM_NODES]; NUM_NODES],
             dist_t: [0.0; NUM_NODES],
         };
         env.reset_with(scenario, task)?;
@@ -346,6 +425,12 @@ impl UavIsacEnv {
             let p = scenario.node_xy(j);
             self.nodes[j] = [p[0], p[1], 0.0];
             self.dist_t[j] = dist3(scenario.start, self.nodes[j]);
+        }
+        for i in 0..NUM_NODES {
+            for j in 0..NUM_NODES {
+                let (a, b) = (self.nodes[i], self.nodes[j]);
+                self.pair_xy[i][j] = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+            }
         }
         self.state = UavState::at_start(scenario.start);
         self.observation(scenario.start, [0.0; 3], 0)
@@ -493,7 +578,8 @@ impl UavIsacEnv {
             return None;
         }
         let q = self.state.position_m;
-        tracked_node(q, &self.nodes, &self.dist_t, &self.state.served).map(|(_, u, _)| u)
+        self.tracked_node(q, &self.dist_t, &self.state.served)
+            .map(|(_, u, _)| u)
     }
 
     /// A world-frame action (spec §3.1: a0, a1 along x and y) as this environment reads
@@ -530,6 +616,7 @@ impl UavIsacEnv {
         // 8–9. Reward parts, outcome and terminal settlement.
         let t_next = self.state.t + 1;
         let ee_norm_sum = self.state.ee_norm_sum;
+        let (paid_bps, window_bits, in_open_window) = self.paid_rate(&radio, &service);
         let (reward, outcome, ee_norm_sum) = self.reward_parts(
             &radio,
             &service,
@@ -540,6 +627,8 @@ impl UavIsacEnv {
                 energy,
                 t_next,
                 ee_norm_sum,
+                paid_bps,
+                in_open_window,
             },
         );
 
@@ -551,6 +640,7 @@ impl UavIsacEnv {
             energy_j: energy,
             t: t_next,
             ee_norm_sum,
+            window_bits,
             outcome,
         };
 
@@ -708,6 +798,30 @@ impl UavIsacEnv {
         }
     }
 
+    /// The bit rate the `bits_minus_energy` term pays this step, each CU's service-window
+    /// use after it, and whether the UAV is in an open window (one not used up before this
+    /// step): a CU served in b_{t+1} with the UAV within d_th of it is paid only what
+    /// is left of its window (`reward.cu_window_bit`; 0 pays every bit).
+    fn paid_rate(&self, radio: &Radio, service: &Service) -> (f64, [f64; NUM_CUS], bool) {
+        let window = self.cfg.reward.cu_window_bit;
+        let dt = self.cfg.kinematics.dt_s;
+        let mut used = self.state.window_bits;
+        let mut paid = 0.0;
+        let mut in_open_window = false;
+        for m in 0..NUM_CUS {
+            let r = radio.rates[m];
+            if window > 0.0 && service.served[m] && radio.dist[m] <= self.task.d_th_m {
+                let left = (window - used[m]).max(0.0);
+                in_open_window |= left > 0.0;
+                paid += (r * dt).min(left) / dt;
+                used[m] += r * dt;
+            } else {
+                paid += r;
+            }
+        }
+        (paid, used, in_open_window)
+    }
+
     /// Steps 8–9: every reward part, the outcome with its terminal settlement, the weighted
     /// total (ablations applied), and the updated running sum of η̂.
     fn reward_parts(
@@ -722,10 +836,23 @@ impl UavIsacEnv {
         let rates = radio.rates;
         let mut near_t = f64::INFINITY;
         let mut near_next = f64::INFINITY;
-        for j in 0..NUM_NODES {
-            if !served_t[j] {
-                near_t = near_t.min(self.dist_t[j]);
-                near_next = near_next.min(radio.dist[j]);
+        match cfg.tracked_order {
+            TrackedOrder::Nearest => {
+                for j in 0..NUM_NODES {
+                    if !served_t[j] {
+                        near_t = near_t.min(self.dist_t[j]);
+                        near_next = near_next.min(radio.dist[j]);
+                    }
+                }
+            }
+            // Progress towards the node the tour visits next (chosen at q_t, like the spec's
+            // nearest node).
+            TrackedOrder::Tour => {
+                if let Some(j) = self.tracked_index(self.state.position_m, &self.dist_t, &served_t)
+                {
+                    near_t = self.dist_t[j];
+                    near_next = radio.dist[j];
+                }
             }
         }
         let nav = if near_t.is_finite() {
@@ -739,11 +866,15 @@ impl UavIsacEnv {
         let ee_term = match rw.ee_form {
             EeForm::Normalised => ee - rw.ee_baseline,
             EeForm::BitsMinusEnergy => {
-                (rates[0] + rates[1] + rates[2] - rw.ee_price_bit_per_j * m.p_total)
-                    / rw.ee_bits_scale_bps
+                (m.paid_bps - rw.ee_price_bit_per_j * m.p_total) / rw.ee_bits_scale_bps
             }
         };
-        let spd = 1.0 - (m.speed_xy - d.v_eco).abs() / k.v_max_mps;
+        let spd = match rw.spd_form {
+            SpeedForm::Symmetric => 1.0 - (m.speed_xy - d.v_eco).abs() / k.v_max_mps,
+            SpeedForm::OverOnly => 1.0 - (m.speed_xy - d.v_eco).max(0.0) / k.v_max_mps,
+            SpeedForm::SymmetricOutsideWindows if m.in_open_window => 1.0,
+            SpeedForm::SymmetricOutsideWindows => 1.0 - (m.speed_xy - d.v_eco).abs() / k.v_max_mps,
+        };
         let mut pen_rate = 0.0;
         for r in rates {
             pen_rate += (task.r_min_bps - r).max(0.0) / task.r_min_bps;
@@ -857,7 +988,7 @@ impl UavIsacEnv {
                 }
             }
             ObservationMode::TrackedNode => {
-                if let Some(j) = nearest_unserved(dist, served) {
+                if let Some(j) = self.tracked_index(q, dist, served) {
                     let n = self.nodes[j];
                     o[12] = ((n[0] - q[0]) / side) as f32;
                     o[13] = ((n[1] - q[1]) / side) as f32;
@@ -865,7 +996,7 @@ impl UavIsacEnv {
                 }
             }
             ObservationMode::TrackedFrame => {
-                if let Some((j, u, r)) = tracked_node(q, &self.nodes, dist, served) {
+                if let Some((j, u, r)) = self.tracked_node(q, dist, served) {
                     o[3] = ((v[0] * u[0] + v[1] * u[1]) / k.v_max_mps) as f32;
                     o[4] = ((-v[0] * u[1] + v[1] * u[0]) / k.v_max_mps) as f32;
                     o[12] = (r / FRAME_NEAR_M).min(1.0) as f32;
@@ -876,6 +1007,15 @@ impl UavIsacEnv {
         }
         for j in 0..NUM_NODES {
             o[15 + j] = if served[j] { 1.0 } else { 0.0 };
+        }
+        // With a service window a served CU's slot shows its use: 0.5 at service, 1 used up.
+        let window = cfg.reward.cu_window_bit;
+        if window > 0.0 {
+            for m in 0..NUM_CUS {
+                if served[m] {
+                    o[15 + m] = (0.5 + 0.5 * (self.state.window_bits[m] / window).min(1.0)) as f32;
+                }
+            }
         }
         o[21] = (1.0 - f64::from(t) / f64::from(k.n_max)) as f32;
         o
@@ -937,6 +1077,10 @@ struct Motion {
     t_next: u32,
     /// Σ η̂ before this step.
     ee_norm_sum: f64,
+    /// Σ R_m the `bits_minus_energy` term pays for (all of it without a service window).
+    paid_bps: f64,
+    /// Within d_th of a served CU whose service window is not used up.
+    in_open_window: bool,
 }
 
 #[cfg(test)]

@@ -34,13 +34,17 @@ struct Daemon {
 
 impl Daemon {
     fn spawn(fleet: &Fleet) -> Self {
+        Self::spawn_as(fleet, 3)
+    }
+
+    fn spawn_as(fleet: &Fleet, actor_id: u32) -> Self {
         let mut child = Command::new(cargo_bin("onboard"))
             .args([
                 "train",
                 "--fleet",
                 fleet.as_str(),
                 "--actor-id",
-                "3",
+                &actor_id.to_string(),
                 "--batch",
                 "16",
             ])
@@ -183,10 +187,17 @@ fn bad_frames_and_an_unflyable_task_do_not_end_the_daemon() {
     server.publish_task(unflyable);
     std::thread::sleep(Duration::from_millis(800));
     daemon.assert_running();
-    // Garbage on the command and task topics.
+    // Garbage on every topic the daemon reads: commands, task, weights, heartbeats.
     let good_cmd = proto::wire::encode(&proto::Control::Start { actor: None }, 0, 1).unwrap();
     let good_task = proto::wire::encode(&task(9), 0, 1).unwrap();
-    for (topic, good) in [("control/to-onboard", good_cmd), ("task", good_task)] {
+    let good_weights = proto::wire::encode(&proto::samples::weights_small(), 0, 1).unwrap();
+    let good_beat = proto::wire::encode(&proto::samples::heartbeat(), 0, 1).unwrap();
+    for (topic, good) in [
+        ("control/to-onboard", good_cmd),
+        ("task", good_task),
+        ("weights", good_weights),
+        ("heartbeat/to-onboard", good_beat),
+    ] {
         let mut inj = RawInjector::open(&cfg, topic).unwrap();
         for f in bad_frames(&good) {
             inj.send(&f).unwrap();
@@ -246,10 +257,21 @@ fn server_train_skips_corrupted_frames_and_finishes() {
     .stderr(Stdio::piped())
     .spawn()
     .unwrap();
+    // Garbage on every topic the server reads: transitions, summaries, telemetry, heartbeats.
     let good_batch = proto::wire::encode(&proto::samples::transition_batch(), 0, 0xbad).unwrap();
     let good_summary = proto::wire::encode(&proto::samples::summary(), 0, 0xbad).unwrap();
+    let good_telemetry = proto::wire::encode(&proto::samples::telemetry(), 0, 0xbad).unwrap();
+    let mut beat = proto::samples::heartbeat();
+    if let proto::Control::Heartbeat(h) = &mut beat {
+        h.role = proto::Role::Onboard;
+        h.actor_id = Some(9);
+        h.acks.clear();
+    }
+    let good_beat = proto::wire::encode(&beat, 0, 0xbad).unwrap();
     let mut transitions = RawInjector::open(&cfg, "transitions").unwrap();
     let mut summaries = RawInjector::open(&cfg, "summaries").unwrap();
+    let mut telemetry = RawInjector::open(&cfg, "telemetry").unwrap();
+    let mut beats = RawInjector::open(&cfg, "heartbeat/to-server").unwrap();
     // wait until the server listens, then inject
     let end = Instant::now() + Duration::from_secs(30);
     let mut sent = 0;
@@ -260,6 +282,12 @@ fn server_train_skips_corrupted_frames_and_finishes() {
         }
         for f in bad_frames(&good_summary) {
             reached += summaries.send(&f).unwrap();
+        }
+        for f in bad_frames(&good_telemetry) {
+            reached += telemetry.send(&f).unwrap();
+        }
+        for f in bad_frames(&good_beat) {
+            reached += beats.send(&f).unwrap();
         }
         if reached > 0 {
             sent += 1;
@@ -340,5 +368,226 @@ fn a_fresh_server_after_a_kill_9_gets_its_episodes() {
         .parse()
         .unwrap();
     assert_eq!(episodes, 12, "{stdout}\n{}", daemon.log());
+    remove_fleet_files(&fleet);
+}
+
+/// `smoke.toml` with a large episode budget and `time_budget_s` seconds, written to `dir`.
+fn long_smoke(dir: &std::path::Path, time_budget_s: u64) -> std::path::PathBuf {
+    let smoke =
+        std::fs::read_to_string(workspace_root().join("deploy/profiles/smoke.toml")).unwrap();
+    let long = smoke
+        .replace("episodes = 12\n", "episodes = 100000\n")
+        .replace(
+            "time_budget_s = 120\n",
+            &format!("time_budget_s = {time_budget_s}\n"),
+        );
+    assert_ne!(long, smoke, "smoke.toml changed shape; adjust this test");
+    let path = dir.join(format!("long-{time_budget_s}.toml"));
+    std::fs::write(&path, long).unwrap();
+    path
+}
+
+/// Lines of `metrics.jsonl` (one per episode the server took in) written by `actor`.
+fn episodes_of(metrics: &std::path::Path, actor: u32) -> usize {
+    let needle = format!("\"actor\":{actor},");
+    std::fs::read_to_string(metrics)
+        .map_or(0, |s| s.lines().filter(|l| l.contains(&needle)).count())
+}
+
+/// Waits until `f` holds or `within` passes (then fails the test, naming `what`).
+fn wait_until(within: Duration, what: &str, mut f: impl FnMut() -> bool) {
+    let end = Instant::now() + within;
+    while !f() {
+        assert!(Instant::now() < end, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// `s` without its terminal colour sequences (ESC [ … m), as tracing writes them.
+fn strip_ansi(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    let mut chars = s.chars();
+    while let Some(c) = chars.next() {
+        if c == '\u{1b}' {
+            for c in chars.by_ref() {
+                if c == 'm' {
+                    break;
+                }
+            }
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// `key=` of a `key=value` summary line.
+fn summary_value<'a>(stdout: &'a str, key: &str) -> &'a str {
+    stdout
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix(key).and_then(|r| r.strip_prefix('=')))
+        .unwrap_or_else(|| panic!("no {key}= in {stdout}"))
+}
+
+#[test]
+fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
+    // kill -9 leaves only the last periodic checkpoint; the resumed process continues its
+    // episode count and replay from there, keeps the run's identity one epoch on, and the
+    // daemon flies its weights although their versions may lie below what the dead
+    // process had already published.
+    let fleet = fleet("resume");
+    let dir = tempfile::tempdir().unwrap();
+    let profile = long_smoke(dir.path(), 60);
+    let out = dir.path().join("run");
+    let mut daemon = Daemon::spawn(&fleet);
+    let first_log = dir.path().join("first.log");
+    let mut first = server_train(&fleet, &profile, &out)
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&first_log).unwrap())
+        .spawn()
+        .unwrap();
+    let metrics = out.join("metrics.jsonl");
+    // past two checkpoints (every 4 episodes)
+    wait_until(
+        Duration::from_secs(60),
+        "10 episodes of the first server",
+        || episodes_of(&metrics, 3) >= 10,
+    );
+    first.kill().unwrap(); // SIGKILL: no final checkpoint
+    first.wait().unwrap();
+    let before = episodes_of(&metrics, 3);
+    let log = strip_ansi(&std::fs::read_to_string(&first_log).unwrap());
+    let run_line = log
+        .lines()
+        .find(|l| l.contains("learner run"))
+        .unwrap_or_else(|| panic!("the server names its run: {log}"));
+    let run0 = run_line
+        .split_whitespace()
+        .find_map(|w| w.strip_prefix("run="))
+        .map(|r| {
+            r.trim_end_matches(|c: char| !c.is_ascii_hexdigit())
+                .to_string()
+        })
+        .unwrap_or_else(|| panic!("no run= in {run_line}"));
+    let id = run0.rsplit_once('.').map(|(id, _)| id.to_string()).unwrap();
+    assert!(run0.ends_with(".0"), "a fresh run is epoch 0: {run0}");
+    let resumed = server_train(&fleet, &profile, &out)
+        .args(["--resume-existing", "--time-budget-s", "15"])
+        .output()
+        .unwrap();
+    daemon.assert_running();
+    let stdout = String::from_utf8_lossy(&resumed.stdout);
+    let dlog = daemon.log();
+    assert!(
+        resumed.status.success(),
+        "{}\n{dlog}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    assert_eq!(summary_value(&stdout, "run"), format!("{id}.1"), "{stdout}");
+    // It continued the count from the checkpoint (episode 8 at the latest) and took in
+    // episodes flown with its own weights.
+    let episodes: u64 = summary_value(&stdout, "episodes").parse().unwrap();
+    assert!(episodes >= 8 + 3, "{stdout}");
+    assert!(
+        episodes_of(&metrics, 3) > before,
+        "the resumed run got episodes: {dlog}"
+    );
+    assert!(
+        dlog.contains(&format!("{id}.1")),
+        "the daemon took the resumed epoch: {dlog}"
+    );
+    assert!(
+        !dlog.contains("stale"),
+        "no weights of the resumed run refused: {dlog}"
+    );
+    remove_fleet_files(&fleet);
+}
+
+#[test]
+fn a_daemon_killed_mid_episode_is_replaced_and_the_server_learns_on() {
+    let fleet = fleet("dkill");
+    let dir = tempfile::tempdir().unwrap();
+    let profile = long_smoke(dir.path(), 25);
+    let out = dir.path().join("run");
+    let mut a = Daemon::spawn_as(&fleet, 3);
+    let server = server_train(&fleet, &profile, &out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let metrics = out.join("metrics.jsonl");
+    wait_until(Duration::from_secs(30), "episodes of daemon 3", || {
+        episodes_of(&metrics, 3) >= 3
+    });
+    a.child.kill().unwrap(); // SIGKILL mid-episode
+    let _ = a.log();
+    let killed_at = Instant::now();
+    let mut b = Daemon::spawn_as(&fleet, 4);
+    wait_until(
+        Duration::from_secs(20),
+        "episodes of the replacement daemon",
+        || episodes_of(&metrics, 4) >= 2,
+    );
+    let took = killed_at.elapsed();
+    b.assert_running();
+    let out_s = server.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out_s.stdout);
+    let blog = b.log();
+    assert!(
+        out_s.status.success(),
+        "server train ended when its daemon died: {}\n{blog}",
+        String::from_utf8_lossy(&out_s.stderr)
+    );
+    // The replacement flew within the server's hold state at once (a held daemon would
+    // show no episode until the server's next Start; 2 s for the state plus two short
+    // episodes of a free-running daemon).
+    assert!(took < Duration::from_secs(15), "{took:?}\n{blog}");
+    // The dead daemon's partial episode never ended, so it has no summary; what it sent
+    // arrived or is counted lost: the server's counts stay consistent and finite.
+    let lost: u64 = summary_value(&stdout, "transitions_lost").parse().unwrap();
+    let env_steps: u64 = summary_value(&stdout, "env_steps").parse().unwrap();
+    assert!(env_steps > 0 && lost < env_steps, "{stdout}");
+    remove_fleet_files(&fleet);
+}
+
+#[test]
+fn three_daemons_one_killed_and_restarted_all_feed_one_server() {
+    let fleet = fleet("three");
+    let dir = tempfile::tempdir().unwrap();
+    let profile = long_smoke(dir.path(), 30);
+    let out = dir.path().join("run");
+    let mut daemons: Vec<Daemon> = (3..6).map(|id| Daemon::spawn_as(&fleet, id)).collect();
+    let server = server_train(&fleet, &profile, &out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let metrics = out.join("metrics.jsonl");
+    wait_until(
+        Duration::from_secs(40),
+        "episodes of all three daemons",
+        || (3..6).all(|id| episodes_of(&metrics, id) >= 2),
+    );
+    daemons[1].child.kill().unwrap();
+    let _ = daemons[1].log();
+    let before = episodes_of(&metrics, 4);
+    daemons[1] = Daemon::spawn_as(&fleet, 4);
+    wait_until(
+        Duration::from_secs(25),
+        "episodes of the restarted daemon 4",
+        || episodes_of(&metrics, 4) >= before + 2,
+    );
+    let out_s = server.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out_s.stdout);
+    let logs: Vec<String> = daemons.iter_mut().map(|d| d.log()).collect();
+    assert!(
+        out_s.status.success(),
+        "{}\n{logs:?}",
+        String::from_utf8_lossy(&out_s.stderr)
+    );
+    let lost: u64 = summary_value(&stdout, "transitions_lost").parse().unwrap();
+    let env_steps: u64 = summary_value(&stdout, "env_steps").parse().unwrap();
+    assert!(lost < env_steps, "{stdout}");
     remove_fleet_files(&fleet);
 }

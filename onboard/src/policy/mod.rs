@@ -59,6 +59,8 @@ pub struct ActorPolicy {
     layer_sizes: Box<[u32]>,
     head: HeadKind,
     version: u64,
+    /// Id of the learner run that published these weights (0: none, e.g. a file).
+    run_id: u64,
     kernel: KernelKind,
     buf_a: Box<[Block]>,
     buf_b: Box<[Block]>,
@@ -104,6 +106,7 @@ impl ActorPolicy {
             layer_sizes: layer_sizes.into(),
             head,
             version,
+            run_id: 0,
             kernel: KernelKind::detect(),
             buf_a: vec![Block::ZERO; max_blocks].into_boxed_slice(),
             buf_b: vec![Block::ZERO; max_blocks].into_boxed_slice(),
@@ -222,6 +225,18 @@ impl ActorPolicy {
     /// Version of these weights (the server's monotone counter).
     pub fn version(&self) -> u64 {
         self.version
+    }
+
+    /// Id of the learner run that published these weights (`proto::RunIdentity::id`; 0 for
+    /// weights of no run).
+    pub fn run_id(&self) -> u64 {
+        self.run_id
+    }
+
+    /// The same policy, tagged as published by run `run_id`.
+    pub fn with_run_id(mut self, run_id: u64) -> Self {
+        self.run_id = run_id;
+        self
     }
 
     /// The kernel this policy runs.

@@ -49,7 +49,12 @@ pub use liveness::PeerStatus;
 pub use onboard::{OnboardLink, SEND_WINDOW};
 pub use port::{Delivery, RawInjector, SendReport};
 pub use server::{ServerCounters, ServerLink, StreamStats};
-pub use weights::{WeightsReceiver, WeightsThread, spawn_weights_receiver};
+pub use weights::{WeightsReceiver, WeightsSource, WeightsThread, spawn_weights_receiver};
+
+/// A random non-zero id for a new learner run ([`crate::RunIdentity::fresh`]).
+pub(crate) fn random_run_id() -> u64 {
+    port::random_id()
+}
 
 use crate::wire::DecodeError;
 

@@ -206,6 +206,11 @@ impl OnboardLink {
             frames_rejected: self.task.frames_rejected + self.commands.frames_rejected,
             frames_lost: self.commands.frames_lost,
             peer_losses: self.shared.peer_losses.load(Ordering::Relaxed),
+            transport_errors: self.transitions.transport_errors
+                + self.summaries.transport_errors
+                + self.telemetry.transport_errors
+                + self.task.transport_errors
+                + self.commands.transport_errors,
         }
     }
 

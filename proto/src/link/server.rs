@@ -48,6 +48,9 @@ pub struct ServerCounters {
     /// longest silent of a table full at [`MAX_STREAMS`]; their loss counts stay in the
     /// totals.
     pub streams_evicted: u64,
+    /// Receives and command sends iceoryx2 itself failed (counted, logged once, skipped;
+    /// the weights thread logs its own).
+    pub transport_errors: u64,
 }
 
 /// Most transition streams the server keeps apart (a stream per onboard link incarnation;
@@ -372,6 +375,10 @@ impl ServerLink {
             frames_dropped: self.commands.frames_dropped,
             peer_losses: self.shared.peer_losses.load(Ordering::Relaxed),
             streams_evicted: self.streams.evictions,
+            transport_errors: self.transitions.transport_errors
+                + self.summaries.transport_errors
+                + self.telemetry.transport_errors
+                + self.commands.transport_errors,
         }
     }
 }

@@ -15,11 +15,23 @@ pub struct LagHistogram {
 }
 
 impl LagHistogram {
-    /// A transition acted by `acted` while the learner is at `learner`.
+    /// A transition acted by `acted` while the learner is at `learner`, in one run.
     pub fn record_versions(&mut self, learner: u64, acted: u64) {
         match learner.checked_sub(acted) {
             Some(lag) => self.record(lag),
             None => self.other_run += 1,
+        }
+    }
+
+    /// A transition acted by version `acted` of run `acted_run` while learner run `run` is
+    /// at `learner`: lag within the run; the untrained placeholder (run 0, version 0) lags
+    /// by the learner's version as before any publication; another run's weights (or a
+    /// file's) count apart.
+    pub fn record_acted(&mut self, run: u64, learner: u64, acted_run: u64, acted: u64) {
+        if acted_run == run || (acted_run == 0 && acted == 0) {
+            self.record_versions(learner, acted);
+        } else {
+            self.other_run += 1;
         }
     }
 
@@ -119,6 +131,11 @@ pub struct TrainSummary {
     pub transitions_dropped_onboard: u64,
     /// Wire input skipped (refused frames and transitions).
     pub input_skipped: SkippedInput,
+    /// iceoryx2 failures the link counted and survived (`ServerCounters::transport_errors`).
+    pub transport_errors: u64,
+    /// This run's identity (the same across resumes, one epoch more each).
+    #[serde(skip)]
+    pub run: proto::RunIdentity,
     pub policy_lag: LagHistogram,
     /// Validation completion of the exported actor (`None`: validation off).
     pub validation_completion: Option<f64>,
@@ -178,9 +195,17 @@ mod tests {
         h.record_versions(5, 133);
         h.record_versions(5, 5);
         assert_eq!((h.buckets[0], h.other_run), (2, 1));
+        // by run: another run's version 3 is not lag 2 of this run's 5
+        h.record_acted(77, 5, 78, 3);
+        assert_eq!(h.other_run, 2);
+        h.record_acted(77, 5, 77, 3);
+        assert_eq!(h.buckets[2], 3);
+        // the untrained placeholder lags by the learner's version
+        h.record_acted(77, 5, 0, 0);
+        assert_eq!(h.buckets[3], 2);
         assert!(
             h.mean_bucket_label()
-                .contains("1 transitions acted by another run")
+                .contains("2 transitions acted by another run")
         );
     }
 }

@@ -238,6 +238,11 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         .get("best_validation")
         .and_then(|v| serde_json::from_value(v.clone()).ok());
     let mut link = ServerLink::open(&opts.link)?;
+    tracing::info!(
+        run = %core.run(),
+        resumed = opts.resume.is_some(),
+        "learner run (its weights carry this identity; daemons compare versions within it)"
+    );
     let mut episode = core.progress().episodes;
     let progress = |episode: u64, core: &LearnerCore| {
         profile
@@ -371,9 +376,10 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         buf.clear();
         skipped.frame(link.drain_transitions(&mut buf))?;
         let version = core.weights_version();
+        let run_id = core.run().id;
         for t in &buf {
             match core.insert(t) {
-                Ok(()) => lag.record_versions(version, t.policy_version),
+                Ok(()) => lag.record_acted(run_id, version, t.policy_run, t.policy_version),
                 Err(CoreError::Replay(e)) => skipped.transition(&e),
                 Err(e) => return Err(e.into()),
             }
@@ -589,6 +595,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         transitions_lost: link_counters.transitions_lost,
         transitions_dropped_onboard: link_counters.transitions_dropped_onboard,
         input_skipped: skipped,
+        transport_errors: link_counters.transport_errors,
+        run: core.run(),
         policy_lag: lag,
         validation_completion: best.as_ref().map(|b| b.completion),
         best_validation_at_s: best.as_ref().map(|b| b.wall_s),

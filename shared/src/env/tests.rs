@@ -459,7 +459,7 @@ proptest! {
 
     #[test]
     fn tracked_observations_stay_in_their_bounds(
-        preset in prop::sample::select(vec![Preset::FinishTracked, Preset::Guided]),
+        preset in prop::sample::select(vec![Preset::FinishTracked, Preset::Guided, Preset::EfficientHover]),
         seed in any::<u64>(),
         actions in prop::collection::vec(action_strategy(), 1..200),
     ) {
@@ -472,12 +472,223 @@ proptest! {
             for (i, (&o, &(lo, hi))) in s.obs.iter().zip(bounds.iter()).enumerate() {
                 prop_assert!(o.is_finite() && o >= lo - 1e-6 && o <= hi + 1e-6, "obs[{}] = {}", i, o);
             }
-            if preset == Preset::Guided {
+            if preset != Preset::FinishTracked {
                 // the frame is a rotation: the horizontal speed is the world's
                 let sp = f64::from(s.obs[3]).hypot(f64::from(s.obs[4])) * 40.0;
                 prop_assert!((sp - s.speed_xy_mps).abs() < 1e-3, "{} vs {}", sp, s.speed_xy_mps);
             }
             if s.terminated { break; }
+        }
+    }
+}
+
+/// Every order of the unserved nodes, by brute force: the first node of the shortest
+/// horizontal path from `q`.
+fn brute_force_tour_first(sc: &Scenario, q: [f64; 3], served: &[bool; NUM_NODES]) -> Option<usize> {
+    fn orders(left: Vec<usize>) -> Vec<Vec<usize>> {
+        if left.is_empty() {
+            return vec![vec![]];
+        }
+        let mut all = Vec::new();
+        for (i, &j) in left.iter().enumerate() {
+            let mut rest = left.clone();
+            rest.remove(i);
+            for mut o in orders(rest) {
+                o.insert(0, j);
+                all.push(o);
+            }
+        }
+        all
+    }
+    let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+    let left: Vec<usize> = (0..NUM_NODES).filter(|&j| !served[j]).collect();
+    let mut best: Option<(f64, usize)> = None;
+    for o in orders(left) {
+        if o.is_empty() {
+            return None;
+        }
+        let mut len = d([q[0], q[1]], sc.node_xy(o[0]));
+        for w in o.windows(2) {
+            len += d(sc.node_xy(w[0]), sc.node_xy(w[1]));
+        }
+        if best.is_none_or(|(b, _)| len < b - 1e-9) {
+            best = Some((len, o[0]));
+        }
+    }
+    best.map(|(_, j)| j)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+    #[test]
+    fn tour_order_tracks_the_first_node_of_the_shortest_path(
+        seed in any::<u64>(),
+        served in prop::array::uniform6(any::<bool>()),
+        qx in 0.0..1000.0f64,
+        qy in 0.0..1000.0f64,
+    ) {
+        let mut env = UavIsacEnv::new(Preset::EfficientTour.world(), Ablation::None).unwrap();
+        env.reset(seed);
+        let sc = *env.scenario();
+        let q = [qx, qy, 100.0];
+        let dist = std::array::from_fn(|j| dist3(q, env.nodes[j]));
+        let got = env.tracked_index(q, &dist, &served);
+        let want = brute_force_tour_first(&sc, q, &served);
+        match (got, want) {
+            (Some(g), Some(w)) if g != w => {
+                // A tie: both paths equally short.
+                let len_from = |first: usize| {
+                    let mut s2 = served;
+                    s2[first] = true;
+                    let n = sc.node_xy(first);
+                    let rest = brute_force_len(&sc, [n[0], n[1], 0.0], &s2);
+                    (n[0] - qx).hypot(n[1] - qy) + rest
+                };
+                prop_assert!((len_from(g) - len_from(w)).abs() < 1e-6, "{} vs {}", g, w);
+            }
+            (g, w) => prop_assert_eq!(g.is_some(), w.is_some()),
+        }
+    }
+}
+
+/// Length of the shortest horizontal path from `q` through the unserved nodes.
+fn brute_force_len(sc: &Scenario, q: [f64; 3], served: &[bool; NUM_NODES]) -> f64 {
+    match brute_force_tour_first(sc, q, served) {
+        None => 0.0,
+        Some(j) => {
+            let mut s2 = *served;
+            s2[j] = true;
+            let n = sc.node_xy(j);
+            (n[0] - q[0]).hypot(n[1] - q[1]) + brute_force_len(sc, [n[0], n[1], 0.0], &s2)
+        }
+    }
+}
+
+#[test]
+fn tour_order_pays_nav_towards_the_tour_node_not_the_nearest() {
+    // From the start (500, 500) the nearest node is CU0 (500, 600), but the shortest path
+    // through all six begins elsewhere when CU0 lies between two far ends; find a layout
+    // where the two differ and check the nav term follows the tour's node.
+    let cfg = Preset::EfficientTour.world();
+    let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
+    let mut differs = 0;
+    for i in 0..200 {
+        let sc = Scenario::from_set(ScenarioSet::Test, i, &cfg.area, &cfg.scenario);
+        env.reset_with(sc, Task::final_for(&cfg)).unwrap();
+        let served = [false; NUM_NODES];
+        let q = sc.start;
+        let tour = env.tracked_index(q, &env.dist_t, &served).unwrap();
+        let nearest = nearest_unserved(&env.dist_t, &served).unwrap();
+        if tour == nearest {
+            continue;
+        }
+        differs += 1;
+        // Fly one step straight at the tour's node (world frame → the tracked frame).
+        let n = sc.node_xy(tour);
+        let (dx, dy) = (n[0] - q[0], n[1] - q[1]);
+        let r = dx.hypot(dy);
+        let a = env.action_from_world(&[dx / r * 0.5, dy / r * 0.5, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let d_before = env.dist_t[tour];
+        let s = env.step(&a).unwrap();
+        let d_after = dist3(s.position_m, env.nodes[tour]);
+        let want = ((d_before - d_after) / (cfg.kinematics.v_max_mps * cfg.kinematics.dt_s))
+            .clamp(-1.0, 1.0);
+        assert!(
+            (s.reward.nav - want).abs() < 1e-12,
+            "{} vs {want}",
+            s.reward.nav
+        );
+        assert!(s.reward.nav > 0.0);
+    }
+    assert!(
+        differs > 10,
+        "only {differs} of 200 layouts start off the nearest node"
+    );
+}
+
+#[test]
+fn service_window_pays_a_served_cus_bits_up_to_the_window_and_shows_its_use() {
+    let mut cfg = Preset::EfficientHover.world();
+    let window = 3.0e8;
+    cfg.reward.cu_window_bit = window;
+    let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
+    // Start above CU0 at H_min: served at the first step, then a hover with the whole RF
+    // budget for it.
+    let mut sc = hand_scenario();
+    sc.start = [500.0, 600.0, cfg.area.altitude_min_m];
+    env.reset_with(sc, Task::final_for(&cfg)).unwrap();
+    let a3 = env.split_action_for_sensing_power(0.0);
+    let a = env.action_from_world(&[0.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0]);
+    let w = cfg.reward.clone();
+    let mut used = 0.0;
+    let mut paid_steps = 0;
+    for _ in 0..6 {
+        let s = env.step(&a).unwrap();
+        assert!(s.served[0]);
+        let rates: f64 = s.rates_bps.iter().sum();
+        let r0 = s.rates_bps[0];
+        let paid = (r0 * 1.0).min((window - used).max(0.0)) + (rates - r0);
+        used += r0;
+        let ee = w.lambda_ee * (paid - w.ee_price_bit_per_j * s.p_total_w) / w.ee_bits_scale_bps;
+        let others = w.lambda_nav * s.reward.nav
+            + w.lambda_visit * s.reward.visit
+            + w.lambda_spd * (s.reward.spd - w.spd_baseline)
+            - Task::final_for(&cfg).w_pen * (s.reward.pen_rate + s.reward.pen_sens)
+            + s.reward.term;
+        assert!(
+            (s.reward.total - others - ee).abs() < 1e-9,
+            "{} vs {}",
+            s.reward.total - others,
+            ee
+        );
+        // At rest in an open window the speed term costs nothing; once the window is used
+        // up, a hover is priced as the spec prices it (|0 − V_eco| / V_max).
+        let open = used - r0 < window;
+        let v_eco = env.derived().v_eco;
+        let want_spd = if open {
+            1.0
+        } else {
+            1.0 - v_eco / cfg.kinematics.v_max_mps
+        };
+        assert!(
+            (s.reward.spd - want_spd).abs() < 1e-12,
+            "{} vs {want_spd}",
+            s.reward.spd
+        );
+        assert_eq!(
+            f64::from(s.obs[15]),
+            (0.5 + 0.5 * (used / window).min(1.0)) as f32 as f64
+        );
+        if paid > rates - r0 {
+            paid_steps += 1;
+        }
+        assert_eq!(env.state().window_bits[0], used);
+    }
+    // ≈ 145 Mbps: the 300 Mbit window lasts three steps, the rest are unpaid.
+    assert_eq!(paid_steps, 3);
+    assert_eq!(s_obs_used_up(&mut env, &a), 1.0);
+}
+
+fn s_obs_used_up(env: &mut UavIsacEnv, a: &Action) -> f32 {
+    env.step(a).unwrap().obs[15]
+}
+
+#[test]
+fn over_only_speed_form_charges_only_speed_above_v_eco() {
+    let mut cfg = Preset::EfficientHover.world();
+    cfg.reward.spd_form = SpeedForm::OverOnly;
+    let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
+    let v_eco = env.derived().v_eco;
+    let v_max = env.config().kinematics.v_max_mps;
+    env.reset_with(hand_scenario(), Task::default()).unwrap();
+    // Accelerate in steps of a_max·δt and read R_spd at each speed.
+    for _ in 0..12 {
+        let s = env.step(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]).unwrap();
+        let want = 1.0 - (s.speed_xy_mps - v_eco).max(0.0) / v_max;
+        assert!((s.reward.spd - want).abs() < 1e-12);
+        if s.terminated {
+            break;
         }
     }
 }

@@ -17,6 +17,9 @@ pub enum Delivery {
     /// heard since, so the frame was not sent (a dead server's leftover port would take it
     /// and never acknowledge it); dropped and counted.
     ServerLost,
+    /// iceoryx2 itself failed to loan or send the frame (not a full buffer): dropped,
+    /// counted in `transport_errors`, logged once per operation; the port stays usable.
+    TransportFailed,
 }
 
 impl Delivery {
@@ -49,6 +52,9 @@ pub(crate) struct Publisher<M> {
     congested: Arc<AtomicBool>,
     pub frames_sent: u64,
     pub frames_dropped: u64,
+    /// Loans and sends iceoryx2 failed (each frame counted in `frames_dropped` too).
+    pub transport_errors: u64,
+    transport_said: [bool; 2],
     _m: PhantomData<fn(M)>,
 }
 
@@ -113,6 +119,8 @@ impl<M: Message> Publisher<M> {
             congested,
             frames_sent: 0,
             frames_dropped: 0,
+            transport_errors: 0,
+            transport_said: [false; 2],
             _m: PhantomData,
         })
     }
@@ -152,14 +160,15 @@ impl<M: Message> Publisher<M> {
                 },
             });
         }
-        let sample = self
-            .port
-            .loan_slice_uninit(self.scratch.len())
-            .map_err(|e| LinkError::Transport {
-                service: self.service.clone(),
-                op: "loan",
-                detail: format!("{e:?}"),
-            })?;
+        // A transport failure drops this frame, never the process: the caller's accounting
+        // treats it like any undelivered frame.
+        let sample = match self.port.loan_slice_uninit(self.scratch.len()) {
+            Ok(s) => s,
+            Err(e) => {
+                self.transport_failed(0, "loan", &format!("{e:?}"));
+                return Ok(Delivery::TransportFailed);
+            }
+        };
         let sample = sample.write_from_slice(&self.scratch);
         self.sequence += 1;
         self.frames_sent += 1;
@@ -171,11 +180,9 @@ impl<M: Message> Publisher<M> {
             }
             Err(iceoryx2::port::SendError::UnableToDeliver) => Delivery::Backpressure,
             Err(e) => {
-                return Err(LinkError::Transport {
-                    service: self.service.clone(),
-                    op: "send",
-                    detail: format!("{e:?}"),
-                });
+                self.frames_sent -= 1;
+                self.transport_failed(1, "send", &format!("{e:?}"));
+                return Ok(Delivery::TransportFailed);
             }
         };
         if d != Delivery::Delivered {
@@ -187,6 +194,16 @@ impl<M: Message> Publisher<M> {
             r.ring(self.kind);
         }
         Ok(d)
+    }
+
+    /// Counts and (the first time per operation) logs a frame iceoryx2 failed to loan or
+    /// send.
+    fn transport_failed(&mut self, op_index: usize, op: &'static str, detail: &str) {
+        self.transport_errors += 1;
+        self.frames_dropped += 1;
+        if !std::mem::replace(&mut self.transport_said[op_index], true) {
+            tracing::warn!(service = %self.service, op, error = detail, "iceoryx2 failed; frame dropped and counted (logged once per operation)");
+        }
     }
 
     /// Connects to new subscribers (delivers the history to them).

@@ -22,6 +22,8 @@ pub(crate) struct Subscriber<M> {
     pub frames_rejected: u64,
     pub frames_lost: u64,
     pub last_rejection: Option<DecodeError>,
+    /// Receives iceoryx2 failed: counted, logged once, and read as "nothing waiting".
+    pub transport_errors: u64,
     _m: PhantomData<fn() -> M>,
 }
 
@@ -34,6 +36,9 @@ impl<M> std::fmt::Debug for Subscriber<M> {
 }
 
 pub(super) const MAX_TRACKED_STREAMS: usize = 256;
+/// A stream silent this long is forgotten when a new one arrives (should it speak again,
+/// its sequence numbering restarts from its next frame, losing no count).
+pub(super) const STREAM_SEQ_SILENCE: Duration = Duration::from_secs(600);
 
 impl<M: Message> Subscriber<M> {
     pub fn open(node: &IoxNode, cfg: &LinkConfig, t: &Topic) -> Result<Self, LinkError> {
@@ -57,6 +62,7 @@ impl<M: Message> Subscriber<M> {
             frames_rejected: 0,
             frames_lost: 0,
             last_rejection: None,
+            transport_errors: 0,
             _m: PhantomData,
         })
     }
@@ -72,11 +78,13 @@ impl<M: Message> Subscriber<M> {
             Ok(Some(s)) => s,
             Ok(None) => return Ok(None),
             Err(e) => {
-                return Err(LinkError::Transport {
-                    service: self.service.clone(),
-                    op: "receive",
-                    detail: format!("{e:?}"),
-                });
+                // Not fatal: what could not be read now is read as nothing; the next call
+                // tries again.
+                if self.transport_errors == 0 {
+                    tracing::warn!(service = %self.service, error = ?e, "iceoryx2 receive failed; counted, retried on the next call (logged once)");
+                }
+                self.transport_errors += 1;
+                return Ok(None);
             }
         };
         match wire::decode::<M>(sample.payload()) {
@@ -103,6 +111,12 @@ impl<M: Message> Subscriber<M> {
 
     fn track(&mut self, h: &WireHeader) {
         let now = Instant::now();
+        // A new stream first clears out senders silent past the deadline (a restarted peer's
+        // old incarnations), then, at capacity, the longest silent.
+        if !self.streams.contains_key(&h.stream_id) {
+            self.streams
+                .retain(|_, s| now.duration_since(s.last_seen) < STREAM_SEQ_SILENCE);
+        }
         if self.streams.len() >= MAX_TRACKED_STREAMS
             && !self.streams.contains_key(&h.stream_id)
             && let Some(oldest) = self
