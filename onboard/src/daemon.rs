@@ -207,6 +207,18 @@ impl WeightsKey {
     }
 }
 
+/// The scenario seed of an actor's `episode_on_task`-th episode on a task: every actor of
+/// a fleet and every episode on one task draws its own scenario (the actor id goes into
+/// the high half of the index; actor 0's first episode keeps the task's seed).
+fn episode_scenario_seed(task_seed: u64, actor_id: u32, episode_on_task: u64) -> u64 {
+    let index = (u64::from(actor_id) << 32) | (episode_on_task & 0xFFFF_FFFF);
+    if index == 0 {
+        task_seed
+    } else {
+        mix_seed(task_seed, index)
+    }
+}
+
 /// Bad input on the wire is skipped, never fatal: a refused frame (the link counts it in
 /// `frames_rejected`, which telemetry carries) is logged the first time and the receive
 /// goes on. `Ok(Some(None))`: a frame was refused, try again; `Ok(None)`: nothing waits.
@@ -506,14 +518,7 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
         let (_, _, r) = runner.as_mut().expect("built above");
         r.set_ablation(tc.ablation);
         let world = r.env().config().clone();
-        // Every actor of a fleet and every episode on one task draws its own scenario (the
-        // actor id goes into the high half of the index; actor 0 keeps the task's seed).
-        let index = (u64::from(actor_id) << 32) | episodes_on_task;
-        let seed = if index == 0 {
-            tc.scenario_seed
-        } else {
-            mix_seed(tc.scenario_seed, index)
-        };
+        let seed = episode_scenario_seed(tc.scenario_seed, actor_id, episodes_on_task);
         let scenario = Scenario::generate(seed, &world.area, &world.scenario);
         let wtask = tc.world_task();
         if let Err(e) = r.begin(scenario, wtask, exploration) {
@@ -681,4 +686,35 @@ pub fn run_train(opts: &TrainOptions, stop: &AtomicBool) -> Result<DaemonReport,
     report.weights_version = policy.version();
     report.link = link.counters();
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_actor_and_episode_of_a_task_draws_its_own_scenario() {
+        let task_seed = 0xDEAD_BEEF;
+        assert_eq!(episode_scenario_seed(task_seed, 0, 0), task_seed);
+        let mut seen = std::collections::HashSet::new();
+        for actor in 0..8 {
+            for episode in 0..200 {
+                assert!(
+                    seen.insert(episode_scenario_seed(task_seed, actor, episode)),
+                    "actor {actor} episode {episode} repeats a seed"
+                );
+            }
+        }
+        // and so their scenarios differ (the node layouts, not only the seeds)
+        let cfg = shared::WorldConfig::default();
+        let layout = |actor| {
+            Scenario::generate(
+                episode_scenario_seed(task_seed, actor, 0),
+                &cfg.area,
+                &cfg.scenario,
+            )
+        };
+        assert_ne!(layout(0), layout(1));
+        assert_ne!(layout(1), layout(2));
+    }
 }

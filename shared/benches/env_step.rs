@@ -1,11 +1,12 @@
-//! Env steps per second on one core, paper preset, with a fixed action stream
+//! Env steps per second on one core (the paper, `efficient_radio` and `efficient_tour`
+//! presets), with a fixed action stream
 //! (resets included when an episode ends). Goal: ≥ 5 M steps/s.
 //!
 //! `cargo bench -p shared --bench env_step`
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use shared::scenario::SplitMix64;
-use shared::{Ablation, Action, ScenarioSet, UavIsacEnv, WorldConfig};
+use shared::{Ablation, Action, Preset, ScenarioSet, UavIsacEnv, WorldConfig};
 use std::hint::black_box;
 
 const STREAM: usize = 4096;
@@ -29,25 +30,36 @@ fn action_stream() -> Vec<Action> {
 
 fn bench_step(c: &mut Criterion) {
     let actions = action_stream();
-    let mut env = UavIsacEnv::new(WorldConfig::default(), Ablation::None).unwrap();
-    let mut episode = 0u64;
-    env.reset(ScenarioSet::Train.seed(episode));
-    let mut i = 0usize;
     let mut group = c.benchmark_group("env");
     group.throughput(Throughput::Elements(STEPS_PER_ITER));
-    group.bench_function("step_paper_preset", |b| {
-        b.iter(|| {
-            for _ in 0..STEPS_PER_ITER {
-                let s = env.step(&actions[i % STREAM]).unwrap();
-                i += 1;
-                black_box(&s.obs);
-                if s.terminated {
-                    episode += 1;
-                    env.reset(ScenarioSet::Train.seed(episode));
+    // The paper's world, the default profile's, and the tour order's (which searches the
+    // shortest path through the unserved nodes for the tracked node, up to 720 orders).
+    for (name, cfg) in [
+        ("step_paper_preset", WorldConfig::default()),
+        (
+            "step_efficient_radio_preset",
+            Preset::EfficientRadio.world(),
+        ),
+        ("step_efficient_tour_preset", Preset::EfficientTour.world()),
+    ] {
+        let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
+        let mut episode = 0u64;
+        env.reset(ScenarioSet::Train.seed(episode));
+        let mut i = 0usize;
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                for _ in 0..STEPS_PER_ITER {
+                    let s = env.step(&actions[i % STREAM]).unwrap();
+                    i += 1;
+                    black_box(&s.obs);
+                    if s.terminated {
+                        episode += 1;
+                        env.reset(ScenarioSet::Train.seed(episode));
+                    }
                 }
-            }
-        })
-    });
+            })
+        });
+    }
     group.finish();
 }
 

@@ -234,8 +234,8 @@ pub struct UavIsacEnv {
     nodes: [[f64; 3]; NUM_NODES],
     /// 3-D distance from q_t to every node, kept from the last step (nav and arrivals need it).
     dist_t: [f64; NUM_NODES],
-    /// Horizontal node-to-node distances of the scenario (the tour order needs them).
-    pair_xy: [[f64; NUM_NODES]; NUM_NODES],
+    /// Held-Karp table of the scenario's nodes ([`tour_table`]; the tour order needs it).
+    tour_rest: [[f64; NUM_NODES]; NODE_SUBSETS],
 }
 
 #[inline]
@@ -271,51 +271,52 @@ fn nearest_unserved(dist: &[f64; NUM_NODES], served: &[bool; NUM_NODES]) -> Opti
     best
 }
 
+/// Number of node subsets (bit j: node j).
+const NODE_SUBSETS: usize = 1 << NUM_NODES;
+
+/// Held-Karp table of a scenario: `rest[mask][j]`, the shortest horizontal path that starts
+/// at node j and visits every node of `mask` (j ∈ mask). Built once per scenario (64 × 6
+/// entries), so the tour order costs a handful of distances per step, not a search.
+fn tour_table(pair_xy: &[[f64; NUM_NODES]; NUM_NODES]) -> [[f64; NUM_NODES]; NODE_SUBSETS] {
+    let mut rest = [[f64::INFINITY; NUM_NODES]; NODE_SUBSETS];
+    // Subsets in increasing order: mask without j is always smaller than mask.
+    for mask in 1..NODE_SUBSETS {
+        for j in 0..NUM_NODES {
+            if mask & (1 << j) == 0 {
+                continue;
+            }
+            let others = mask & !(1 << j);
+            rest[mask][j] = if others == 0 {
+                0.0
+            } else {
+                (0..NUM_NODES)
+                    .filter(|&k| others & (1 << k) != 0)
+                    .map(|k| pair_xy[j][k] + rest[others][k])
+                    .fold(f64::INFINITY, f64::min)
+            };
+        }
+    }
+    rest
+}
+
 /// The first node of the shortest horizontal path from `q` through every unserved node
-/// (all orders of the remaining nodes, at most 720; ties to the first order found, which
-/// tries lower indices first); `None` when all are served.
+/// (over all orders of the remaining nodes, by the Held-Karp table `rest`; ties to the
+/// lower index); `None` when all are served.
 fn tour_first(
     q: [f64; 3],
     nodes: &[[f64; 3]; NUM_NODES],
-    pair_xy: &[[f64; NUM_NODES]; NUM_NODES],
+    rest: &[[f64; NUM_NODES]; NODE_SUBSETS],
     served: &[bool; NUM_NODES],
 ) -> Option<usize> {
-    // Depth-first over the remaining nodes with the path so far as a bound.
-    fn rest(
-        from: usize,
-        left: &mut [bool; NUM_NODES],
-        n_left: usize,
-        pair_xy: &[[f64; NUM_NODES]; NUM_NODES],
-        so_far: f64,
-        best: f64,
-    ) -> f64 {
-        if n_left == 0 {
-            return so_far;
-        }
-        let mut best = best;
-        for j in 0..NUM_NODES {
-            if left[j] {
-                let len = so_far + pair_xy[from][j];
-                if len < best {
-                    left[j] = false;
-                    best = best.min(rest(j, left, n_left - 1, pair_xy, len, best));
-                    left[j] = true;
-                }
-            }
-        }
-        best
-    }
-    let mut left = served.map(|b| !b);
-    let n_left = left.iter().filter(|&&b| b).count();
+    let mask = (0..NUM_NODES)
+        .filter(|&j| !served[j])
+        .fold(0usize, |m, j| m | (1 << j));
     let mut best: Option<(usize, f64)> = None;
     for j in 0..NUM_NODES {
-        if left[j] {
+        if mask & (1 << j) != 0 {
             let first = ((nodes[j][0] - q[0]).powi(2) + (nodes[j][1] - q[1]).powi(2)).sqrt();
-            let bound = best.map_or(f64::INFINITY, |(_, b)| b);
-            left[j] = false;
-            let len = rest(j, &mut left, n_left - 1, pair_xy, first, bound);
-            left[j] = true;
-            if len < bound {
+            let len = first + rest[mask][j];
+            if best.is_none_or(|(_, b)| len < b) {
                 best = Some((j, len));
             }
         }
@@ -347,7 +348,7 @@ impl UavIsacEnv {
     ) -> Option<usize> {
         match self.cfg.tracked_order {
             TrackedOrder::Nearest => nearest_unserved(dist, served),
-            TrackedOrder::Tour => tour_first(q, &self.nodes, &self.pair_xy, served),
+            TrackedOrder::Tour => tour_first(q, &self.nodes, &self.tour_rest, served),
         }
     }
 
@@ -377,7 +378,7 @@ impl UavIsacEnv {
             task,
             state: UavState::at_start(scenario.start),
             nodes: [[0.0; 3]; NUM_NODES],
-            pair_xy: [[0.0; NUM_NODES]; NUM_NODES],
+            tour_rest: [[0.0; NUM_NODES]; NODE_SUBSETS],
             dist_t: [0.0; NUM_NODES],
         };
         env.reset_with(scenario, task)?;
@@ -426,11 +427,15 @@ impl UavIsacEnv {
             self.nodes[j] = [p[0], p[1], 0.0];
             self.dist_t[j] = dist3(scenario.start, self.nodes[j]);
         }
-        for i in 0..NUM_NODES {
-            for j in 0..NUM_NODES {
-                let (a, b) = (self.nodes[i], self.nodes[j]);
-                self.pair_xy[i][j] = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        if self.cfg.tracked_order == TrackedOrder::Tour {
+            let mut pair_xy = [[0.0; NUM_NODES]; NUM_NODES];
+            for i in 0..NUM_NODES {
+                for j in 0..NUM_NODES {
+                    let (a, b) = (self.nodes[i], self.nodes[j]);
+                    pair_xy[i][j] = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+                }
             }
+            self.tour_rest = tour_table(&pair_xy);
         }
         self.state = UavState::at_start(scenario.start);
         self.observation(scenario.start, [0.0; 3], 0)
