@@ -504,90 +504,112 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
     remove_fleet_files(&fleet);
 }
 
+/// A `server train` on a long smoke profile (`time_budget_s` seconds) in a fresh fleet and
+/// folder; daemons are the caller's.
+struct LongRun {
+    fleet: Fleet,
+    _dir: tempfile::TempDir,
+    metrics: std::path::PathBuf,
+    /// Taken by `finish`; killed on drop if a test fails before.
+    server: Option<Child>,
+}
+
+impl Drop for LongRun {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.server.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+impl LongRun {
+    fn start(tag: &str, time_budget_s: u64) -> Self {
+        let fleet = fleet(tag);
+        let dir = tempfile::tempdir().unwrap();
+        let profile = long_smoke(dir.path(), time_budget_s);
+        let out = dir.path().join("run");
+        let server = server_train(&fleet, &profile, &out)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        LongRun {
+            fleet,
+            metrics: out.join("metrics.jsonl"),
+            _dir: dir,
+            server: Some(server),
+        }
+    }
+
+    /// Waits for the server's exit; it must succeed, and what the daemons sent arrived or is
+    /// counted lost (a killed daemon's partial episode has no summary, its frames that
+    /// arrived count). Returns its summary line.
+    fn finish(mut self, daemon_logs: &str) -> String {
+        let out = self
+            .server
+            .take()
+            .expect("finished once")
+            .wait_with_output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        assert!(
+            out.status.success(),
+            "server train ended when a daemon died: {}\n{daemon_logs}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let lost: u64 = summary_value(&stdout, "transitions_lost").parse().unwrap();
+        let env_steps: u64 = summary_value(&stdout, "env_steps").parse().unwrap();
+        assert!(env_steps > 0 && lost < env_steps, "{stdout}");
+        remove_fleet_files(&self.fleet);
+        stdout
+    }
+}
+
 #[test]
 fn a_daemon_killed_mid_episode_is_replaced_and_the_server_learns_on() {
-    let fleet = fleet("dkill");
-    let dir = tempfile::tempdir().unwrap();
-    let profile = long_smoke(dir.path(), 25);
-    let out = dir.path().join("run");
-    let mut a = Daemon::spawn_as(&fleet, 3);
-    let server = server_train(&fleet, &profile, &out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let metrics = out.join("metrics.jsonl");
+    let run = LongRun::start("dkill", 25);
+    let mut a = Daemon::spawn_as(&run.fleet, 3);
     wait_until(Duration::from_secs(30), "episodes of daemon 3", || {
-        episodes_of(&metrics, 3) >= 3
+        episodes_of(&run.metrics, 3) >= 3
     });
     a.child.kill().unwrap(); // SIGKILL mid-episode
     let _ = a.log();
     let killed_at = Instant::now();
-    let mut b = Daemon::spawn_as(&fleet, 4);
+    let mut b = Daemon::spawn_as(&run.fleet, 4);
     wait_until(
         Duration::from_secs(20),
         "episodes of the replacement daemon",
-        || episodes_of(&metrics, 4) >= 2,
+        || episodes_of(&run.metrics, 4) >= 2,
     );
     let took = killed_at.elapsed();
     b.assert_running();
-    let out_s = server.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out_s.stdout);
     let blog = b.log();
-    assert!(
-        out_s.status.success(),
-        "server train ended when its daemon died: {}\n{blog}",
-        String::from_utf8_lossy(&out_s.stderr)
-    );
-    // The replacement flew within the server's hold state at once (a held daemon would
-    // show no episode until the server's next Start; 2 s for the state plus two short
-    // episodes of a free-running daemon).
+    // The replacement flew at once under the server's hold state (a held daemon would show
+    // no episode until the server's next Start; 2 s for the state plus two short episodes
+    // of a free-running daemon).
     assert!(took < Duration::from_secs(15), "{took:?}\n{blog}");
-    // The dead daemon's partial episode never ended, so it has no summary; what it sent
-    // arrived or is counted lost: the server's counts stay consistent and finite.
-    let lost: u64 = summary_value(&stdout, "transitions_lost").parse().unwrap();
-    let env_steps: u64 = summary_value(&stdout, "env_steps").parse().unwrap();
-    assert!(env_steps > 0 && lost < env_steps, "{stdout}");
-    remove_fleet_files(&fleet);
+    run.finish(&blog);
 }
 
 #[test]
 fn three_daemons_one_killed_and_restarted_all_feed_one_server() {
-    let fleet = fleet("three");
-    let dir = tempfile::tempdir().unwrap();
-    let profile = long_smoke(dir.path(), 30);
-    let out = dir.path().join("run");
-    let mut daemons: Vec<Daemon> = (3..6).map(|id| Daemon::spawn_as(&fleet, id)).collect();
-    let server = server_train(&fleet, &profile, &out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let metrics = out.join("metrics.jsonl");
+    let run = LongRun::start("three", 30);
+    let mut daemons: Vec<Daemon> = (3..6).map(|id| Daemon::spawn_as(&run.fleet, id)).collect();
     wait_until(
         Duration::from_secs(40),
         "episodes of all three daemons",
-        || (3..6).all(|id| episodes_of(&metrics, id) >= 2),
+        || (3..6).all(|id| episodes_of(&run.metrics, id) >= 2),
     );
     daemons[1].child.kill().unwrap();
     let _ = daemons[1].log();
-    let before = episodes_of(&metrics, 4);
-    daemons[1] = Daemon::spawn_as(&fleet, 4);
+    let before = episodes_of(&run.metrics, 4);
+    daemons[1] = Daemon::spawn_as(&run.fleet, 4);
     wait_until(
         Duration::from_secs(25),
         "episodes of the restarted daemon 4",
-        || episodes_of(&metrics, 4) >= before + 2,
+        || episodes_of(&run.metrics, 4) >= before + 2,
     );
-    let out_s = server.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out_s.stdout);
     let logs: Vec<String> = daemons.iter_mut().map(|d| d.log()).collect();
-    assert!(
-        out_s.status.success(),
-        "{}\n{logs:?}",
-        String::from_utf8_lossy(&out_s.stderr)
-    );
-    let lost: u64 = summary_value(&stdout, "transitions_lost").parse().unwrap();
-    let env_steps: u64 = summary_value(&stdout, "env_steps").parse().unwrap();
-    assert!(lost < env_steps, "{stdout}");
-    remove_fleet_files(&fleet);
+    run.finish(&logs.join("\n"));
 }
