@@ -122,13 +122,19 @@ fn main() {
     ] {
         let mut cfg = preset.world();
         if let Ok(v) = std::env::var("RA_EE_PRICE") {
-            cfg.reward.ee_price_bit_per_j = v.parse().unwrap();
+            cfg.reward.ee_price_bit_per_j = v
+                .parse()
+                .unwrap_or_else(|e| panic!("RA_EE_PRICE must be a number, got {v:?}: {e}"));
         }
         if let Ok(v) = std::env::var("RA_WINDOW") {
-            cfg.reward.cu_window_bit = v.parse().unwrap();
+            cfg.reward.cu_window_bit = v
+                .parse()
+                .unwrap_or_else(|e| panic!("RA_WINDOW must be a number, got {v:?}: {e}"));
         }
         if let Ok(v) = std::env::var("RA_EE") {
-            cfg.reward.lambda_ee = v.parse().unwrap();
+            cfg.reward.lambda_ee = v
+                .parse()
+                .unwrap_or_else(|e| panic!("RA_EE must be a number, got {v:?}: {e}"));
         }
         let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
         let planner = |hover: u32| {
