@@ -504,6 +504,11 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
     remove_fleet_files(&fleet);
 }
 
+/// The time budget of a `LongRun`'s server: a ceiling that a loaded CI machine (where the
+/// three daemons' first episodes alone took most of 30 s) stays well inside; `finish` stops
+/// the server with SIGTERM once the test has seen what it waits for.
+const LONG_RUN_CEILING_S: u64 = 300;
+
 /// A `server train` on a long smoke profile (`time_budget_s` seconds) in a fresh fleet and
 /// folder; daemons are the caller's.
 struct LongRun {
@@ -542,16 +547,17 @@ impl LongRun {
         }
     }
 
-    /// Waits for the server's exit; it must succeed, and what the daemons sent arrived or is
+    /// Stops the server with SIGTERM and waits for its exit; it must succeed, and what the daemons sent arrived or is
     /// counted lost (a killed daemon's partial episode has no summary, its frames that
     /// arrived count). Returns its summary line.
     fn finish(mut self, daemon_logs: &str) -> String {
-        let out = self
-            .server
-            .take()
-            .expect("finished once")
-            .wait_with_output()
-            .unwrap();
+        let server = self.server.take().expect("finished once");
+        // The budget is only a ceiling for a slow CI machine: the test has seen what it
+        // waited for, so stop the server the way an operator does (it checkpoints, exports
+        // and prints its summary line on SIGTERM).
+        let pid = server.id().to_string();
+        let _ = Command::new("kill").args(["-TERM", &pid]).status();
+        let out = server.wait_with_output().unwrap();
         let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
         assert!(
             out.status.success(),
@@ -568,9 +574,9 @@ impl LongRun {
 
 #[test]
 fn a_daemon_killed_mid_episode_is_replaced_and_the_server_learns_on() {
-    let run = LongRun::start("dkill", 25);
+    let run = LongRun::start("dkill", LONG_RUN_CEILING_S);
     let mut a = Daemon::spawn_as(&run.fleet, 3);
-    wait_until(Duration::from_secs(30), "episodes of daemon 3", || {
+    wait_until(Duration::from_secs(120), "episodes of daemon 3", || {
         episodes_of(&run.metrics, 3) >= 3
     });
     a.child.kill().unwrap(); // SIGKILL mid-episode
@@ -594,10 +600,10 @@ fn a_daemon_killed_mid_episode_is_replaced_and_the_server_learns_on() {
 
 #[test]
 fn three_daemons_one_killed_and_restarted_all_feed_one_server() {
-    let run = LongRun::start("three", 30);
+    let run = LongRun::start("three", LONG_RUN_CEILING_S);
     let mut daemons: Vec<Daemon> = (3..6).map(|id| Daemon::spawn_as(&run.fleet, id)).collect();
     wait_until(
-        Duration::from_secs(40),
+        Duration::from_secs(120),
         "episodes of all three daemons",
         || (3..6).all(|id| episodes_of(&run.metrics, id) >= 2),
     );
@@ -606,7 +612,7 @@ fn three_daemons_one_killed_and_restarted_all_feed_one_server() {
     let before = episodes_of(&run.metrics, 4);
     daemons[1] = Daemon::spawn_as(&run.fleet, 4);
     wait_until(
-        Duration::from_secs(25),
+        Duration::from_secs(90),
         "episodes of the restarted daemon 4",
         || episodes_of(&run.metrics, 4) >= before + 2,
     );
