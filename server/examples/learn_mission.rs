@@ -164,7 +164,7 @@ fn main() -> anyhow::Result<()> {
         cfg.warmup_steps,
         cfg.threads
     );
-    let mut core = LearnerCore::sac(cfg);
+    let mut core = LearnerCore::build(cfg);
     let mut act_rng = Rng::new(2);
     let mut policy: Option<ActorPolicy> = None;
     let t0 = Instant::now();

@@ -213,7 +213,7 @@ pub fn run(steps: u64, verbose: bool) -> anyhow::Result<CheckResult> {
         println!("random policy success: {:.1}%", 100.0 * random);
     }
 
-    let mut core = LearnerCore::sac(cfg);
+    let mut core = LearnerCore::build(cfg);
     let mut initial = policy_of(&core.publish_weights()?)?;
     let untrained = evaluate(&mut env, task, Some(&mut initial))?;
     if verbose {

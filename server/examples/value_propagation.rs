@@ -39,7 +39,7 @@ fn main() -> anyhow::Result<()> {
         cfg.lr,
         f64::from(r) / (1.0 - cfg.gamma)
     );
-    let mut core = LearnerCore::sac(cfg);
+    let mut core = LearnerCore::build(cfg);
     let mut rng = Rng::new(3);
     let mut last = server::learner::UpdateStats::default();
     for i in 0..20000u64 {

@@ -112,10 +112,46 @@ pub enum ConfigError {
     Parse(#[from] toml::de::Error),
 }
 
-/// SAC / CG-SAC learner settings.
+/// Which learner updates the networks (paper §VI-A's baselines beside CG-SAC).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// SAC with automatic temperature; CG-SAC with `use_alpha_floor` and the curriculum.
+    #[default]
+    Sac,
+    /// TD3 (Fujimoto et al. 2018): twin critics, delayed policy updates, target smoothing.
+    Td3,
+    /// DDPG (Lillicrap et al. 2016) as TD3's paper runs it: one critic, no delay, no smoothing.
+    Ddpg,
+}
+
+impl Algorithm {
+    /// The profile's and the checkpoint's name (`sac`, `td3`, `ddpg`).
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            Algorithm::Sac => "sac",
+            Algorithm::Td3 => "td3",
+            Algorithm::Ddpg => "ddpg",
+        }
+    }
+}
+
+/// Learner settings: SAC / CG-SAC, and the TD3 / DDPG baselines (`algorithm`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LearnerConfig {
+    /// `sac` (CG-SAC and vanilla SAC), `td3` or `ddpg`.
+    pub algorithm: Algorithm,
+    /// TD3: actor and target updates once per this many critic updates (Fujimoto et al.: 2;
+    /// DDPG ignores it and updates every time).
+    pub policy_delay: u32,
+    /// TD3's target policy smoothing: σ̃ of the Gaussian added to the target action (0.2).
+    pub target_noise: f64,
+    /// TD3: the smoothing noise is clipped to ±c (0.5).
+    pub target_noise_clip: f64,
+    /// TD3 / DDPG: σ of the Gaussian exploration noise the daemons add to μ(s), in action
+    /// units, before clipping to [−1, 1] (0.1).
+    pub exploration_noise: f64,
     /// Width U of the two hidden layers of the actor and of each critic (paper: 256).
     pub hidden: usize,
     /// Adam learning rate η of actor, critics and temperature (paper: 3e-4).
@@ -181,6 +217,11 @@ pub struct LearnerConfig {
 impl Default for LearnerConfig {
     fn default() -> Self {
         Self {
+            algorithm: Algorithm::Sac,
+            policy_delay: 2,
+            target_noise: 0.2,
+            target_noise_clip: 0.5,
+            exploration_noise: 0.1,
             hidden: 256,
             lr: 3e-4,
             gamma: 0.99,
@@ -257,6 +298,18 @@ impl LearnerConfig {
         }
         if !self.target_entropy.is_finite() {
             return bad("target_entropy", "must be finite");
+        }
+        if self.policy_delay == 0 {
+            return bad("policy_delay", "must be at least 1");
+        }
+        for (field, x) in [
+            ("target_noise", self.target_noise),
+            ("target_noise_clip", self.target_noise_clip),
+            ("exploration_noise", self.exploration_noise),
+        ] {
+            if !(x.is_finite() && (0.0..=2.0).contains(&x)) {
+                return bad(field, format!("must be in [0, 2] (action units), got {x}"));
+            }
         }
         if !positive(self.initial_alpha) {
             return bad(

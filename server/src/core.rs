@@ -20,7 +20,7 @@ use shared::CurriculumConfig;
 
 use crate::checkpoint::{self, CheckpointError, CheckpointMeta, Progress};
 use crate::config::LearnerConfig;
-use crate::learner::{Learner, LearnerError, Sac, UpdateStats};
+use crate::learner::{Learner, LearnerError, UpdateStats};
 use crate::replay::{RateLimiter, Replay, ReplayError};
 use crate::rng::Rng;
 
@@ -89,13 +89,14 @@ impl LearnerCore {
         }
     }
 
-    /// A SAC / CG-SAC core: sets the thread count, resolves `cfg.device`.
-    pub fn sac(cfg: LearnerConfig) -> Self {
+    /// A core around the learner `cfg.algorithm` names (SAC / CG-SAC, TD3, DDPG): sets the
+    /// thread count, resolves `cfg.device`.
+    pub fn build(cfg: LearnerConfig) -> Self {
         if cfg.threads > 0 {
             tch::set_num_threads(cfg.threads as i32);
         }
         let device = cfg.device.resolve();
-        let learner = Box::new(Sac::new(&cfg, device));
+        let learner = crate::learner::build(&cfg, device);
         Self::new(cfg, device, learner)
     }
 
@@ -185,7 +186,7 @@ impl LearnerCore {
         if self.in_warmup() {
             proto::ExplorationMode::Uniform
         } else {
-            proto::ExplorationMode::Stochastic
+            self.learner.exploration()
         }
     }
 
@@ -338,20 +339,20 @@ impl LearnerCore {
         Ok(core)
     }
 
-    fn resume_sac_without_replay(dir: &Path) -> Result<Self, CoreError> {
+    fn resume_without_replay(dir: &Path) -> Result<Self, CoreError> {
         let (mut meta, state, _) = checkpoint::load(dir, false)?;
         meta.config.replay_capacity = meta.config.batch_size;
         meta.config.warmup_steps = 0;
         let device = tch::Device::Cpu;
-        let mut learner = Box::new(Sac::new(&meta.config, device));
+        let mut learner = crate::learner::build(&meta.config, device);
         learner.load_state(&state)?;
         let mut core = Self::new(meta.config, device, learner);
         core.weights_version = meta.weights_version;
         Ok(core)
     }
 
-    /// [`LearnerCore::resume`] for SAC: rebuilds the learner from the checkpoint's config.
-    pub fn resume_sac(dir: &Path, threads: usize) -> Result<Self, CoreError> {
+    /// [`LearnerCore::resume`] with the learner the checkpoint's config names, rebuilt from it.
+    pub fn resume_from(dir: &Path, threads: usize) -> Result<Self, CoreError> {
         let (meta, _, _) = checkpoint::load(dir, false)?;
         if threads > 0 {
             tch::set_num_threads(threads as i32);
@@ -364,16 +365,16 @@ impl LearnerCore {
                 dir: dir.display().to_string(),
                 reason: e.to_string(),
             })?;
-        let learner = Box::new(Sac::new(&meta.config, device));
+        let learner = crate::learner::build(&meta.config, device);
         Self::resume(dir, device, learner, threads)
     }
 }
 
-/// `server export`: writes the actor of the SAC checkpoint in `dir` to `out` as the onboard
+/// `server export`: writes the actor of the checkpoint in `dir` to `out` as the onboard
 /// safetensors file; returns its `(version, learner_step)` metadata (version = the last
 /// published version + 1, so onboard treats it as newer than anything it flew).
 pub fn export_checkpoint_actor(dir: &Path, out: &Path) -> Result<(u64, u64), CoreError> {
-    let core = LearnerCore::resume_sac_without_replay(dir)?;
+    let core = LearnerCore::resume_without_replay(dir)?;
     let p = core.learner.actor_params()?;
     let (version, step) = (core.weights_version + 1, core.learner.updates());
     crate::weights::export_safetensors(out, &p, version, step, None).map_err(|e| {
@@ -417,7 +418,7 @@ mod tests {
 
     #[test]
     fn warmup_ratio_and_publication() {
-        let mut core = LearnerCore::sac(cfg());
+        let mut core = LearnerCore::build(cfg());
         let mut rng = Rng::new(1);
         for i in 0..19 {
             core.insert(&transition(&mut rng, i)).unwrap();
@@ -444,7 +445,7 @@ mod tests {
     fn checkpoint_resume_continues_identically() {
         let dir = tempfile::tempdir().unwrap();
         let curriculum = CurriculumConfig::default();
-        let mut a = LearnerCore::sac(cfg());
+        let mut a = LearnerCore::build(cfg());
         let mut rng = Rng::new(2);
         for i in 0..30 {
             a.insert(&transition(&mut rng, i)).unwrap();
@@ -458,7 +459,7 @@ mod tests {
         a.begin_episode(0.0, &curriculum);
         assert!(!a.end_episode());
         a.save_checkpoint(dir.path()).unwrap();
-        let mut b = LearnerCore::resume_sac(dir.path(), 1).unwrap();
+        let mut b = LearnerCore::resume_from(dir.path(), 1).unwrap();
         assert_eq!(b.progress(), a.progress());
         // The same run, one epoch on; its weights say so.
         assert_ne!(a.run().id, 0);
@@ -480,13 +481,61 @@ mod tests {
         assert_eq!(wa.params, wb.params);
         assert_eq!((wa.run, wb.run), (a.run(), b.run()));
         // Two fresh runs never share an identity.
-        assert_ne!(LearnerCore::sac(cfg()).run().id, a.run().id);
+        assert_ne!(LearnerCore::build(cfg()).run().id, a.run().id);
+    }
+
+    #[test]
+    fn td3_and_ddpg_cores_explore_with_noise_resume_and_export_a_deterministic_actor() {
+        use crate::config::Algorithm;
+        for algorithm in [Algorithm::Td3, Algorithm::Ddpg] {
+            let dir = tempfile::tempdir().unwrap();
+            let cfg = LearnerConfig {
+                algorithm,
+                exploration_noise: 0.3,
+                ..cfg()
+            };
+            let mut a = LearnerCore::build(cfg);
+            assert_eq!(a.learner().name(), algorithm.as_str());
+            let mut rng = Rng::new(7);
+            for i in 0..60 {
+                a.insert(&transition(&mut rng, i)).unwrap();
+                while a.update().unwrap().is_some() {}
+            }
+            assert_eq!(
+                a.exploration(),
+                proto::ExplorationMode::MeanPlusNoise { sigma: 0.3 }
+            );
+            assert_eq!(a.learner().alpha(), None);
+            a.save_checkpoint(dir.path()).unwrap();
+            let mut b = LearnerCore::resume_from(dir.path(), 1).unwrap();
+            assert_eq!(b.learner().name(), algorithm.as_str());
+            let mut rng_b = rng.clone();
+            for i in 60..80 {
+                a.insert(&transition(&mut rng, i)).unwrap();
+                b.insert(&transition(&mut rng_b, i)).unwrap();
+                loop {
+                    let (sa, sb) = (a.update().unwrap(), b.update().unwrap());
+                    assert_eq!(sa, sb, "{algorithm:?}");
+                    if sa.is_none() {
+                        break;
+                    }
+                }
+            }
+            let w = b.publish_weights().unwrap();
+            assert_eq!(w.params, a.publish_weights().unwrap().params);
+            b.save_checkpoint(dir.path()).unwrap();
+            let out = dir.path().join("actor.safetensors");
+            export_checkpoint_actor(dir.path(), &out).unwrap();
+            let file = proto::actor::read_safetensors_file(&out).unwrap();
+            assert_eq!(file.head, proto::actor::HeadKind::Deterministic);
+            assert_eq!(file.params, w.params);
+        }
     }
 
     #[test]
     fn export_writes_a_file_onboard_flies() {
         let dir = tempfile::tempdir().unwrap();
-        let mut core = LearnerCore::sac(cfg());
+        let mut core = LearnerCore::build(cfg());
         let w = core.publish_weights().unwrap();
         core.save_checkpoint(dir.path()).unwrap();
         let out = dir.path().join("actor.safetensors");
@@ -499,7 +548,7 @@ mod tests {
     #[test]
     fn resume_from_a_bad_directory_names_the_file() {
         let dir = tempfile::tempdir().unwrap();
-        let err = LearnerCore::resume_sac(&dir.path().join("nope"), 1)
+        let err = LearnerCore::resume_from(&dir.path().join("nope"), 1)
             .unwrap_err()
             .to_string();
         assert!(err.contains("learner.safetensors"), "{err}");

@@ -144,12 +144,15 @@ fn dense(x: &Tensor, w: &Tensor, b: &Tensor, hidden: bool, bf16: bool) -> Tensor
     }
 }
 
-/// The SAC actor π_θ(a|s): a diagonal Gaussian over pre-tanh actions, squashed by tanh.
+/// The actor: SAC's π_θ(a|s), a diagonal Gaussian over pre-tanh actions squashed by tanh
+/// (`HeadKind::SquashedGaussian`, 14 outputs), or the deterministic μ_θ(s) = tanh(·) of TD3
+/// and DDPG (`HeadKind::Deterministic`, 7 outputs).
 #[derive(Debug)]
 pub struct Actor {
     /// Parameters, in the plain `ActorWeights` layout.
     pub p: FlatParams,
     layer_sizes: Vec<i64>,
+    head: proto::actor::HeadKind,
     bf16: bool,
 }
 
@@ -163,9 +166,26 @@ pub struct ActorSample {
 }
 
 impl Actor {
-    /// A freshly initialised actor `22 → hidden → hidden → 14`.
+    /// A freshly initialised squashed-Gaussian actor `22 → hidden → hidden → 14`.
     pub fn new(device: Device, hidden: i64, bf16: bool, rng: &mut Rng) -> Self {
-        let sizes = vec![OBS_DIM, hidden, hidden, 2 * ACT_DIM];
+        Self::with_head(
+            device,
+            hidden,
+            bf16,
+            proto::actor::HeadKind::SquashedGaussian,
+            rng,
+        )
+    }
+
+    /// A freshly initialised actor `22 → hidden → hidden → head.out_dim()`.
+    pub fn with_head(
+        device: Device,
+        hidden: i64,
+        bf16: bool,
+        head: proto::actor::HeadKind,
+        rng: &mut Rng,
+    ) -> Self {
+        let sizes = vec![OBS_DIM, hidden, hidden, head.out_dim() as i64];
         let names = ["fc1", "fc2", "head"];
         let mut specs = Vec::new();
         for (pair, name) in sizes.windows(2).zip(names) {
@@ -184,11 +204,33 @@ impl Actor {
         Self {
             p: FlatParams::new(&specs, device, true, rng),
             layer_sizes: sizes,
+            head,
             bf16,
         }
     }
 
-    /// `[22, U, U, 14]`.
+    /// A copy with its own buffer and no autograd (a target actor μ_θ̂ of TD3 and DDPG).
+    pub fn frozen_copy(&self, rng: &mut Rng) -> Self {
+        let hidden = self.layer_sizes[1];
+        let mut c = Self::with_head(self.p.flat.device(), hidden, self.bf16, self.head, rng);
+        c.p.set_trainable(false);
+        tch::no_grad(|| c.p.flat.copy_(&self.p.flat));
+        c
+    }
+
+    /// Soft update `θ̂ ← τ θ + (1 − τ) θ̂` of `self` (a target actor) towards `src`.
+    pub fn soft_update_from(&mut self, src: &Actor, tau: f64) {
+        tch::no_grad(|| {
+            let _ = self.p.flat.lerp_(&src.p.flat, tau);
+        });
+    }
+
+    /// The head kind.
+    pub fn head(&self) -> proto::actor::HeadKind {
+        self.head
+    }
+
+    /// `[22, U, U, 14]` (or `[22, U, U, 7]` for a deterministic head).
     pub fn layer_sizes(&self) -> &[i64] {
         &self.layer_sizes
     }
@@ -209,7 +251,17 @@ impl Actor {
 
     /// The deterministic action `tanh(μ(s))` the UAV flies at evaluation (paper §IV-D).
     pub fn mean_action(&self, obs: &Tensor) -> Tensor {
-        tch::no_grad(|| self.forward(obs).0.tanh())
+        tch::no_grad(|| self.action(obs))
+    }
+
+    /// `tanh(μ(s))` `[B, 7]` with autograd (the deterministic policy gradient of TD3 and
+    /// DDPG differentiates through it); for a Gaussian head, its mean.
+    pub fn action(&self, obs: &Tensor) -> Tensor {
+        let w = &self.p.params;
+        let h = dense(obs, &w[0].tr(), &w[1], true, self.bf16);
+        let h = dense(&h, &w[2].tr(), &w[3], true, self.bf16);
+        let out = dense(&h, &w[4].tr(), &w[5], false, self.bf16);
+        out.narrow(1, 0, ACT_DIM).tanh()
     }
 
     /// Reparameterised sample `a = tanh(u)`, `u = μ + σ ε`, with caller-supplied standard
@@ -257,6 +309,8 @@ pub struct TwinCritic {
     /// are Q1's), then `q{1,2}.l{2,3}.{weight,bias}`; weights `[in, out]`, biases `[out]`.
     pub p: FlatParams,
     hidden: i64,
+    /// 2 (SAC, TD3), or 1: DDPG's single critic, the same layout with Q1 only.
+    critics: i64,
     bf16: bool,
 }
 
@@ -264,16 +318,29 @@ impl TwinCritic {
     /// Fresh twin critics `29 → hidden → hidden → 1` (independent initialisations).
     /// A target network is built with `trainable = false` and then copied from the critics.
     pub fn new(device: Device, hidden: i64, bf16: bool, trainable: bool, rng: &mut Rng) -> Self {
+        Self::with_count(device, hidden, bf16, trainable, 2, rng)
+    }
+
+    /// One critic Q1 alone (DDPG) or the twin pair (`critics` = 1 or 2).
+    pub fn with_count(
+        device: Device,
+        hidden: i64,
+        bf16: bool,
+        trainable: bool,
+        critics: i64,
+        rng: &mut Rng,
+    ) -> Self {
+        let critics = critics.clamp(1, 2);
         let inp = OBS_DIM + ACT_DIM;
         let b_in = 1.0 / (inp as f32).sqrt();
         let b_h = 1.0 / (hidden as f32).sqrt();
         let spec = |name: String, shape: Vec<i64>, bound: f32| ParamSpec { name, shape, bound };
         // First layers of both critics side by side: one [B, 29] × [29, 2U] product.
         let mut specs = vec![
-            spec("l1.weight".into(), vec![inp, 2 * hidden], b_in),
-            spec("l1.bias".into(), vec![2 * hidden], b_in),
+            spec("l1.weight".into(), vec![inp, critics * hidden], b_in),
+            spec("l1.bias".into(), vec![critics * hidden], b_in),
         ];
-        for c in 1..=2 {
+        for c in 1..=critics {
             specs.push(spec(format!("q{c}.l2.weight"), vec![hidden, hidden], b_h));
             specs.push(spec(format!("q{c}.l2.bias"), vec![hidden], b_h));
             specs.push(spec(format!("q{c}.l3.weight"), vec![hidden, 1], b_h));
@@ -282,21 +349,37 @@ impl TwinCritic {
         Self {
             p: FlatParams::new(&specs, device, trainable, rng),
             hidden,
+            critics,
             bf16,
         }
     }
 
-    /// `[Q1(s,a), Q2(s,a)]`, each `[B, 1]`, for `sa = [s, a]` of shape `[B, 29]`.
+    /// How many critics (1 or 2).
+    pub fn count(&self) -> i64 {
+        self.critics
+    }
+
+    /// `[Q1(s,a), Q2(s,a)]`, each `[B, 1]`, for `sa = [s, a]` of shape `[B, 29]`. A single
+    /// critic returns Q1 twice (the same tensor).
     pub fn forward(&self, sa: &Tensor) -> [Tensor; 2] {
+        let mut q = self.forward_all(sa).into_iter();
+        let q1 = q.next().expect("at least one critic");
+        let q2 = q.next().unwrap_or_else(|| q1.shallow_clone());
+        [q1, q2]
+    }
+
+    /// Every critic's `Q_c(s, a)` `[B, 1]`, in order.
+    pub fn forward_all(&self, sa: &Tensor) -> Vec<Tensor> {
         let w = &self.p.params;
         let h1 = dense(sa, &w[0], &w[1], true, self.bf16);
         let halves = h1.split(self.hidden, 1);
-        let one = |c: usize| {
-            let w = &w[2 + 4 * c..6 + 4 * c];
-            let h = dense(&halves[c], &w[0], &w[1], true, self.bf16);
-            dense(&h, &w[2], &w[3], false, self.bf16)
-        };
-        [one(0), one(1)]
+        (0..self.critics as usize)
+            .map(|c| {
+                let w = &w[2 + 4 * c..6 + 4 * c];
+                let h = dense(&halves[c], &w[0], &w[1], true, self.bf16);
+                dense(&h, &w[2], &w[3], false, self.bf16)
+            })
+            .collect()
     }
 
     /// Soft update `φ̂ ← τ φ + (1 − τ) φ̂` of `self` (the target) towards `src`: one `lerp_`.

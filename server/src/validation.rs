@@ -59,11 +59,12 @@ impl BatchedActor {
                 p.params.len()
             )));
         }
-        if sizes.last() != Some(&(2 * shared::ACT_DIM as u32)) {
+        let want = p.head.out_dim() as u32;
+        if sizes.last() != Some(&want) {
             return Err(ValidationError::Params(format!(
-                "head of {:?} outputs, want {} (mean and log σ)",
+                "head of {:?} outputs, want {want} for a {} head",
                 sizes.last(),
-                2 * shared::ACT_DIM
+                p.head.as_str()
             )));
         }
         Ok(Self { layers })
@@ -206,7 +207,7 @@ mod tests {
             threads: 1,
             ..LearnerConfig::default()
         };
-        LearnerCore::sac(cfg).learner().actor_params().unwrap()
+        LearnerCore::build(cfg).learner().actor_params().unwrap()
     }
 
     #[test]

@@ -1,7 +1,9 @@
-//! The learner interface: whatever algorithm runs (SAC / CG-SAC here; TD3, DDPG, PPO in the
-//! baseline issue), the training loop drives it through [`Learner`] only.
+//! The learner interface: whatever algorithm runs (SAC / CG-SAC, TD3, DDPG; [`build`] picks
+//! the profile's `algorithm`), the training loop drives it through [`Learner`] only.
 
+pub mod ddpg;
 pub mod sac;
+pub mod td3;
 
 use std::collections::BTreeMap;
 
@@ -10,6 +12,17 @@ use tch::{TchError, Tensor};
 use crate::replay::Batch;
 
 pub use sac::Sac;
+pub use td3::Td3;
+
+/// The learner `cfg.algorithm` names, with fresh networks from `cfg.seed` on `device`.
+pub fn build(cfg: &crate::config::LearnerConfig, device: tch::Device) -> Box<dyn Learner> {
+    use crate::config::Algorithm;
+    match cfg.algorithm {
+        Algorithm::Sac => Box::new(Sac::new(cfg, device)),
+        Algorithm::Td3 => Box::new(Td3::new(cfg, device)),
+        Algorithm::Ddpg => Box::new(ddpg::new(cfg, device)),
+    }
+}
 
 /// What one update measured (CleanRL's TensorBoard names in [`UpdateStats::named`]).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -116,6 +129,10 @@ pub trait Learner: Send + std::fmt::Debug {
 
     /// Current temperature, if the algorithm has one.
     fn alpha(&self) -> Option<f64>;
+
+    /// How the daemons explore once the warm-up is over: SAC samples its squashed Gaussian
+    /// (`Stochastic`), TD3 and DDPG add Gaussian noise to μ(s) (`MeanPlusNoise`).
+    fn exploration(&self) -> proto::ExplorationMode;
 
     /// Snapshot for a checkpoint.
     fn state(&self) -> Result<LearnerState, LearnerError>;

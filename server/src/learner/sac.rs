@@ -289,6 +289,10 @@ impl Learner for Sac {
         Some(self.log_alpha.exp())
     }
 
+    fn exploration(&self) -> proto::ExplorationMode {
+        proto::ExplorationMode::Stochastic
+    }
+
     fn state(&self) -> Result<LearnerState, LearnerError> {
         let cpu = |t: &Tensor| t.to_device(Device::Cpu).copy();
         let mut st = LearnerState::default();

@@ -184,7 +184,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let last_actor_path = opts.out_dir.join("actor-last.safetensors");
     let mut core = match &opts.resume {
         Some(dir) => {
-            let core = LearnerCore::resume_sac(dir, profile.learner.threads)?;
+            let core = LearnerCore::resume_from(dir, profile.learner.threads)?;
             // A resumed learner is the checkpoint's (its nets, optimisers and replay were
             // built with those settings); say so where the profile asks for others.
             let (ckpt, asked) = (core.config(), &profile.learner);
@@ -204,7 +204,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         }
         None => {
             profile.learner.device.available()?;
-            LearnerCore::sac(profile.learner.clone())
+            LearnerCore::build(profile.learner.clone())
         }
     };
     // A fresh run starts its curves afresh; a resumed one continues them.
