@@ -13,7 +13,8 @@
 # Does its own set-up (libtorch, release build); idempotent. Results go to
 # results/runs/<profile>-s<seed>-<time>/ (metrics.jsonl, validation.jsonl, checkpoint/,
 # actor.safetensors = the best validated actor, actor-last.safetensors, eval-*.jsonl,
-# planner-hover*.jsonl = the planner frontier on the same scenarios, ee-plane.png).
+# planner-hover*.jsonl = the planner frontier on the same scenarios, ee-plane.png,
+# source.txt = profile, seed, commit and machine for deploy/evaluate.sh's report).
 # UAV_ISAC_ONBOARD_ARGS adds flags to `onboard train` (e.g. "--realtime --speedup 400").
 set -euo pipefail
 
@@ -79,6 +80,13 @@ one_run() {
   fi
   out=results/runs/$name$tag-$(date +%Y%m%d-%H%M%S)
   mkdir -p "$out"
+  # Where the run came from, for the evaluation report's budget table (deploy/evaluate.sh).
+  local commit
+  commit=$(git rev-parse --short HEAD 2>/dev/null || echo unknown)
+  [ -z "$(git status --porcelain 2>/dev/null)" ] || commit="$commit+dirty"
+  printf 'run=%s\nprofile=%s\nseed=%s\ncommit=%s\nmachine=%s cores, %s\ndate=%s\n' \
+    "$out" "$name" "${seed:-profile}" "$commit" "$(nproc)" "$(uname -m)" \
+    "$(date -u +%Y-%m-%dT%H:%M:%SZ)" >"$out/source.txt"
   fleet=main-$$-$RANDOM
 
   # The onboard daemon runs free: the learner's flow control (its update-to-data ratio) and

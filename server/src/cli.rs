@@ -44,6 +44,18 @@ pub enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The paper's evaluation tables and pictures from the flights `deploy/evaluate.sh` wrote
+    /// (one folder per policy under DIR): `DIR/report.md`, the PNGs beside it, the tables and
+    /// one `report: policy=… seeds=… completion_mean=… …` line per policy.
+    Report {
+        /// Evaluation folder.
+        #[arg(long)]
+        eval: PathBuf,
+        /// The command the report names as the one that regenerates it (default: this
+        /// command line; `deploy/evaluate.sh` passes its own).
+        #[arg(long)]
+        regenerate: Option<String>,
+    },
     /// Write the actor of a checkpoint as the safetensors file `onboard fly --weights` reads.
     Export {
         /// Checkpoint directory (as written by the learner, e.g. the `--resume` folder).

@@ -118,6 +118,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", server::frontier::render(&frontier, &margins));
             println!("ee-plane: {}", out.display());
         }
+        Command::Report { eval, regenerate } => {
+            let command =
+                regenerate.unwrap_or_else(|| std::env::args().collect::<Vec<_>>().join(" "));
+            let r = server::report::report(&eval, &command)
+                .with_context(|| format!("reporting on {}", eval.display()))?;
+            print!("{}", r.text);
+            println!("report: {}", r.markdown.display());
+        }
         Command::Curves { run } => {
             let path = server::curves::draw(&run)
                 .with_context(|| format!("drawing the curves of {}", run.display()))?;

@@ -8,6 +8,7 @@
 //! | `training` | `server train` with a live `onboard train` (smoke profile): completes, swaps weights at runtime, resumes from its checkpoint, exports an actor that `onboard fly` flies; a free-running daemon against a UTD-0.05 learner keeps both moving for the whole budget and loses nothing |
 //! | `no_libtorch` | `onboard` neither links nor depends on libtorch; `server` finds it without LD_LIBRARY_PATH |
 //! | `decode_arbitrary` | arbitrary and mutated bytes decode as every message without a panic; what decodes re-encodes to the same bytes (stable twin of `fuzz/`; `PROTO_FUZZ_CASES`) |
+//! | `evaluation` | `deploy/evaluate.sh` (tiny: 3 test scenarios, 2 per sweep point) flies two seeds of one actor, a deterministic actor and the planner, and `server report` writes every table and picture; bad arguments are named before anything runs |
 //! | `deploy_units` | the systemd units under `deploy/systemd/` parse with the binaries' own command lines and name profiles that validate |
 //! | `faults` | the real binaries under injected faults: a fresh `server train` after a `kill -9` of the last one gets all its episodes; a daemon held by a server that dies flies on, and takes a restarted server's versions (a new epoch); corrupted command and task frames and an unflyable task do not end `onboard train`; corrupted transition and summary frames do not end `server train`, which counts them |
 //! | `learning_regression` | the SAC learner (`LearnerCore`, the onboard actor acting) beats the random policy by 50 points on the one-node task |
@@ -16,6 +17,7 @@
 mod common;
 mod decode_arbitrary;
 mod deploy_units;
+mod evaluation;
 mod faults;
 mod learning_regression;
 mod link;
