@@ -123,6 +123,8 @@ pub enum Algorithm {
     Td3,
     /// DDPG (Lillicrap et al. 2016) as TD3's paper runs it: one critic, no delay, no smoothing.
     Ddpg,
+    /// PPO (Schulman et al. 2017): clipped objective, GAE, on-policy rollouts.
+    Ppo,
 }
 
 impl Algorithm {
@@ -132,6 +134,7 @@ impl Algorithm {
             Algorithm::Sac => "sac",
             Algorithm::Td3 => "td3",
             Algorithm::Ddpg => "ddpg",
+            Algorithm::Ppo => "ppo",
         }
     }
 }
@@ -152,6 +155,16 @@ pub struct LearnerConfig {
     /// TD3 / DDPG: σ of the Gaussian exploration noise the daemons add to μ(s), in action
     /// units, before clipping to [−1, 1] (0.1).
     pub exploration_noise: f64,
+    /// PPO: transitions of the current policy per optimisation round (CleanRL: 2048).
+    pub ppo_rollout: usize,
+    /// PPO: passes over each rollout (10).
+    pub ppo_epochs: u32,
+    /// PPO: the clip ε of the probability ratio (0.2).
+    pub ppo_clip: f64,
+    /// PPO: GAE's λ (0.95).
+    pub gae_lambda: f64,
+    /// PPO: gradients are scaled to at most this norm (0.5).
+    pub max_grad_norm: f64,
     /// Width U of the two hidden layers of the actor and of each critic (paper: 256).
     pub hidden: usize,
     /// Adam learning rate η of actor, critics and temperature (paper: 3e-4).
@@ -222,6 +235,11 @@ impl Default for LearnerConfig {
             target_noise: 0.2,
             target_noise_clip: 0.5,
             exploration_noise: 0.1,
+            ppo_rollout: 2048,
+            ppo_epochs: 10,
+            ppo_clip: 0.2,
+            gae_lambda: 0.95,
+            max_grad_norm: 0.5,
             hidden: 256,
             lr: 3e-4,
             gamma: 0.99,
@@ -301,6 +319,23 @@ impl LearnerConfig {
         }
         if self.policy_delay == 0 {
             return bad("policy_delay", "must be at least 1");
+        }
+        if self.ppo_rollout == 0 || self.ppo_epochs == 0 {
+            return bad(
+                "ppo_rollout",
+                "`ppo_rollout` and `ppo_epochs` must be at least 1",
+            );
+        }
+        for (field, x) in [("ppo_clip", self.ppo_clip), ("gae_lambda", self.gae_lambda)] {
+            if !(x.is_finite() && (0.0..=1.0).contains(&x)) {
+                return bad(field, format!("must be in [0, 1], got {x}"));
+            }
+        }
+        if !(self.max_grad_norm.is_finite() && self.max_grad_norm > 0.0) {
+            return bad(
+                "max_grad_norm",
+                format!("must be finite and > 0, got {}", self.max_grad_norm),
+            );
         }
         for (field, x) in [
             ("target_noise", self.target_noise),

@@ -66,6 +66,12 @@ pub struct LearnerCore {
     run: proto::RunIdentity,
     /// Free-form loop state saved with checkpoints.
     pub extra: serde_json::Value,
+    /// On-policy learners (PPO): the current policy's transitions since the last round (not
+    /// checkpointed: a resumed run collects a new rollout).
+    rollout: Vec<proto::Transition>,
+    /// On-policy learners: transitions taken in but not learned from, because an earlier
+    /// policy version (or another run) chose their actions, or the rollout was full.
+    off_policy_discarded: u64,
 }
 
 impl LearnerCore {
@@ -83,6 +89,8 @@ impl LearnerCore {
             last_checkpoint: std::time::Instant::now(),
             run: proto::RunIdentity::fresh(),
             extra: serde_json::Value::Null,
+            rollout: Vec::new(),
+            off_policy_discarded: 0,
             device,
             learner,
             cfg,
@@ -125,8 +133,42 @@ impl LearnerCore {
         self.weights_version
     }
 
-    /// Stores one transition from any actor.
+    /// On-policy learners: transitions discarded as another policy's (see
+    /// [`LearnerCore::insert`]).
+    pub fn off_policy_discarded(&self) -> u64 {
+        self.off_policy_discarded
+    }
+
+    /// Stores one transition from any actor. An on-policy learner (PPO) keeps it only if the
+    /// weights it last published chose its action and its rollout is not yet full, and
+    /// counts the rest as discarded.
     pub fn insert(&mut self, t: &proto::Transition) -> Result<(), CoreError> {
+        if let Some(n) = self.learner.rollout_size() {
+            let finite = t
+                .obs
+                .iter()
+                .chain(&t.next_obs)
+                .chain(&t.action)
+                .all(|v| v.is_finite())
+                && t.reward.total.is_finite();
+            if !finite {
+                return Err(CoreError::Replay(crate::replay::ReplayError::NonFinite {
+                    column: 0,
+                }));
+            }
+            self.progress.env_steps += 1;
+            // A full rollout waits for its round; what comes meanwhile is not learned from
+            // (after the round it is an old policy's).
+            if t.policy_run == self.run.id
+                && t.policy_version == self.weights_version
+                && self.rollout.len() < n
+            {
+                self.rollout.push(t.clone());
+            } else {
+                self.off_policy_discarded += 1;
+            }
+            return Ok(());
+        }
         self.replay.push_transition(t)?;
         self.limiter.on_insert(1);
         self.progress.env_steps += 1;
@@ -178,7 +220,9 @@ impl LearnerCore {
 
     /// Whether actors should still act uniformly at random.
     pub fn in_warmup(&self) -> bool {
-        self.limiter.in_warmup() || self.replay.len() < self.cfg.batch_size
+        // PPO has no uniform warm-up: its first rollout is its untrained policy's.
+        self.learner.rollout_size().is_none()
+            && (self.limiter.in_warmup() || self.replay.len() < self.cfg.batch_size)
     }
 
     /// The exploration mode to send to actors now.
@@ -199,19 +243,28 @@ impl LearnerCore {
 
     /// Whether the rate limiter allows one more update now.
     pub fn can_update(&self) -> bool {
+        if let Some(n) = self.learner.rollout_size() {
+            return self.rollout.len() >= n;
+        }
         !self.in_warmup() && self.limiter.can_sample(self.cfg.batch_size as u64)
     }
 
     /// Whether the learner is so far behind the data that actors should be held back
     /// (Reverb's insert side of the limiter; advisory).
     pub fn inserts_over_limit(&self) -> bool {
-        !self.limiter.can_insert(0)
+        // On-policy: the daemons never wait; what an old policy flies is discarded, counted.
+        self.learner.rollout_size().is_none() && !self.limiter.can_insert(0)
     }
 
     /// One update if the limiter allows it (`None` otherwise).
     pub fn update(&mut self) -> Result<Option<UpdateStats>, CoreError> {
         if !self.can_update() {
             return Ok(None);
+        }
+        if self.learner.rollout_size().is_some() {
+            let stats = self.learner.learn_rollout(&self.rollout)?;
+            self.rollout.clear();
+            return Ok(Some(stats));
         }
         let n = self.cfg.batch_size;
         let batch = self
@@ -223,6 +276,10 @@ impl LearnerCore {
 
     /// Whether `weights_publish_every` updates passed since the last publication.
     pub fn weights_due(&self) -> bool {
+        if self.learner.rollout_size().is_some() {
+            // After every round: the next rollout must be the new policy's.
+            return self.learner.updates() > self.last_published_update;
+        }
         self.learner.updates() >= self.last_published_update + self.cfg.weights_publish_every
     }
 
@@ -530,6 +587,51 @@ mod tests {
             assert_eq!(file.head, proto::actor::HeadKind::Deterministic);
             assert_eq!(file.params, w.params);
         }
+    }
+
+    #[test]
+    fn a_ppo_core_learns_only_its_current_policys_rollouts_and_counts_the_rest() {
+        let cfg = LearnerConfig {
+            algorithm: crate::config::Algorithm::Ppo,
+            ppo_rollout: 40,
+            ppo_epochs: 2,
+            ..cfg()
+        };
+        let mut core = LearnerCore::build(cfg);
+        assert!(!core.in_warmup());
+        assert_eq!(core.exploration(), proto::ExplorationMode::Stochastic);
+        let w = core.publish_weights().unwrap();
+        let mut rng = Rng::new(3);
+        let mut mk = |i: u64, version: u64, run: u64| {
+            let mut t = transition(&mut rng, i);
+            t.policy_version = version;
+            t.policy_run = run;
+            t
+        };
+        // 10 of an older version and 5 of another run: discarded; 40 of version 1: a round.
+        for i in 0..10 {
+            core.insert(&mk(i, 0, w.run.id)).unwrap();
+        }
+        for i in 0..5 {
+            core.insert(&mk(i, 1, w.run.id ^ 1)).unwrap();
+        }
+        assert!(!core.can_update() && core.update().unwrap().is_none());
+        for i in 0..43 {
+            core.insert(&mk(i, 1, w.run.id)).unwrap();
+        }
+        // 3 beyond the full rollout of 40.
+        assert_eq!(core.off_policy_discarded(), 18);
+        assert!(core.can_update() && !core.inserts_over_limit());
+        let s = core.update().unwrap().unwrap();
+        // 2 epochs × 40 / 8 minibatches.
+        assert_eq!(s.update, 10);
+        assert!(core.weights_due() && !core.can_update());
+        assert_eq!(core.publish_weights().unwrap().version, 2);
+        assert!(!core.weights_due());
+        // Version 1's transitions now count as discarded.
+        core.insert(&mk(0, 1, w.run.id)).unwrap();
+        assert_eq!(core.off_policy_discarded(), 19);
+        assert_eq!(core.progress().env_steps, 59);
     }
 
     #[test]

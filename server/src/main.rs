@@ -82,7 +82,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let s = server::train::train(&opts, &stop)?;
             println!(
-                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={} frames_refused={} transitions_refused={} transport_errors={} run={}",
+                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={} frames_refused={} transitions_refused={} transport_errors={} run={} transitions_off_policy={}",
                 s.episodes,
                 s.env_steps,
                 s.updates,
@@ -100,6 +100,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 s.input_skipped.transitions_refused,
                 s.transport_errors,
                 s.run,
+                s.transitions_off_policy,
             );
             println!(
                 "policy lag (versions behind): {}",

@@ -283,6 +283,61 @@ impl Actor {
     }
 }
 
+impl Actor {
+    /// `log π(a|s)` `[B, 1]` of given squashed actions `a [B, 7]` (with autograd): the same
+    /// density as [`Actor::sample`]'s, at `u = atanh(a)`, `ε = (u − μ)/σ`. PPO's ratio needs
+    /// it for stored actions; `a` is clamped to ±(1 − 1e-6) so a saturated action stays
+    /// finite (|u| ≤ 7.25).
+    pub fn log_prob_of(&self, obs: &Tensor, action: &Tensor) -> Tensor {
+        let (mean, log_std) = self.forward(obs);
+        let u = action.clamp(-1.0 + 1e-6, 1.0 - 1e-6).atanh();
+        let eps = (&u - mean) / log_std.exp();
+        let log_det: Tensor = ((&u * -2.0).softplus() + &u - LN_2) * 2.0;
+        (eps.square() * -0.5 - log_std - HALF_LN_2PI + log_det).sum_dim_intlist(
+            [1i64].as_slice(),
+            true,
+            Kind::Float,
+        )
+    }
+}
+
+/// PPO's state-value network `V_ψ: 22 → U → U → 1` (weights `[in, out]`, like the critics).
+#[derive(Debug)]
+pub struct ValueNet {
+    /// Parameters `l1`, `l2`, `l3` `.{weight,bias}`.
+    pub p: FlatParams,
+}
+
+impl ValueNet {
+    /// A freshly initialised value network.
+    pub fn new(device: Device, hidden: i64, rng: &mut Rng) -> Self {
+        let spec = |name: &str, shape: Vec<i64>, fan_in: i64| ParamSpec {
+            name: name.to_owned(),
+            shape,
+            bound: 1.0 / (fan_in as f32).sqrt(),
+        };
+        let specs = [
+            spec("l1.weight", vec![OBS_DIM, hidden], OBS_DIM),
+            spec("l1.bias", vec![hidden], OBS_DIM),
+            spec("l2.weight", vec![hidden, hidden], hidden),
+            spec("l2.bias", vec![hidden], hidden),
+            spec("l3.weight", vec![hidden, 1], hidden),
+            spec("l3.bias", vec![1], hidden),
+        ];
+        Self {
+            p: FlatParams::new(&specs, device, true, rng),
+        }
+    }
+
+    /// `V(s)` `[B, 1]`.
+    pub fn forward(&self, obs: &Tensor) -> Tensor {
+        let w = &self.p.params;
+        let h = dense(obs, &w[0], &w[1], true, false);
+        let h = dense(&h, &w[2], &w[3], true, false);
+        dense(&h, &w[4], &w[5], false, false)
+    }
+}
+
 /// The squashed-Gaussian sample and log-prob of [`Actor::sample`], on given head outputs.
 pub fn squash(mean: &Tensor, log_std: &Tensor, eps: &Tensor) -> ActorSample {
     let u = mean + log_std.exp() * eps;
@@ -421,6 +476,22 @@ mod tests {
         );
         assert!((lp[0] + 0.918_939).abs() < 1e-5, "{lp:?}");
         assert!((lp[1] - 0.424_214).abs() < 1e-5, "{lp:?}");
+    }
+
+    #[test]
+    fn log_prob_of_a_sampled_action_is_the_samples_log_prob() {
+        let mut rng = Rng::new(9);
+        let actor = Actor::new(Device::Cpu, 16, false, &mut rng);
+        let mut obs = vec![0.0f32; 4 * OBS_DIM as usize];
+        rng.fill_normal(&mut obs);
+        let mut eps = vec![0.0f32; 4 * ACT_DIM as usize];
+        rng.fill_normal(&mut eps);
+        let obs = t(&obs, &[4, OBS_DIM]);
+        let s = actor.sample(&obs, &t(&eps, &[4, ACT_DIM]));
+        let again = tch::no_grad(|| actor.log_prob_of(&obs, &s.action));
+        for (a, b) in vec(&s.log_prob).iter().zip(vec(&again)) {
+            assert!((a - b).abs() < 2e-3, "{a} vs {b}");
+        }
     }
 
     #[test]

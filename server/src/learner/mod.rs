@@ -1,7 +1,8 @@
-//! The learner interface: whatever algorithm runs (SAC / CG-SAC, TD3, DDPG; [`build`] picks
+//! The learner interface: whatever algorithm runs (SAC / CG-SAC, TD3, DDPG, PPO; [`build`] picks
 //! the profile's `algorithm`), the training loop drives it through [`Learner`] only.
 
 pub mod ddpg;
+pub mod ppo;
 pub mod sac;
 pub mod td3;
 
@@ -21,6 +22,7 @@ pub fn build(cfg: &crate::config::LearnerConfig, device: tch::Device) -> Box<dyn
         Algorithm::Sac => Box::new(Sac::new(cfg, device)),
         Algorithm::Td3 => Box::new(Td3::new(cfg, device)),
         Algorithm::Ddpg => Box::new(ddpg::new(cfg, device)),
+        Algorithm::Ppo => Box::new(ppo::Ppo::new(cfg, device)),
     }
 }
 
@@ -133,6 +135,23 @@ pub trait Learner: Send + std::fmt::Debug {
     /// How the daemons explore once the warm-up is over: SAC samples its squashed Gaussian
     /// (`Stochastic`), TD3 and DDPG add Gaussian noise to μ(s) (`MeanPlusNoise`).
     fn exploration(&self) -> proto::ExplorationMode;
+
+    /// On-policy learners (PPO): how many transitions of the current policy one
+    /// [`Learner::learn_rollout`] takes. Off-policy learners (`None`) learn from replay batches.
+    fn rollout_size(&self) -> Option<usize> {
+        None
+    }
+
+    /// One optimisation round on a rollout of the current policy (on-policy learners only).
+    fn learn_rollout(
+        &mut self,
+        _rollout: &[proto::Transition],
+    ) -> Result<UpdateStats, LearnerError> {
+        Err(LearnerError::BadBatch(format!(
+            "{} learns from replay batches, not rollouts",
+            self.name()
+        )))
+    }
 
     /// Snapshot for a checkpoint.
     fn state(&self) -> Result<LearnerState, LearnerError>;

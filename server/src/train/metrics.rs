@@ -133,6 +133,10 @@ pub struct TrainSummary {
     pub input_skipped: SkippedInput,
     /// iceoryx2 failures the link counted and survived (`ServerCounters::transport_errors`).
     pub transport_errors: u64,
+    /// On-policy learners (PPO): transitions taken in but not learned from, because an
+    /// earlier policy version chose their actions or the rollout was full (0 for the
+    /// off-policy learners).
+    pub transitions_off_policy: u64,
     /// This run's identity (the same across resumes, one epoch more each).
     #[serde(skip)]
     pub run: proto::RunIdentity,

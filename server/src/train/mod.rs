@@ -596,6 +596,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         transitions_dropped_onboard: link_counters.transitions_dropped_onboard,
         input_skipped: skipped,
         transport_errors: link_counters.transport_errors,
+        transitions_off_policy: core.off_policy_discarded(),
         run: core.run(),
         policy_lag: lag,
         validation_completion: best.as_ref().map(|b| b.completion),
