@@ -5,7 +5,7 @@
 //! |---|---|
 //! | `trace` | `onboard trace` writes spec §5 lines; bad input exits 2 with a message naming the problem |
 //! | `onboard_daemon` | `onboard train` flies server weights, swaps at runtime, refuses stale updates, exits cleanly on SIGTERM |
-//! | `training` | `server train` with a live `onboard train` (smoke profile): completes, swaps weights at runtime, resumes from its checkpoint, exports an actor that `onboard fly` flies; a free-running daemon against a UTD-0.05 learner keeps both moving for the whole budget and loses nothing |
+//! | `training` | `server train` with a live `onboard train` (smoke profile): completes, swaps weights at runtime, resumes from its checkpoint, exports an actor that `onboard fly` flies; a free-running daemon against a UTD-0.05 learner keeps both moving for the whole budget and loses nothing; TD3, DDPG and PPO train through the daemon (PPO counting what it did not learn from) and export actors of their head that fly |
 //! | `no_libtorch` | `onboard` neither links nor depends on libtorch; `server` finds it without LD_LIBRARY_PATH |
 //! | `decode_arbitrary` | arbitrary and mutated bytes decode as every message without a panic; what decodes re-encodes to the same bytes (stable twin of `fuzz/`; `PROTO_FUZZ_CASES`) |
 //! | `evaluation` | `deploy/evaluate.sh` (tiny: 3 test scenarios, 2 per sweep point) flies two seeds of one actor, a deterministic actor and the planner, and `server report` writes every table and picture; bad arguments are named before anything runs |

@@ -221,3 +221,56 @@ horizon_env_steps = 20000
     );
     remove_fleet_files(&fleet);
 }
+
+/// The baselines through the same split path: a tiny run of each (the smoke profile with
+/// the learner switched) completes, its daemon flies what it publishes, nothing is lost, and
+/// the exported actor has the learner's head and flies in `onboard fly`.
+#[test]
+fn td3_ddpg_and_ppo_train_through_the_daemon_and_export_flyable_actors() {
+    let smoke =
+        std::fs::read_to_string(workspace_root().join("deploy/profiles/smoke.toml")).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    for (algorithm, head, extra) in [
+        ("td3", "deterministic", ""),
+        ("ddpg", "deterministic", ""),
+        ("ppo", "squashed_gaussian", "ppo_rollout = 256\n"),
+    ] {
+        let profile = dir.path().join(format!("{algorithm}.toml"));
+        let text = smoke.replace(
+            "[learner]\n",
+            &format!("[learner]\nalgorithm = \"{algorithm}\"\n{extra}"),
+        );
+        assert_ne!(text, smoke, "smoke.toml has no [learner] table");
+        std::fs::write(&profile, text).unwrap();
+        let fleet = Fleet::new(format!("it-base-{algorithm}-{}", std::process::id())).unwrap();
+        let run = dir.path().join(algorithm);
+        let (stdout, _) = train_beside_daemon(&fleet, &[], &profile, &run);
+        remove_fleet_files(&fleet);
+        assert!(stdout.contains("episodes=12 "), "{algorithm}: {stdout}");
+        let updates: u64 = summary_value(&stdout, "updates").parse().unwrap();
+        let version: u64 = summary_value(&stdout, "weights_version").parse().unwrap();
+        assert!(updates > 0 && version >= 2, "{algorithm}: {stdout}");
+        assert_eq!(
+            summary_value(&stdout, "transitions_lost"),
+            "0",
+            "{algorithm}: {stdout}"
+        );
+        let off_policy: u64 = summary_value(&stdout, "transitions_off_policy")
+            .parse()
+            .unwrap();
+        assert_eq!(off_policy > 0, algorithm == "ppo", "{algorithm}: {stdout}");
+        let actor = run.join("actor.safetensors");
+        let file = proto::actor::read_safetensors_file(&actor).unwrap();
+        assert_eq!(file.head.as_str(), head, "{algorithm}");
+        let fly = Command::new(cargo_bin("onboard"))
+            .args(["fly", "--scenarios", "2", "--weights"])
+            .arg(&actor)
+            .output()
+            .unwrap();
+        assert!(
+            fly.status.success(),
+            "{algorithm}: {}",
+            String::from_utf8_lossy(&fly.stderr)
+        );
+    }
+}
