@@ -101,7 +101,7 @@ flights() {
   local dir=$1
   shift
   mkdir -p "$dir"
-  "$fly" fly "$@" --scenarios "$test_n" --json >"$dir/test.jsonl"
+  "$fly" fly "$@" --scenarios "$test_n" --json --step-speeds >"$dir/test.jsonl"
   "$fly" fly "$@" --set ablation --scenarios "$sweep_n" --json >"$dir/ablation.jsonl"
   for pct in 100 85 71 56; do
     "$fly" fly "$@" --set ablation --scenarios "$sweep_n" --enforce-energy \
@@ -140,10 +140,18 @@ done
 for hover in 0 5 10 20 30; do
   echo "== planner, hover $hover =="
   mkdir -p "$out/planner-hover$hover"
-  "$fly" fly --policy planner --hover "$hover" --scenarios "$test_n" --json \
+  "$fly" fly --policy planner --hover "$hover" --scenarios "$test_n" --json --step-speeds \
     >"$out/planner-hover$hover/test.jsonl"
 done
 
+# The command that regenerates this report, with the sizes it ran at.
+if [ -n "$quick" ] && [ "$test_n" = 100 ] && [ "$sweep_n" = 20 ]; then
+  sizes=" --quick"
+elif [ "$test_n" = 2000 ] && [ "$sweep_n" = 100 ]; then
+  sizes=
+else
+  sizes=" --test-scenarios $test_n --sweep-scenarios $sweep_n"
+fi
 "$bin/server" report --eval "$out" \
-  --regenerate "deploy/evaluate.sh${quick:+ --quick} --out $out ${policies[*]}" | tee "$out/report.txt"
+  --regenerate "deploy/evaluate.sh$sizes --out $out ${policies[*]}" | tee "$out/report.txt"
 echo "evaluation: $out"

@@ -146,6 +146,10 @@ pub struct FlyArgs {
     /// One JSON line per episode, then one summary line.
     #[arg(long)]
     pub json: bool,
+    /// With `--json`: each episode line also carries `speeds_mps`, the horizontal speed of
+    /// every step (the paper's per-step speed distributions).
+    #[arg(long, requires = "json")]
+    pub step_speeds: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

@@ -92,6 +92,8 @@ pub struct FlyOptions {
     pub overrides: TaskOverrides,
     /// One JSON line per episode, then a summary line.
     pub json: bool,
+    /// Episode lines carry every step's horizontal speed (`speeds_mps`).
+    pub step_speeds: bool,
     /// Rate threshold for the satisfaction share (25 Mbps in the paper).
     pub rate_threshold_bps: f64,
     /// Sensing threshold for the satisfaction share (1e10 in the paper).
@@ -147,6 +149,7 @@ impl FlyOptions {
                 sensing_scale: a.sensing_scale,
             },
             json: a.json,
+            step_speeds: a.step_speeds,
             rate_threshold_bps: a.rate_threshold_bps,
             sensing_threshold: a.sensing_threshold,
         })
@@ -233,6 +236,9 @@ pub struct EpisodeLine<'a> {
     pub mean_speed_mps: f64,
     pub episode_return: f64,
     pub arrivals: &'a [Arrival],
+    /// ‖v_xy‖ of every step (`--step-speeds` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub speeds_mps: Option<&'a [f64]>,
 }
 
 /// The summary line of `fly --json`.
@@ -388,6 +394,7 @@ fn fly_with(
                 mean_speed_mps: r.mean_speed_mps,
                 episode_return: r.episode_return,
                 arrivals: &r.arrivals,
+                speeds_mps: opts.step_speeds.then_some(r.speeds_mps.as_slice()),
             };
             serde_json::to_writer(&mut out, &line).map_err(std::io::Error::from)?;
             out.write_all(b"\n")?;
@@ -587,9 +594,52 @@ mod tests {
             ablation: Ablation::None,
             overrides: TaskOverrides::default(),
             json: true,
+            step_speeds: false,
             rate_threshold_bps: 25e6,
             sensing_threshold: 1e10,
         }
+    }
+
+    #[test]
+    fn step_speeds_add_one_speed_per_step_only_when_asked() {
+        let dir = tempfile::tempdir().unwrap();
+        let w = weights_file(dir.path());
+        let mut o = opts(
+            w,
+            ScenarioSource::Set {
+                set: ScenarioSet::Test,
+                count: 2,
+            },
+        );
+        for on in [false, true] {
+            o.step_speeds = on;
+            let mut buf = Vec::new();
+            fly(&o, &mut buf).unwrap();
+            let text = String::from_utf8(buf).unwrap();
+            let first: serde_json::Value =
+                serde_json::from_str(text.lines().next().unwrap()).unwrap();
+            match first["speeds_mps"].as_array() {
+                Some(v) => {
+                    assert!(on);
+                    assert_eq!(v.len() as u64, first["steps"].as_u64().unwrap());
+                    let mean = v.iter().map(|x| x.as_f64().unwrap()).sum::<f64>() / v.len() as f64;
+                    assert!((mean - first["mean_speed_mps"].as_f64().unwrap()).abs() < 1e-9);
+                }
+                None => assert!(!on, "{first}"),
+            }
+        }
+        // `--step-speeds` needs `--json`.
+        use clap::Parser as _;
+        let e = crate::cli::Cli::try_parse_from([
+            "onboard",
+            "fly",
+            "--step-speeds",
+            "--scenarios",
+            "1",
+        ])
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--json"), "{e}");
     }
 
     #[test]

@@ -31,7 +31,7 @@ pub const E_MAX_J: f64 = 212_000.0;
 /// The rate thresholds of the paper's rate sweep (Mbps, Fig. 7c).
 pub const RATE_SWEEP_MBPS: [f64; 6] = [10.0, 25.0, 40.0, 55.0, 70.0, 85.0];
 /// The pictures a full report draws, in `DIR`.
-pub const PICTURES: [&str; 8] = [
+pub const PICTURES: [&str; 10] = [
     "ee-box.png",
     "rate-cdf.png",
     "sensing-cdf.png",
@@ -40,6 +40,8 @@ pub const PICTURES: [&str; 8] = [
     "sensing-sweep.png",
     "ee-plane.png",
     "training-curves.png",
+    "speed-box.png",
+    "speed-cdf.png",
 ];
 
 /// Why a report could not be made.
@@ -74,6 +76,8 @@ pub struct Flight {
     pub cu_rates_bps: Vec<f64>,
     /// ε at each target arrival; `None` where it is infinite (not illuminated).
     pub sensing_errors: Vec<Option<f64>>,
+    /// ‖v_xy‖ of every step, where the file has them (`onboard fly --step-speeds`).
+    pub speeds_mps: Vec<f64>,
 }
 
 /// The episodes of one flight file and the thresholds it was flown with.
@@ -122,6 +126,10 @@ pub fn read_flights(path: &Path) -> Result<FlightSet, ReportError> {
             mean_speed_mps: num("mean_speed_mps")?,
             cu_rates_bps: cu,
             sensing_errors: sens,
+            speeds_mps: l["speeds_mps"]
+                .as_array()
+                .map(|v| v.iter().filter_map(Value::as_f64).collect())
+                .unwrap_or_default(),
         });
     }
     if flights.is_empty() {
@@ -164,6 +172,65 @@ pub fn wilson95(k: usize, n: usize) -> Option<(f64, f64)> {
     let c = (p + z * z / (2.0 * n_f)) / d;
     let h = z * (p * (1.0 - p) / n_f + z * z / (4.0 * n_f * n_f)).sqrt() / d;
     Some(((c - h).max(0.0), (c + h).min(1.0)))
+}
+
+/// A two-sided Mann-Whitney U test (normal approximation with tie correction and continuity
+/// correction: the asymptotic method of `scipy.stats.mannwhitneyu`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MannWhitney {
+    /// U of the first sample.
+    pub u: f64,
+    pub z: f64,
+    pub p_two_sided: f64,
+    pub n1: usize,
+    pub n2: usize,
+}
+
+/// [`MannWhitney`] of `x` against `y` (`None` if either is empty or all values tie).
+pub fn mann_whitney(x: &[f64], y: &[f64]) -> Option<MannWhitney> {
+    use statrs::distribution::{ContinuousCDF, Normal};
+    let (n1, n2) = (x.len(), y.len());
+    if n1 == 0 || n2 == 0 {
+        return None;
+    }
+    let mut pooled: Vec<(f64, bool)> = x
+        .iter()
+        .map(|&v| (v, true))
+        .chain(y.iter().map(|&v| (v, false)))
+        .collect();
+    pooled.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let n = pooled.len();
+    // Average ranks (1-based) over ties; Σ (t³ − t) for the variance.
+    let (mut r1, mut ties) = (0.0f64, 0.0f64);
+    let mut i = 0;
+    while i < n {
+        let mut j = i + 1;
+        while j < n && pooled[j].0 == pooled[i].0 {
+            j += 1;
+        }
+        let rank = (i + j + 1) as f64 / 2.0;
+        let t = (j - i) as f64;
+        ties += t * t * t - t;
+        r1 += rank * pooled[i..j].iter().filter(|p| p.1).count() as f64;
+        i = j;
+    }
+    let (a, b) = (n1 as f64, n2 as f64);
+    let u = r1 - a * (a + 1.0) / 2.0;
+    let mu = a * b / 2.0;
+    let nn = n as f64;
+    let var = a * b / 12.0 * ((nn + 1.0) - ties / (nn * (nn - 1.0)));
+    if !(var > 0.0) {
+        return None;
+    }
+    let z = ((u - mu).abs() - 0.5).max(0.0) / var.sqrt() * (u - mu).signum();
+    let normal = Normal::standard();
+    Some(MannWhitney {
+        u,
+        z,
+        p_two_sided: (2.0 * (1.0 - normal.cdf(z.abs()))).min(1.0),
+        n1,
+        n2,
+    })
 }
 
 impl FlightSet {
@@ -518,6 +585,7 @@ pub fn render(groups: &[Group]) -> String {
         }
     }
 
+    render_speeds(&mut t, groups);
     let _ = writeln!(
         t,
         "\n## Rate-threshold sweep: share of CU arrivals at or above the threshold (test set)\n"
@@ -606,6 +674,67 @@ pub fn render(groups: &[Group]) -> String {
         }
     }
     t
+}
+
+/// The rows' per-step speeds, and a Mann-Whitney U test of each against the full CG-SAC row
+/// (the paper tests full against `no_rate`).
+fn render_speeds(t: &mut String, groups: &[Group]) {
+    let speeds = |g: &Group| -> Vec<f64> {
+        let mut v: Vec<f64> = g
+            .runs
+            .iter()
+            .flat_map(|r| {
+                r.test
+                    .flights
+                    .iter()
+                    .flat_map(|f| f.speeds_mps.iter().copied())
+            })
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v
+    };
+    let reference = groups
+        .iter()
+        .find(|g| matches!(g.name.as_str(), "cg-sac" | "default" | "full"));
+    let ref_speeds = reference.map(speeds);
+    let ref_name = reference.map_or("cg-sac (absent)", |g| g.name.as_str());
+    let _ = writeln!(
+        t,
+        "\n## Per-step horizontal speed (test set, every step of every episode, seeds pooled)\n\nMann-Whitney U against the `{ref_name}` row: two-sided, normal approximation with tie and continuity correction.\n\n| policy | steps | median (m/s) | quartiles | mean | U test against {ref_name} |\n|---|---|---|---|---|---|"
+    );
+    for g in groups {
+        let v = speeds(g);
+        if v.is_empty() {
+            let _ = writeln!(
+                t,
+                "| {} | 0 | - | - | - | no per-step speeds (fly with --step-speeds) |",
+                g.name
+            );
+            continue;
+        }
+        let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+        let test = match (&ref_speeds, reference) {
+            (Some(r), Some(rg)) if rg.name != g.name => {
+                mann_whitney(&v, r).map_or("-".into(), |m| {
+                    format!(
+                        "z = {:.2}, p = {:.2e} (n = {} / {})",
+                        m.z, m.p_two_sided, m.n1, m.n2
+                    )
+                })
+            }
+            _ => "-".into(),
+        };
+        let _ = writeln!(
+            t,
+            "| {} | {} | {:.1} | {:.1}–{:.1} | {:.1} | {test} |",
+            g.name,
+            v.len(),
+            q(0.5),
+            q(0.25),
+            q(0.75),
+            v.iter().sum::<f64>() / v.len() as f64,
+        );
+    }
 }
 
 fn energy_levels(g: &Group) -> Vec<(u32, FlightSet)> {
@@ -841,9 +970,32 @@ fn distribution_rows<'a, 'b>(
     rows
 }
 
-/// EE of every completed test mission per row, as a box plot (quartiles, whiskers at the
-/// 5th and 95th percentiles).
+/// EE of every completed test mission per row, as a box plot.
 fn draw_ee_box(groups: &[Group], out: &Path) -> Result<(), ReportError> {
+    draw_box(
+        groups,
+        out,
+        "EE of completed test missions (box: quartiles, whiskers: 5th-95th percentile; n completed)",
+        "EE (Mbit/J)",
+        |f| {
+            if f.success {
+                vec![f.ee_mbit_per_j]
+            } else {
+                vec![]
+            }
+        },
+    )
+}
+
+/// Every row's test-set values `of` each flight, pooled over seeds, as a box plot
+/// (quartiles, whiskers at the 5th and 95th percentiles).
+fn draw_box(
+    groups: &[Group],
+    out: &Path,
+    caption: &str,
+    y_label: &str,
+    of: impl Fn(&Flight) -> Vec<f64>,
+) -> Result<(), ReportError> {
     let err = |reason: String| CurvesError::Draw {
         path: out.display().to_string(),
         reason,
@@ -855,13 +1007,7 @@ fn draw_ee_box(groups: &[Group], out: &Path) -> Result<(), ReportError> {
             let mut v: Vec<f64> = g
                 .runs
                 .iter()
-                .flat_map(|r| {
-                    r.test
-                        .flights
-                        .iter()
-                        .filter(|f| f.success)
-                        .map(|f| f.ee_mbit_per_j)
-                })
+                .flat_map(|r| r.test.flights.iter().flat_map(&of))
                 .collect();
             v.sort_by(f64::total_cmp);
             (name.clone(), v)
@@ -896,10 +1042,7 @@ fn draw_ee_box(groups: &[Group], out: &Path) -> Result<(), ReportError> {
         }
     };
     let mut chart = ChartBuilder::on(&root)
-        .caption(
-            "EE of completed test missions (box: quartiles, whiskers: 5th-95th percentile; n completed)",
-            ("sans-serif", 16),
-        )
+        .caption(caption, ("sans-serif", 16))
         .margin(16)
         .x_label_area_size(40)
         .y_label_area_size(60)
@@ -910,7 +1053,7 @@ fn draw_ee_box(groups: &[Group], out: &Path) -> Result<(), ReportError> {
         .x_labels(n + 1)
         .x_label_formatter(&fmt)
         .disable_x_mesh()
-        .y_desc("EE (Mbit/J)")
+        .y_desc(y_label)
         .label_style(("sans-serif", 13))
         .draw()
         .map_err(|e| err(e.to_string()))?;
@@ -1141,6 +1284,53 @@ fn draw_sensing_sweep(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
     )
 }
 
+/// Per-step horizontal speeds of every row (test set, every step of every episode): a box
+/// plot and a CDF.
+fn draw_speeds(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
+    draw_box(
+        groups,
+        &dir.join("speed-box.png"),
+        "Per-step horizontal speed, test set (box: quartiles, whiskers: 5th-95th percentile; n steps)",
+        "speed (m/s)",
+        |f| f.speeds_mps.clone(),
+    )?;
+    let curves = distribution_rows(groups)
+        .into_iter()
+        .map(|(name, color, dashed, g)| {
+            let v: Vec<f64> = g
+                .runs
+                .iter()
+                .flat_map(|r| {
+                    r.test
+                        .flights
+                        .iter()
+                        .flat_map(|f| f.speeds_mps.iter().copied())
+                })
+                .collect();
+            Curve {
+                name,
+                pts: cdf(&v),
+                bars: vec![],
+                color,
+                dashed,
+            }
+        })
+        .collect();
+    picture(
+        &dir.join("speed-cdf.png"),
+        (1000, 650),
+        "Per-step horizontal speed, test set, CDF (V_eco = 24.7 m/s)",
+        &[Lines {
+            title: "",
+            x_label: "speed (m/s)",
+            y_label: "share of steps",
+            curves,
+            share: true,
+        }],
+        (1, 1),
+    )
+}
+
 /// Each row's (steps, EE) on completed test missions, mean over seeds with the seeds' range
 /// as bars, against the planner's hover points (the frontier); the paper's point, quoted.
 fn draw_plane(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
@@ -1286,6 +1476,7 @@ pub fn report(dir: &Path, command: &str) -> Result<Report, ReportError> {
     draw_sensing_sweep(&groups, dir)?;
     draw_plane(&groups, dir)?;
     draw_training(&groups, dir)?;
+    draw_speeds(&groups, dir)?;
     let pictures: Vec<PathBuf> = PICTURES.iter().map(|p| dir.join(p)).collect();
     let mut md = String::new();
     let _ = writeln!(
@@ -1338,16 +1529,33 @@ mod tests {
         assert_eq!(wilson95(0, 0), None);
     }
 
+    #[test]
+    fn mann_whitney_by_hand() {
+        // [1, 2, 3] against [4, 5, 6]: U = 0, μ = 4.5, σ² = 9/12 · 7 = 5.25,
+        // z = (4.5 − 0.5) / 2.2913 = 1.7457, p = 2 (1 − Φ(z)) = 0.0809.
+        let m = mann_whitney(&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]).unwrap();
+        assert_eq!(m.u, 0.0);
+        assert!((m.p_two_sided - 0.0809).abs() < 1e-3, "{m:?}");
+        // Ties: [1, 2, 2, 3] against [2, 3, 3, 4]: ranks 1, 3, 3, 6 → R1 = 13, U = 3;
+        // μ = 8, Σ(t³ − t) = 48, σ² = 16/12 · (9 − 48/56) = 10.857, z = 4.5 / 3.2950 = 1.3657,
+        // p = 0.1720.
+        let m = mann_whitney(&[1.0, 2.0, 2.0, 3.0], &[2.0, 3.0, 3.0, 4.0]).unwrap();
+        assert_eq!(m.u, 3.0);
+        assert!((m.p_two_sided - 0.1720).abs() < 1e-3, "{m:?}");
+        assert!(mann_whitney(&[], &[1.0]).is_none() && mann_whitney(&[1.0], &[1.0]).is_none());
+    }
+
     fn write_set(dir: &Path, name: &str, successes: usize, n: usize, rate: f64) {
         let mut s = String::new();
         for i in 0..n {
             let ok = i < successes;
             let _ = writeln!(
                 s,
-                r#"{{"episode":{i},"outcome":"{}","steps":{},"served":6,"bits":1.0,"energy_j":1.0,"ee_mbit_per_j":{},"mean_speed_mps":20.0,"episode_return":0.0,"arrivals":[{{"node":0,"value":{rate},"met":true,"step":3}},{{"node":4,"value":5e9,"met":true,"step":9}},{{"node":5,"value":null,"met":false,"step":12}}]}}"#,
+                r#"{{"episode":{i},"outcome":"{}","steps":{},"served":6,"bits":1.0,"energy_j":1.0,"ee_mbit_per_j":{},"mean_speed_mps":20.0,"speeds_mps":[18.0,20.0,{}.5],"episode_return":0.0,"arrivals":[{{"node":0,"value":{rate},"met":true,"step":3}},{{"node":4,"value":5e9,"met":true,"step":9}},{{"node":5,"value":null,"met":false,"step":12}}]}}"#,
                 if ok { "success" } else { "timeout" },
                 80 + i,
-                0.3 + 0.01 * i as f64
+                0.3 + 0.01 * i as f64,
+                20 + i
             );
         }
         let _ = writeln!(
@@ -1414,6 +1622,13 @@ mod tests {
         );
         assert!(r.text.contains("| td3-s1 | 1 | td3 |"), "{}", r.text);
         assert!(r.text.contains("| 77 |"), "{}", r.text);
+        // Per-step speeds: 2 seeds × 4 episodes × 3 steps; no CG-SAC row to test against.
+        assert!(r.text.contains("| td3 | 24 | 20.0 |"), "{}", r.text);
+        assert!(
+            r.text.contains("U test against cg-sac (absent)"),
+            "{}",
+            r.text
+        );
         // The planner rows come last, and every picture is a non-empty PNG.
         let main = r.text.split("## Budgets").next().unwrap();
         assert!(main.find("planner-hover0").unwrap() > main.find("| td3 |").unwrap());

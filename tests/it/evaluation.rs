@@ -74,12 +74,15 @@ fn a_tiny_evaluation_writes_every_table_and_picture() {
         "## Rate-threshold sweep",
         "## Energy-budget sweep",
         "## Sensing-channel sweep",
-        "Regenerate: `deploy/evaluate.sh --out",
+        "Regenerate: `deploy/evaluate.sh --test-scenarios 3 --sweep-scenarios 2 --out",
+        "## Per-step horizontal speed",
     ] {
         assert!(md.contains(section), "no {section:?} in\n{md}");
     }
-    // 4 energy levels and 5 sensing scales per learner row.
-    assert_eq!(md.matches("| cg-sac | ").count(), 1 + 1 + 1 + 4 + 1, "{md}");
+    // Main, ablation, speed, rate sweep, 4 energy levels, sensing sweep.
+    assert_eq!(md.matches("| cg-sac | ").count(), 1 + 1 + 1 + 1 + 4 + 1, "{md}");
+    // The deterministic actor's per-step speeds are tested against CG-SAC's.
+    assert!(md.lines().any(|l| l.starts_with("| td3 | ") && l.contains("z = ")), "{md}");
     for p in server::report::PICTURES {
         let bytes = std::fs::read(out.join(p)).unwrap_or_default();
         assert!(
