@@ -426,6 +426,16 @@ impl<'a> Group<'a> {
         let m = mean(v.iter().copied())?;
         Some((m, v.iter().copied().fold(f64::INFINITY, f64::min)))
     }
+    /// `of` every test flight of every seed, pooled and sorted.
+    fn test_values(&self, of: impl Fn(&Flight) -> Vec<f64>) -> Vec<f64> {
+        let mut v: Vec<f64> = self
+            .runs
+            .iter()
+            .flat_map(|r| r.test.flights.iter().flat_map(&of))
+            .collect();
+        v.sort_by(f64::total_cmp);
+        v
+    }
     /// Every seed's flights of one kind pooled (the sweeps' confidence intervals).
     fn pooled(&self, pick: impl Fn(&'a PolicyRun) -> Option<&'a FlightSet>) -> Option<FlightSet> {
         let sets: Vec<&FlightSet> = self.runs.iter().filter_map(|r| pick(r)).collect();
@@ -679,20 +689,7 @@ pub fn render(groups: &[Group]) -> String {
 /// The rows' per-step speeds, and a Mann-Whitney U test of each against the full CG-SAC row
 /// (the paper tests full against `no_rate`).
 fn render_speeds(t: &mut String, groups: &[Group]) {
-    let speeds = |g: &Group| -> Vec<f64> {
-        let mut v: Vec<f64> = g
-            .runs
-            .iter()
-            .flat_map(|r| {
-                r.test
-                    .flights
-                    .iter()
-                    .flat_map(|f| f.speeds_mps.iter().copied())
-            })
-            .collect();
-        v.sort_by(f64::total_cmp);
-        v
-    };
+    let speeds = |g: &Group| g.test_values(|f| f.speeds_mps.clone());
     let reference = groups
         .iter()
         .find(|g| matches!(g.name.as_str(), "cg-sac" | "default" | "full"));
@@ -1003,15 +1000,7 @@ fn draw_box(
     let rows = distribution_rows(groups);
     let data: Vec<(String, Vec<f64>)> = rows
         .iter()
-        .map(|(name, _, _, g)| {
-            let mut v: Vec<f64> = g
-                .runs
-                .iter()
-                .flat_map(|r| r.test.flights.iter().flat_map(&of))
-                .collect();
-            v.sort_by(f64::total_cmp);
-            (name.clone(), v)
-        })
+        .map(|(name, _, _, g)| (name.clone(), g.test_values(&of)))
         .collect();
     let q = |v: &[f64], p: f64| -> f64 {
         if v.is_empty() {
@@ -1084,79 +1073,57 @@ fn draw_box(
     Ok(())
 }
 
+/// Every row's test-set values `of` each flight as an empirical CDF in one picture.
+fn draw_cdf(
+    groups: &[Group],
+    out: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    of: impl Fn(&Flight) -> Vec<f64>,
+) -> Result<(), ReportError> {
+    let curves = distribution_rows(groups)
+        .into_iter()
+        .map(|(name, color, dashed, g)| Curve {
+            name,
+            pts: cdf(&g.test_values(&of)),
+            bars: vec![],
+            color,
+            dashed,
+        })
+        .collect();
+    let lines = Lines {
+        title: "",
+        x_label,
+        y_label,
+        curves,
+        share: true,
+    };
+    picture(out, (1000, 650), title, &[lines], (1, 1))
+}
+
 fn draw_cdfs(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
-    let rows = distribution_rows(groups);
-    let rate = rows
-        .iter()
-        .map(|(name, c, dashed, g)| {
-            let r: Vec<f64> = g
-                .runs
-                .iter()
-                .flat_map(|r| {
-                    r.test
-                        .flights
-                        .iter()
-                        .flat_map(|f| f.cu_rates_bps.iter().map(|x| x / 1e6))
-                })
-                .collect();
-            Curve {
-                name: name.clone(),
-                pts: cdf(&r),
-                bars: vec![],
-                color: *c,
-                dashed: *dashed,
-            }
-        })
-        .collect();
-    picture(
+    draw_cdf(
+        groups,
         &dir.join("rate-cdf.png"),
-        (1000, 650),
         "Served rate at CU arrivals (test set), CDF",
-        &[Lines {
-            title: "",
-            x_label: "R_m at arrival (Mbps)",
-            y_label: "share of CU arrivals",
-            curves: rate,
-            share: true,
-        }],
-        (1, 1),
+        "R_m at arrival (Mbps)",
+        "share of CU arrivals",
+        |f| f.cu_rates_bps.iter().map(|x| x / 1e6).collect(),
     )?;
-    let sens = rows
-        .iter()
-        .map(|(name, c, dashed, g)| {
-            // log10 ε; an infinite ε (target not illuminated) counts in the denominator only.
-            let e: Vec<f64> = g
-                .runs
-                .iter()
-                .flat_map(|r| {
-                    r.test.flights.iter().flat_map(|f| {
-                        f.sensing_errors
-                            .iter()
-                            .map(|x| x.map_or(f64::INFINITY, f64::log10))
-                    })
-                })
-                .collect();
-            Curve {
-                name: name.clone(),
-                pts: cdf(&e),
-                bars: vec![],
-                color: *c,
-                dashed: *dashed,
-            }
-        })
-        .collect();
-    picture(
+    // log10 ε; an infinite ε (target not illuminated) counts in the denominator only.
+    draw_cdf(
+        groups,
         &dir.join("sensing-cdf.png"),
-        (1000, 650),
         "Sensing-error surrogate at target arrivals (test set), CDF",
-        &[Lines {
-            title: "",
-            x_label: "log10 ε at arrival",
-            y_label: "share of target arrivals",
-            curves: sens,
-            share: true,
-        }],
-        (1, 1),
+        "log10 ε at arrival",
+        "share of target arrivals",
+        |f| {
+            f.sensing_errors
+                .iter()
+                .map(|x| x.map_or(f64::INFINITY, f64::log10))
+                .collect()
+        },
     )
 }
 
@@ -1294,40 +1261,13 @@ fn draw_speeds(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
         "speed (m/s)",
         |f| f.speeds_mps.clone(),
     )?;
-    let curves = distribution_rows(groups)
-        .into_iter()
-        .map(|(name, color, dashed, g)| {
-            let v: Vec<f64> = g
-                .runs
-                .iter()
-                .flat_map(|r| {
-                    r.test
-                        .flights
-                        .iter()
-                        .flat_map(|f| f.speeds_mps.iter().copied())
-                })
-                .collect();
-            Curve {
-                name,
-                pts: cdf(&v),
-                bars: vec![],
-                color,
-                dashed,
-            }
-        })
-        .collect();
-    picture(
+    draw_cdf(
+        groups,
         &dir.join("speed-cdf.png"),
-        (1000, 650),
         "Per-step horizontal speed, test set, CDF (V_eco = 24.7 m/s)",
-        &[Lines {
-            title: "",
-            x_label: "speed (m/s)",
-            y_label: "share of steps",
-            curves,
-            share: true,
-        }],
-        (1, 1),
+        "speed (m/s)",
+        "share of steps",
+        |f| f.speeds_mps.clone(),
     )
 }
 

@@ -80,9 +80,17 @@ fn a_tiny_evaluation_writes_every_table_and_picture() {
         assert!(md.contains(section), "no {section:?} in\n{md}");
     }
     // Main, ablation, speed, rate sweep, 4 energy levels, sensing sweep.
-    assert_eq!(md.matches("| cg-sac | ").count(), 1 + 1 + 1 + 1 + 4 + 1, "{md}");
+    assert_eq!(
+        md.matches("| cg-sac | ").count(),
+        1 + 1 + 1 + 1 + 4 + 1,
+        "{md}"
+    );
     // The deterministic actor's per-step speeds are tested against CG-SAC's.
-    assert!(md.lines().any(|l| l.starts_with("| td3 | ") && l.contains("z = ")), "{md}");
+    assert!(
+        md.lines()
+            .any(|l| l.starts_with("| td3 | ") && l.contains("z = ")),
+        "{md}"
+    );
     for p in server::report::PICTURES {
         let bytes = std::fs::read(out.join(p)).unwrap_or_default();
         assert!(

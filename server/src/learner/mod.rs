@@ -160,6 +160,62 @@ pub trait Learner: Send + std::fmt::Debug {
     fn load_state(&mut self, state: &LearnerState) -> Result<(), LearnerError>;
 }
 
+impl LearnerState {
+    /// A state of CPU copies of the named tensors, with `meta` for the scalars.
+    pub fn of(tensors: &[(&str, &Tensor)], meta: serde_json::Value) -> Self {
+        Self {
+            tensors: tensors
+                .iter()
+                .map(|(name, t)| ((*name).to_owned(), t.to_device(tch::Device::Cpu).copy()))
+                .collect(),
+            meta,
+        }
+    }
+
+    /// Copies the named tensors into `dst` (on their device), after checking every one is
+    /// there as f32 of its destination's shape: a wrong state changes nothing.
+    pub fn restore_into(&self, dst: &mut [(&str, &mut Tensor)]) -> Result<(), LearnerError> {
+        for (name, d) in dst.iter() {
+            let src = self
+                .tensors
+                .get(*name)
+                .ok_or_else(|| LearnerError::BadState(format!("missing tensor {name:?}")))?;
+            if src.size() != d.size() || src.kind() != tch::Kind::Float {
+                return Err(LearnerError::BadState(format!(
+                    "tensor {name:?} is {:?} {:?}, expected {:?} Float",
+                    src.kind(),
+                    src.size(),
+                    d.size()
+                )));
+            }
+        }
+        tch::no_grad(|| -> Result<(), LearnerError> {
+            for (name, d) in dst.iter_mut() {
+                let src = self.tensors[*name].to_device(d.device());
+                d.f_copy_(&src)?;
+            }
+            Ok(())
+        })
+    }
+}
+
+/// Checks a state's `format` and `hidden` against this learner's.
+pub(crate) fn check_format(got: (&str, usize), want: (&str, usize)) -> Result<(), LearnerError> {
+    if got.0 != want.0 {
+        return Err(LearnerError::BadState(format!(
+            "format {:?}, expected {:?}",
+            got.0, want.0
+        )));
+    }
+    if got.1 != want.1 {
+        return Err(LearnerError::BadState(format!(
+            "checkpoint has hidden = {}, the config says {}",
+            got.1, want.1
+        )));
+    }
+    Ok(())
+}
+
 /// Builds a `[n, k]` f32 tensor from a row-major slice (helper for tests and callers).
 pub fn tensor2(data: &[f32], n: i64, k: i64) -> Tensor {
     Tensor::from_slice(data).view([n, k])

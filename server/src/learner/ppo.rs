@@ -147,17 +147,6 @@ impl Ppo {
     pub fn rounds(&self) -> u64 {
         self.rounds
     }
-
-    fn tensors(&self) -> [(&'static str, &Tensor); 6] {
-        [
-            ("actor", &self.actor.p.flat),
-            ("value", &self.value.p.flat),
-            ("adam_actor.m", &self.actor_opt.m),
-            ("adam_actor.v", &self.actor_opt.v),
-            ("adam_value.m", &self.value_opt.m),
-            ("adam_value.v", &self.value_opt.v),
-        ]
-    }
 }
 
 /// Where each segment of an ordered rollout ends.
@@ -336,12 +325,7 @@ impl Learner for Ppo {
     }
 
     fn state(&self) -> Result<LearnerState, LearnerError> {
-        let mut st = LearnerState::default();
-        for (name, t) in self.tensors() {
-            st.tensors
-                .insert(name.to_owned(), t.to_device(Device::Cpu).copy());
-        }
-        st.meta = serde_json::to_value(PpoMeta {
+        let meta = serde_json::to_value(PpoMeta {
             format: STATE_FORMAT.to_owned(),
             hidden: self.hidden,
             actor_opt_t: self.actor_opt.t,
@@ -351,49 +335,31 @@ impl Learner for Ppo {
             shuffle_rng: self.shuffle_rng.state(),
         })
         .map_err(|e| LearnerError::BadState(format!("encoding the PPO scalars: {e}")))?;
-        Ok(st)
+        Ok(LearnerState::of(
+            &[
+                ("actor", &self.actor.p.flat),
+                ("value", &self.value.p.flat),
+                ("adam_actor.m", &self.actor_opt.m),
+                ("adam_actor.v", &self.actor_opt.v),
+                ("adam_value.m", &self.value_opt.m),
+                ("adam_value.v", &self.value_opt.v),
+            ],
+            meta,
+        ))
     }
 
     fn load_state(&mut self, st: &LearnerState) -> Result<(), LearnerError> {
         let meta: PpoMeta = serde_json::from_value(st.meta.clone())
             .map_err(|e| LearnerError::BadState(format!("PPO scalars: {e}")))?;
-        if meta.format != STATE_FORMAT {
-            return Err(LearnerError::BadState(format!(
-                "format {:?}, expected {STATE_FORMAT:?}",
-                meta.format
-            )));
-        }
-        if meta.hidden != self.hidden {
-            return Err(LearnerError::BadState(format!(
-                "checkpoint has hidden = {}, the config says {}",
-                meta.hidden, self.hidden
-            )));
-        }
-        for (name, dst) in self.tensors() {
-            let src = st
-                .tensors
-                .get(name)
-                .ok_or_else(|| LearnerError::BadState(format!("missing tensor {name:?}")))?;
-            if src.size() != dst.size() || src.kind() != Kind::Float {
-                return Err(LearnerError::BadState(format!(
-                    "tensor {name:?} is {:?} {:?}, expected {:?} Float",
-                    src.kind(),
-                    src.size(),
-                    dst.size()
-                )));
-            }
-        }
-        let dev = self.device;
-        tch::no_grad(|| -> Result<(), LearnerError> {
-            let get = |name: &str| st.tensors[name].to_device(dev);
-            self.actor.p.flat.f_copy_(&get("actor"))?;
-            self.value.p.flat.f_copy_(&get("value"))?;
-            self.actor_opt.m.f_copy_(&get("adam_actor.m"))?;
-            self.actor_opt.v.f_copy_(&get("adam_actor.v"))?;
-            self.value_opt.m.f_copy_(&get("adam_value.m"))?;
-            self.value_opt.v.f_copy_(&get("adam_value.v"))?;
-            Ok(())
-        })?;
+        super::check_format((&meta.format, meta.hidden), (STATE_FORMAT, self.hidden))?;
+        st.restore_into(&mut [
+            ("actor", &mut self.actor.p.flat),
+            ("value", &mut self.value.p.flat),
+            ("adam_actor.m", &mut self.actor_opt.m),
+            ("adam_actor.v", &mut self.actor_opt.v),
+            ("adam_value.m", &mut self.value_opt.m),
+            ("adam_value.v", &mut self.value_opt.v),
+        ])?;
         self.actor_opt.t = meta.actor_opt_t;
         self.value_opt.t = meta.value_opt_t;
         self.updates = meta.updates;

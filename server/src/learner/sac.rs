@@ -294,19 +294,6 @@ impl Learner for Sac {
     }
 
     fn state(&self) -> Result<LearnerState, LearnerError> {
-        let cpu = |t: &Tensor| t.to_device(Device::Cpu).copy();
-        let mut st = LearnerState::default();
-        for (name, t) in [
-            ("actor", &self.actor.p.flat),
-            ("critic", &self.critic.p.flat),
-            ("critic_target", &self.target.p.flat),
-            ("adam_actor.m", &self.actor_opt.m),
-            ("adam_actor.v", &self.actor_opt.v),
-            ("adam_critic.m", &self.critic_opt.m),
-            ("adam_critic.v", &self.critic_opt.v),
-        ] {
-            st.tensors.insert(name.to_owned(), cpu(t));
-        }
         let meta = SacMeta {
             format: STATE_FORMAT.to_owned(),
             hidden: self.hidden,
@@ -318,62 +305,35 @@ impl Learner for Sac {
             updates: self.updates,
             noise_rng: self.noise_rng.state(),
         };
-        st.meta = serde_json::to_value(meta)
+        let meta = serde_json::to_value(meta)
             .map_err(|e| LearnerError::BadState(format!("encoding the SAC scalars: {e}")))?;
-        Ok(st)
+        Ok(LearnerState::of(
+            &[
+                ("actor", &self.actor.p.flat),
+                ("critic", &self.critic.p.flat),
+                ("critic_target", &self.target.p.flat),
+                ("adam_actor.m", &self.actor_opt.m),
+                ("adam_actor.v", &self.actor_opt.v),
+                ("adam_critic.m", &self.critic_opt.m),
+                ("adam_critic.v", &self.critic_opt.v),
+            ],
+            meta,
+        ))
     }
 
     fn load_state(&mut self, st: &LearnerState) -> Result<(), LearnerError> {
         let meta: SacMeta = serde_json::from_value(st.meta.clone())
             .map_err(|e| LearnerError::BadState(format!("SAC scalars: {e}")))?;
-        if meta.format != STATE_FORMAT {
-            return Err(LearnerError::BadState(format!(
-                "format {:?}, expected {STATE_FORMAT:?}",
-                meta.format
-            )));
-        }
-        if meta.hidden != self.hidden {
-            return Err(LearnerError::BadState(format!(
-                "checkpoint has hidden = {}, the config says {}",
-                meta.hidden, self.hidden
-            )));
-        }
-        // Check every tensor before changing anything.
-        let targets: [(&str, &Tensor); 7] = [
-            ("actor", &self.actor.p.flat),
-            ("critic", &self.critic.p.flat),
-            ("critic_target", &self.target.p.flat),
-            ("adam_actor.m", &self.actor_opt.m),
-            ("adam_actor.v", &self.actor_opt.v),
-            ("adam_critic.m", &self.critic_opt.m),
-            ("adam_critic.v", &self.critic_opt.v),
-        ];
-        for (name, dst) in targets {
-            let src = st
-                .tensors
-                .get(name)
-                .ok_or_else(|| LearnerError::BadState(format!("missing tensor {name:?}")))?;
-            if src.size() != dst.size() || src.kind() != Kind::Float {
-                return Err(LearnerError::BadState(format!(
-                    "tensor {name:?} is {:?} {:?}, expected {:?} Float",
-                    src.kind(),
-                    src.size(),
-                    dst.size()
-                )));
-            }
-        }
-        let dev = self.device;
-        tch::no_grad(|| -> Result<(), LearnerError> {
-            let get = |name: &str| st.tensors[name].to_device(dev);
-            self.actor.p.flat.f_copy_(&get("actor"))?;
-            self.critic.p.flat.f_copy_(&get("critic"))?;
-            self.target.p.flat.f_copy_(&get("critic_target"))?;
-            self.actor_opt.m.f_copy_(&get("adam_actor.m"))?;
-            self.actor_opt.v.f_copy_(&get("adam_actor.v"))?;
-            self.critic_opt.m.f_copy_(&get("adam_critic.m"))?;
-            self.critic_opt.v.f_copy_(&get("adam_critic.v"))?;
-            Ok(())
-        })?;
+        super::check_format((&meta.format, meta.hidden), (STATE_FORMAT, self.hidden))?;
+        st.restore_into(&mut [
+            ("actor", &mut self.actor.p.flat),
+            ("critic", &mut self.critic.p.flat),
+            ("critic_target", &mut self.target.p.flat),
+            ("adam_actor.m", &mut self.actor_opt.m),
+            ("adam_actor.v", &mut self.actor_opt.v),
+            ("adam_critic.m", &mut self.critic_opt.m),
+            ("adam_critic.v", &mut self.critic_opt.v),
+        ])?;
         self.actor_opt.t = meta.actor_opt_t;
         self.critic_opt.t = meta.critic_opt_t;
         self.log_alpha = meta.log_alpha;

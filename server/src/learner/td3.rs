@@ -155,19 +155,6 @@ impl Td3 {
     pub fn actor(&self) -> &Actor {
         &self.actor
     }
-
-    fn tensors(&self) -> [(&'static str, &Tensor); 8] {
-        [
-            ("actor", &self.actor.p.flat),
-            ("actor_target", &self.actor_target.p.flat),
-            ("critic", &self.critic.p.flat),
-            ("critic_target", &self.target.p.flat),
-            ("adam_actor.m", &self.actor_opt.m),
-            ("adam_actor.v", &self.actor_opt.v),
-            ("adam_critic.m", &self.critic_opt.m),
-            ("adam_critic.v", &self.critic_opt.v),
-        ]
-    }
 }
 
 impl Learner for Td3 {
@@ -320,11 +307,6 @@ impl Learner for Td3 {
     }
 
     fn state(&self) -> Result<LearnerState, LearnerError> {
-        let mut st = LearnerState::default();
-        for (name, t) in self.tensors() {
-            st.tensors
-                .insert(name.to_owned(), t.to_device(Device::Cpu).copy());
-        }
         let meta = Td3Meta {
             format: format!("{}/1", self.variant.name),
             variant: self.variant.name.to_owned(),
@@ -335,55 +317,38 @@ impl Learner for Td3 {
             noise_rng: self.noise_rng.state(),
             last_actor_loss_bits: self.last_actor_loss.to_bits(),
         };
-        st.meta = serde_json::to_value(meta)
+        let meta = serde_json::to_value(meta)
             .map_err(|e| LearnerError::BadState(format!("encoding the TD3 scalars: {e}")))?;
-        Ok(st)
+        Ok(LearnerState::of(
+            &[
+                ("actor", &self.actor.p.flat),
+                ("actor_target", &self.actor_target.p.flat),
+                ("critic", &self.critic.p.flat),
+                ("critic_target", &self.target.p.flat),
+                ("adam_actor.m", &self.actor_opt.m),
+                ("adam_actor.v", &self.actor_opt.v),
+                ("adam_critic.m", &self.critic_opt.m),
+                ("adam_critic.v", &self.critic_opt.v),
+            ],
+            meta,
+        ))
     }
 
     fn load_state(&mut self, st: &LearnerState) -> Result<(), LearnerError> {
         let meta: Td3Meta = serde_json::from_value(st.meta.clone())
             .map_err(|e| LearnerError::BadState(format!("{} scalars: {e}", self.variant.name)))?;
         let format = format!("{}/1", self.variant.name);
-        if meta.format != format {
-            return Err(LearnerError::BadState(format!(
-                "format {:?}, expected {format:?}",
-                meta.format
-            )));
-        }
-        if meta.hidden != self.hidden {
-            return Err(LearnerError::BadState(format!(
-                "checkpoint has hidden = {}, the config says {}",
-                meta.hidden, self.hidden
-            )));
-        }
-        // Check every tensor before changing anything.
-        for (name, dst) in self.tensors() {
-            let src = st
-                .tensors
-                .get(name)
-                .ok_or_else(|| LearnerError::BadState(format!("missing tensor {name:?}")))?;
-            if src.size() != dst.size() || src.kind() != Kind::Float {
-                return Err(LearnerError::BadState(format!(
-                    "tensor {name:?} is {:?} {:?}, expected {:?} Float",
-                    src.kind(),
-                    src.size(),
-                    dst.size()
-                )));
-            }
-        }
-        let dev = self.device;
-        tch::no_grad(|| -> Result<(), LearnerError> {
-            let get = |name: &str| st.tensors[name].to_device(dev);
-            self.actor.p.flat.f_copy_(&get("actor"))?;
-            self.actor_target.p.flat.f_copy_(&get("actor_target"))?;
-            self.critic.p.flat.f_copy_(&get("critic"))?;
-            self.target.p.flat.f_copy_(&get("critic_target"))?;
-            self.actor_opt.m.f_copy_(&get("adam_actor.m"))?;
-            self.actor_opt.v.f_copy_(&get("adam_actor.v"))?;
-            self.critic_opt.m.f_copy_(&get("adam_critic.m"))?;
-            self.critic_opt.v.f_copy_(&get("adam_critic.v"))?;
-            Ok(())
-        })?;
+        super::check_format((&meta.format, meta.hidden), (&format, self.hidden))?;
+        st.restore_into(&mut [
+            ("actor", &mut self.actor.p.flat),
+            ("actor_target", &mut self.actor_target.p.flat),
+            ("critic", &mut self.critic.p.flat),
+            ("critic_target", &mut self.target.p.flat),
+            ("adam_actor.m", &mut self.actor_opt.m),
+            ("adam_actor.v", &mut self.actor_opt.v),
+            ("adam_critic.m", &mut self.critic_opt.m),
+            ("adam_critic.v", &mut self.critic_opt.v),
+        ])?;
         self.actor_opt.t = meta.actor_opt_t;
         self.critic_opt.t = meta.critic_opt_t;
         self.updates = meta.updates;
