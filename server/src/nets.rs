@@ -230,6 +230,15 @@ impl Actor {
         self.head
     }
 
+    /// The actor as plain parameters with its layer sizes and head (publishing, export).
+    pub fn actor_params(
+        &self,
+    ) -> Result<crate::learner::ActorParams, crate::learner::LearnerError> {
+        let sizes: Vec<u32> = self.layer_sizes.iter().map(|&x| x as u32).collect();
+        crate::weights::actor_params_from_varstore(&self.p.vs, &sizes, self.head)
+            .map_err(|e| crate::learner::LearnerError::BadState(e.to_string()))
+    }
+
     /// `[22, U, U, 14]` (or `[22, U, U, 7]` for a deterministic head).
     pub fn layer_sizes(&self) -> &[i64] {
         &self.layer_sizes

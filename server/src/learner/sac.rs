@@ -267,13 +267,7 @@ impl Learner for Sac {
     }
 
     fn actor_params(&self) -> Result<ActorParams, LearnerError> {
-        let sizes: Vec<u32> = self.actor.layer_sizes().iter().map(|&x| x as u32).collect();
-        crate::weights::actor_params_from_varstore(
-            &self.actor.p.vs,
-            &sizes,
-            proto::actor::HeadKind::SquashedGaussian,
-        )
-        .map_err(|e| LearnerError::BadState(e.to_string()))
+        self.actor.actor_params()
     }
 
     fn set_alpha_floor(&mut self, alpha_min: f64) {

@@ -284,13 +284,7 @@ impl Learner for Td3 {
     }
 
     fn actor_params(&self) -> Result<ActorParams, LearnerError> {
-        let sizes: Vec<u32> = self.actor.layer_sizes().iter().map(|&x| x as u32).collect();
-        crate::weights::actor_params_from_varstore(
-            &self.actor.p.vs,
-            &sizes,
-            proto::actor::HeadKind::Deterministic,
-        )
-        .map_err(|e| LearnerError::BadState(e.to_string()))
+        self.actor.actor_params()
     }
 
     fn exploration(&self) -> proto::ExplorationMode {
