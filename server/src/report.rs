@@ -1336,24 +1336,29 @@ fn draw_plane(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
 
 /// A trailing mean over `window` episodes of `key`, at most ~300 points.
 fn smoothed(lines: &[Value], key: &str, window: usize) -> Vec<(f64, f64)> {
-    let v: Vec<f64> = lines.iter().filter_map(|l| l[key].as_f64()).collect();
+    // x: the line's `episode` (a thinned log keeps its episode numbers), else its index.
+    let v: Vec<(f64, f64)> = lines
+        .iter()
+        .enumerate()
+        .filter_map(|(i, l)| Some((l["episode"].as_f64().unwrap_or(i as f64), l[key].as_f64()?)))
+        .collect();
     let stride = (v.len() / 300).max(1);
     let mut out = Vec::new();
     let mut sum = 0.0;
-    for (i, x) in v.iter().enumerate() {
+    for (i, (episode, x)) in v.iter().enumerate() {
         sum += x;
         if i >= window {
-            sum -= v[i - window];
+            sum -= v[i - window].1;
         }
         if i % stride == 0 || i + 1 == v.len() {
-            out.push((i as f64, sum / (i + 1).min(window) as f64));
+            out.push((*episode, sum / (i + 1).min(window) as f64));
         }
     }
     out
 }
 
 /// The paper's Fig. 5: served nodes, EE, steps and speed against the training episode, every
-/// learner on one chart (each row's first seed; trailing mean over 100 episodes).
+/// learner on one chart (each row's first seed; trailing mean over 100 logged episodes).
 fn draw_training(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
     let rows: Vec<(usize, &PolicyRun, &str)> = learners(groups)
         .filter_map(|(i, g)| {
@@ -1382,7 +1387,7 @@ fn draw_training(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
     picture(
         &dir.join("training-curves.png"),
         (1400, 900),
-        "Training curves (trailing mean over 100 episodes; training episodes are cut at the profile's step limit)",
+        "Training curves (trailing mean over 100 logged episodes; training episodes are cut at the profile's step limit)",
         &[
             panel("served nodes per episode", "served", "served nodes"),
             panel("energy efficiency", "ee_mbit_per_j", "EE (Mbit/J)"),
