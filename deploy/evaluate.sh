@@ -127,7 +127,10 @@ for p in "${policies[@]}"; do
       cp "$path/source.txt" "$dir/source.txt"
     else
       # Runs from before run.sh wrote source.txt: what their folder name says.
-      printf 'run=%s\nprofile=%s\n' "$path" "$(basename "$path" | sed 's/-s[0-9]*-[0-9-]*$//; s/-[0-9]\{8\}-[0-9]\{6\}$//')" >"$dir/source.txt"
+      base=$(basename "$path" | sed 's/-[0-9]\{8\}-[0-9]\{6\}$//')
+      seed=-
+      [[ "$base" =~ -s([0-9]+)$ ]] && seed=${BASH_REMATCH[1]}
+      printf 'run=%s\nprofile=%s\nseed=%s\n' "$path" "${base%-s[0-9]*}" "$seed" >"$dir/source.txt"
     fi
   else
     actor=$path
