@@ -807,11 +807,11 @@ fn color(i: usize) -> RGBColor {
     PALETTE[i % PALETTE.len()]
 }
 
-/// One curve: points (x, y) with an optional interval [lo, hi] drawn as error bars.
+/// One curve: points (x, y) with optional intervals (x, lo, y, hi) drawn as error bars.
 struct Curve {
     name: String,
     pts: Vec<(f64, f64)>,
-    bars: Vec<(f64, f64, f64)>,
+    bars: Vec<(f64, f64, f64, f64)>,
     color: RGBColor,
     /// A dashed reference (the planner) rather than a learner.
     dashed: bool,
@@ -833,7 +833,7 @@ fn draw_lines(area: &Area, p: &Lines) -> Result<(), String> {
         c.pts
             .iter()
             .copied()
-            .chain(c.bars.iter().flat_map(|b| [(b.0, b.1), (b.0, b.2)]))
+            .chain(c.bars.iter().flat_map(|b| [(b.0, b.1), (b.0, b.3)]))
     });
     let (mut x0, mut x1, mut y0, mut y1) = (
         f64::INFINITY,
@@ -852,6 +852,9 @@ fn draw_lines(area: &Area, p: &Lines) -> Result<(), String> {
     if x1 - x0 < 1e-9 {
         x1 = x0 + 1.0;
     }
+    // A margin, so that points and bars at the ends are not cut.
+    let x_pad = (x1 - x0) * 0.03;
+    let (x0, x1) = (x0 - x_pad, x1 + x_pad);
     let (y0, y1) = if p.share {
         (0.0, 1.02)
     } else {
@@ -898,8 +901,8 @@ fn draw_lines(area: &Area, p: &Lines) -> Result<(), String> {
                 .map_err(|e| e.to_string())?;
         }
         chart
-            .draw_series(c.bars.iter().map(|&(x, lo, hi)| {
-                ErrorBar::new_vertical(x, lo, (lo + hi) / 2.0, hi, col.stroke_width(1), 8)
+            .draw_series(c.bars.iter().map(|&(x, lo, y, hi)| {
+                ErrorBar::new_vertical(x, lo, y, hi, col.stroke_width(1), 8)
             }))
             .map_err(|e| e.to_string())?;
     }
@@ -1194,7 +1197,7 @@ fn draw_energy_sweep(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
                         (m, m - h, m + h)
                     };
                     pts.push((x, y));
-                    bars.push((x, lo, hi));
+                    bars.push((x, lo, y, hi));
                 }
                 Curve {
                     name: g.name.clone(),
@@ -1307,7 +1310,7 @@ fn draw_plane(groups: &[Group], dir: &Path) -> Result<(), ReportError> {
         curves.push(Curve {
             name: format!("{} ({} seeds; bar: their EE range)", g.name, per.len()),
             pts: vec![(sx, sy)],
-            bars: vec![(sx, lo, hi)],
+            bars: vec![(sx, lo, sy, hi)],
             color: color(i),
             dashed: false,
         });
