@@ -227,7 +227,8 @@ pub fn mann_whitney(x: &[f64], y: &[f64]) -> Option<MannWhitney> {
     Some(MannWhitney {
         u,
         z,
-        p_two_sided: (2.0 * (1.0 - normal.cdf(z.abs()))).min(1.0),
+        // The survival function keeps the far tail (1 − Φ would round to 0 past z ≈ 8).
+        p_two_sided: (2.0 * normal.sf(z.abs())).min(1.0),
         n1,
         n2,
     })
@@ -713,10 +714,12 @@ fn render_speeds(t: &mut String, groups: &[Group]) {
         let test = match (&ref_speeds, reference) {
             (Some(r), Some(rg)) if rg.name != g.name => {
                 mann_whitney(&v, r).map_or("-".into(), |m| {
-                    format!(
-                        "z = {:.2}, p = {:.2e} (n = {} / {})",
-                        m.z, m.p_two_sided, m.n1, m.n2
-                    )
+                    let p = if m.p_two_sided > 0.0 {
+                        format!("{:.2e}", m.p_two_sided)
+                    } else {
+                        "< 1e-300".to_owned()
+                    };
+                    format!("z = {:.2}, p = {p} (n = {} / {})", m.z, m.n1, m.n2)
                 })
             }
             _ => "-".into(),
