@@ -198,9 +198,20 @@ fn bad_frames_and_an_unflyable_task_do_not_end_the_daemon() {
         ("weights", good_weights),
         ("heartbeat/to-onboard", good_beat),
     ] {
+        // A new publisher reaches the daemon's subscriber only once iceoryx2 has connected
+        // them: send the bad frames until they reached it (each try is counted as refused).
         let mut inj = RawInjector::open(&cfg, topic).unwrap();
-        for f in bad_frames(&good) {
-            inj.send(&f).unwrap();
+        let end = Instant::now() + Duration::from_secs(10);
+        let mut reached = 0;
+        while reached == 0 {
+            assert!(
+                Instant::now() < end,
+                "the daemon never subscribed to {topic}"
+            );
+            for f in bad_frames(&good) {
+                reached += inj.send(&f).unwrap();
+            }
+            std::thread::sleep(Duration::from_millis(50));
         }
     }
     std::thread::sleep(Duration::from_millis(500));
@@ -437,7 +448,8 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
     // process had already published.
     let fleet = fleet("resume");
     let dir = tempfile::tempdir().unwrap();
-    let profile = long_smoke(dir.path(), 60);
+    // The first server is killed long before its ceiling.
+    let profile = long_smoke(dir.path(), LONG_RUN_CEILING_S);
     let out = dir.path().join("run");
     let mut daemon = Daemon::spawn(&fleet);
     let first_log = dir.path().join("first.log");
@@ -450,7 +462,7 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
     let metrics = out.join("metrics.jsonl");
     // past two checkpoints (every 4 episodes)
     wait_until(
-        Duration::from_secs(60),
+        Duration::from_secs(120),
         "10 episodes of the first server",
         || episodes_of(&metrics, 3) >= 10,
     );
@@ -472,8 +484,18 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
         .unwrap_or_else(|| panic!("no run= in {run_line}"));
     let id = run0.rsplit_once('.').map(|(id, _)| id.to_string()).unwrap();
     assert!(run0.ends_with(".0"), "a fresh run is epoch 0: {run0}");
+    // It ends once it has three episodes more than the dead process logged (the budget
+    // counts from the checkpoint's episodes, so at least three are its own), or at the time
+    // ceiling on a machine too loaded for that.
+    let target = (before + 3).to_string();
     let resumed = server_train(&fleet, &profile, &out)
-        .args(["--resume-existing", "--time-budget-s", "15"])
+        .args([
+            "--resume-existing",
+            "--time-budget-s",
+            "120",
+            "--episodes",
+            &target,
+        ])
         .output()
         .unwrap();
     daemon.assert_running();
@@ -488,9 +510,9 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
     // It continued the count from the checkpoint (episode 8 at the latest) and took in
     // episodes flown with its own weights.
     let episodes: u64 = summary_value(&stdout, "episodes").parse().unwrap();
-    assert!(episodes >= 8 + 3, "{stdout}");
+    assert_eq!(episodes, before as u64 + 3, "{stdout}");
     assert!(
-        episodes_of(&metrics, 3) > before,
+        episodes_of(&metrics, 3) >= before + 3,
         "the resumed run got episodes: {dlog}"
     );
     assert!(
