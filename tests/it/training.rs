@@ -236,17 +236,22 @@ fn td3_ddpg_and_ppo_train_through_the_daemon_and_export_flyable_actors() {
         ("ppo", "squashed_gaussian", "ppo_rollout = 256\n"),
     ] {
         let profile = dir.path().join(format!("{algorithm}.toml"));
-        let text = smoke.replace(
-            "[learner]\n",
-            &format!("[learner]\nalgorithm = \"{algorithm}\"\n{extra}"),
-        );
+        // 40 episodes, not the smoke's 12: a free-running daemon can fly 12 short episodes
+        // before the end-of-warm-up hold reaches it (CI saw 4 updates and no publication);
+        // past that, flow control holds it to the ratio, so updates and publications follow.
+        let text = smoke
+            .replace(
+                "[learner]\n",
+                &format!("[learner]\nalgorithm = \"{algorithm}\"\n{extra}"),
+            )
+            .replace("episodes = 12\n", "episodes = 40\n");
         assert_ne!(text, smoke, "smoke.toml has no [learner] table");
         std::fs::write(&profile, text).unwrap();
         let fleet = Fleet::new(format!("it-base-{algorithm}-{}", std::process::id())).unwrap();
         let run = dir.path().join(algorithm);
         let (stdout, _) = train_beside_daemon(&fleet, &[], &profile, &run);
         remove_fleet_files(&fleet);
-        assert!(stdout.contains("episodes=12 "), "{algorithm}: {stdout}");
+        assert!(stdout.contains("episodes=40 "), "{algorithm}: {stdout}");
         let updates: u64 = summary_value(&stdout, "updates").parse().unwrap();
         let version: u64 = summary_value(&stdout, "weights_version").parse().unwrap();
         assert!(updates > 0 && version >= 2, "{algorithm}: {stdout}");
