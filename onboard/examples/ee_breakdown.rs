@@ -1,7 +1,10 @@
 //! Where a policy's energy efficiency goes: an exported actor (mean action) beside the mission
 //! planner on the same test scenarios, step by step: the sensing power far from and near a
 //! target (a service needs ≈ 1 W and only within d_th), the share of the communication power
-//! that reaches the CU with the best channel, speed, altitude and hover time.
+//! that reaches the CU with the best channel, speed, altitude and hover time. A third row
+//! flies the actor's motion with the planner's radio decision (`with_planner_radio`): what
+//! the actor's path would be worth with a perfect power split, which separates the EE the
+//! actor loses on its radio from what it loses on its path (longer, no hover).
 //!
 //! `cargo run --release -p onboard --example ee_breakdown -- ACTOR.safetensors [N] [PRESET]`
 //! (N test scenarios, 200; PRESET: the one the file records, else `paper`).
@@ -9,7 +12,7 @@
 use anyhow::Context;
 use onboard::policy::ActorPolicy;
 use proto::actor::read_safetensors_file;
-use shared::planner::{MissionPlanner, best_index};
+use shared::planner::{MissionPlanner, best_index, with_planner_radio};
 use shared::{Ablation, NUM_NODES, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
 
 #[derive(Default)]
@@ -31,6 +34,8 @@ struct Acc {
 
 enum Pilot {
     Actor(Box<ActorPolicy>),
+    /// The actor's velocity command, the planner's radio.
+    ActorPathPlannerRadio(Box<ActorPolicy>),
     Planner(MissionPlanner),
 }
 
@@ -46,6 +51,10 @@ fn fly(pilot: &mut Pilot, preset: Preset, n: u64) -> anyhow::Result<Acc> {
         loop {
             let a: [f64; 7] = match pilot {
                 Pilot::Actor(p) => p.mean_action(&obs).map(f64::from),
+                Pilot::ActorPathPlannerRadio(p) => {
+                    let own = env.decode_action(&p.mean_action(&obs).map(f64::from));
+                    env.action_from_world(&with_planner_radio(&env, own.v_cmd_mps))
+                }
                 Pilot::Planner(p) => p.act(&env),
             };
             let dec = env.decode_action(&a);
@@ -98,13 +107,14 @@ fn main() -> anyhow::Result<()> {
         Some(p) => Preset::parse(p)?,
         None => file.preset.unwrap_or_default(),
     };
-    let policy = ActorPolicy::from_file(file, None)?;
+    let policy = ActorPolicy::from_file(file.clone(), None)?;
+    let path_policy = ActorPolicy::from_file(file, None)?;
     println!(
         "{n} test scenarios, {} preset, all steps of all episodes",
         preset.name()
     );
     println!(
-        "{:<20} {:>7} {:>7} {:>9} {:>10} {:>10} {:>9} {:>8} {:>8} {:>8}",
+        "{:<26} {:>7} {:>7} {:>9} {:>10} {:>10} {:>9} {:>8} {:>8} {:>8}",
         "policy",
         "done",
         "steps",
@@ -118,11 +128,15 @@ fn main() -> anyhow::Result<()> {
     );
     for (name, mut pilot) in [
         ("actor", Pilot::Actor(Box::new(policy))),
+        (
+            "actor path, planner radio",
+            Pilot::ActorPathPlannerRadio(Box::new(path_policy)),
+        ),
         ("planner, hover 0", Pilot::Planner(MissionPlanner::new(0))),
     ] {
         let a = fly(&mut pilot, preset, n)?;
         println!(
-            "{:<20} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1}% {:>8.1} {:>8.1} {:>7.1}%",
+            "{:<26} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1}% {:>8.1} {:>8.1} {:>7.1}%",
             name,
             100.0 * a.completed / a.episodes,
             a.steps / a.episodes,

@@ -188,56 +188,73 @@ impl MissionPlanner {
         let h_min = cfg.area.altitude_min_m;
         let vz = ((h_min - q[2]) / k.dt_s).clamp(-k.v_z_max_mps, k.v_z_max_mps);
         let v_cmd = [ux * v_goal, uy * v_goal, vz];
-        // Where the motion filter puts the UAV at the end of this step.
-        let v = st.velocity_mps;
-        let dv = [v_cmd[0] - v[0], v_cmd[1] - v[1], v_cmd[2] - v[2]];
-        let dvn = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
-        let f = if dvn > 0.0 {
-            (k.a_max_mps2 * k.dt_s / dvn).min(1.0)
-        } else {
-            1.0
-        };
-        let q1 = [
-            q[0] + (v[0] + f * dv[0]) * k.dt_s,
-            q[1] + (v[1] + f * dv[1]) * k.dt_s,
-            (q[2] + (v[2] + f * dv[2]) * k.dt_s).clamp(h_min, cfg.area.altitude_max_m),
-        ];
-        let mut a = [
-            v_cmd[0] / k.v_max_mps,
-            v_cmd[1] / k.v_max_mps,
-            vz / k.v_z_max_mps,
-            1.0,
-            -1.0,
-            -1.0,
-            -1.0,
-        ];
-        // All communication power to the CU with the best channel at q1.
-        a[4 + best_index(&env.channel_gains_at(q1))] = 1.0;
-        // Sensing: the tracked target is the nearest unserved one at q1; give it just the
-        // power that meets Γ there, and only where it can be served (within d_th).
-        let task = env.task();
-        let mut tracked: Option<(usize, f64)> = None;
-        for kk in 0..NUM_TARGETS {
-            if st.served[NUM_CUS + kk] {
-                continue;
-            }
-            let t = sc.targets[kk];
-            let dist = ((q1[0] - t[0]).powi(2) + (q1[1] - t[1]).powi(2) + q1[2] * q1[2]).sqrt();
-            if tracked.is_none_or(|(_, bd)| dist < bd) {
-                tracked = Some((kk, dist));
-            }
-        }
-        if let Some((_, dist)) = tracked.filter(|&(_, dist)| dist <= task.d_th_m) {
-            let d2 = dist * dist;
-            let p_need = cfg.sensing.error_scale * d2 * d2
-                / (task.sensing_scale * env.derived().radar_snr_coeff * task.gamma_sens);
-            let p_sens = (p_need * SENSING_MARGIN).min(cfg.power.p_max_w);
-            a[3] = env.split_action_for_sensing_power(p_sens);
-        } else {
-            a[3] = env.split_action_for_sensing_power(0.0);
-        }
+        let a = with_planner_radio(env, v_cmd);
         env.action_from_world(&a)
     }
+}
+
+/// The mission planner's radio decision for a world-axes velocity command `v_cmd_mps`, as a
+/// world-axes action (motion `v_cmd / v_max`, then the radio slots): all communication power
+/// to the CU with the best channel where the command puts the UAV, and the sensing power that
+/// just meets Γ for the tracked target when that point is within d_th of it, none elsewhere.
+/// Shared by the planner and by diagnostics that fly another policy's path with this radio.
+pub fn with_planner_radio(env: &UavIsacEnv, v_cmd_mps: [f64; 3]) -> Action {
+    let st = env.state();
+    let cfg = env.config();
+    let k = &cfg.kinematics;
+    let sc = env.scenario();
+    let q = st.position_m;
+    let h_min = cfg.area.altitude_min_m;
+    let v_cmd = v_cmd_mps;
+    // Where the motion filter puts the UAV at the end of this step.
+    let v = st.velocity_mps;
+    let dv = [v_cmd[0] - v[0], v_cmd[1] - v[1], v_cmd[2] - v[2]];
+    let dvn = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
+    let f = if dvn > 0.0 {
+        (k.a_max_mps2 * k.dt_s / dvn).min(1.0)
+    } else {
+        1.0
+    };
+    let q1 = [
+        q[0] + (v[0] + f * dv[0]) * k.dt_s,
+        q[1] + (v[1] + f * dv[1]) * k.dt_s,
+        (q[2] + (v[2] + f * dv[2]) * k.dt_s).clamp(h_min, cfg.area.altitude_max_m),
+    ];
+    let mut a = [
+        v_cmd[0] / k.v_max_mps,
+        v_cmd[1] / k.v_max_mps,
+        v_cmd[2] / k.v_z_max_mps,
+        1.0,
+        -1.0,
+        -1.0,
+        -1.0,
+    ];
+    // All communication power to the CU with the best channel at q1.
+    a[4 + best_index(&env.channel_gains_at(q1))] = 1.0;
+    // Sensing: the tracked target is the nearest unserved one at q1; give it just the
+    // power that meets Γ there, and only where it can be served (within d_th).
+    let task = env.task();
+    let mut tracked: Option<(usize, f64)> = None;
+    for kk in 0..NUM_TARGETS {
+        if st.served[NUM_CUS + kk] {
+            continue;
+        }
+        let t = sc.targets[kk];
+        let dist = ((q1[0] - t[0]).powi(2) + (q1[1] - t[1]).powi(2) + q1[2] * q1[2]).sqrt();
+        if tracked.is_none_or(|(_, bd)| dist < bd) {
+            tracked = Some((kk, dist));
+        }
+    }
+    if let Some((_, dist)) = tracked.filter(|&(_, dist)| dist <= task.d_th_m) {
+        let d2 = dist * dist;
+        let p_need = cfg.sensing.error_scale * d2 * d2
+            / (task.sensing_scale * env.derived().radar_snr_coeff * task.gamma_sens);
+        let p_sens = (p_need * SENSING_MARGIN).min(cfg.power.p_max_w);
+        a[3] = env.split_action_for_sensing_power(p_sens);
+    } else {
+        a[3] = env.split_action_for_sensing_power(0.0);
+    }
+    a
 }
 
 /// Index of the largest value (the first of equals).
@@ -350,6 +367,24 @@ mod tests {
             "{} vs {best}",
             len(&order)
         );
+    }
+
+    #[test]
+    fn planner_radio_keeps_the_command_and_powers_the_best_cu() {
+        let cfg = Preset::EfficientRadio.world();
+        let mut env = UavIsacEnv::new(cfg.clone(), crate::Ablation::None).unwrap();
+        let sc = Scenario::from_set(ScenarioSet::Test, 3, &cfg.area, &cfg.scenario);
+        env.reset_with(sc, Task::final_for(&cfg)).unwrap();
+        let v_cmd = [6.0, -4.0, -2.0];
+        let a = env.action_from_world(&with_planner_radio(&env, v_cmd));
+        let dec = env.decode_action(&a);
+        for i in 0..3 {
+            assert!((dec.v_cmd_mps[i] - v_cmd[i]).abs() < 1e-9, "{dec:?}");
+        }
+        // Far from every target at the start: no sensing power beyond the split's floor,
+        // and nearly all of the communication power to one CU.
+        assert!(dec.p_sens_w < 0.01, "{dec:?}");
+        assert!(dec.beta.iter().any(|&b| b > 0.99), "{dec:?}");
     }
 
     #[test]
