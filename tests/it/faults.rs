@@ -486,13 +486,15 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
     assert!(run0.ends_with(".0"), "a fresh run is epoch 0: {run0}");
     // It ends once it has three episodes more than the dead process logged (the budget
     // counts from the checkpoint's episodes, so at least three are its own), or at the time
-    // ceiling on a machine too loaded for that.
+    // ceiling on a machine too loaded for that. On a loaded CI machine (30 tests on 2 cores)
+    // the resumed learner made 8 updates a second and took no episode in 120 s: the daemon
+    // is held to the ratio (UTD 1) until the learner catches up, so the ceiling is wide.
     let target = (before + 3).to_string();
     let resumed = server_train(&fleet, &profile, &out)
         .args([
             "--resume-existing",
             "--time-budget-s",
-            "120",
+            "300",
             "--episodes",
             &target,
         ])
@@ -510,7 +512,7 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
     // It continued the count from the checkpoint (episode 8 at the latest) and took in
     // episodes flown with its own weights.
     let episodes: u64 = summary_value(&stdout, "episodes").parse().unwrap();
-    assert_eq!(episodes, before as u64 + 3, "{stdout}");
+    assert_eq!(episodes, before as u64 + 3, "{stdout}\n{dlog}");
     assert!(
         episodes_of(&metrics, 3) >= before + 3,
         "the resumed run got episodes: {dlog}"
