@@ -345,10 +345,16 @@ fn on_heartbeat(sh: &Shared, h: Heartbeat) {
     };
     let now = Instant::now();
     let mut peers = sh.peers.lock().expect("peer table");
+    // A server that came back as a new process before its deadline ran out was never
+    // declared dead, so what the dead one had not acknowledged must be settled here: the new
+    // one never acks those indices, and a daemon held by a full send window would wait on
+    // them for ever (seen on CI: a kill -9 and a fresh server within a second).
+    let mut settle_old_server = false;
     match peers.get_mut(&key) {
         Some(p) => {
             if p.incarnation != h.incarnation {
                 p.restarts += 1;
+                settle_old_server = sh.role == Role::Onboard && h.role == Role::Server && p.alive;
                 tracing::info!(peer = ?h.role, actor = ?h.actor_id, "peer restarted (new incarnation)");
             } else if !p.alive {
                 tracing::info!(peer = ?h.role, actor = ?h.actor_id, "peer back");
@@ -376,5 +382,48 @@ fn on_heartbeat(sh: &Shared, h: Heartbeat) {
                 },
             );
         }
+    }
+    drop(peers);
+    if settle_old_server {
+        sh.account_peer_loss();
+        // This heartbeat is the new server's: sends reach a live server again.
+        sh.ledger().server_heard();
+    }
+}
+
+#[cfg(test)]
+mod restart_tests {
+    use super::*;
+
+    fn server_heartbeat(incarnation: u64, acks: Vec<StreamAck>) -> Heartbeat {
+        Heartbeat {
+            role: Role::Server,
+            actor_id: None,
+            incarnation,
+            uptime_ms: 0,
+            acks,
+        }
+    }
+
+    #[test]
+    fn a_server_restarted_within_its_deadline_settles_what_the_old_one_never_acked() {
+        let sh = Shared::new(Role::Onboard, Some(3));
+        on_heartbeat(&sh, server_heartbeat(1, Vec::new()));
+        sh.ledger().delivered(100);
+        let ack = StreamAck {
+            stream_id: sh.incarnation,
+            next_index: 40,
+        };
+        on_heartbeat(&sh, server_heartbeat(1, vec![ack]));
+        assert_eq!(sh.ledger().unacked(), 60);
+        // Same incarnation again: nothing settled.
+        on_heartbeat(&sh, server_heartbeat(1, Vec::new()));
+        assert_eq!(sh.ledger().unacked(), 60);
+        // A new server process, never declared dead: the old one's 60 are lost with it,
+        // and the window is free for the new one.
+        on_heartbeat(&sh, server_heartbeat(2, Vec::new()));
+        assert_eq!(sh.ledger().unacked(), 0);
+        assert_eq!(sh.ledger().unacked_lost(), 60);
+        assert!(!sh.ledger().server_lost());
     }
 }
