@@ -7,7 +7,8 @@
 //! actor loses on its radio from what it loses on its path (longer, no hover).
 //!
 //! `cargo run --release -p onboard --example ee_breakdown -- ACTOR.safetensors [N] [PRESET]`
-//! (N test scenarios, 200; PRESET: the one the file records, else `paper`).
+//! (N test scenarios, 200; PRESET: the one the file records, else `paper`). `EE_SET=validation`
+//! flies the validation set instead, for design choices (the test set is for reported figures).
 
 use anyhow::Context;
 use onboard::policy::ActorPolicy;
@@ -39,13 +40,13 @@ enum Pilot {
     Planner(MissionPlanner),
 }
 
-fn fly(pilot: &mut Pilot, preset: Preset, n: u64) -> anyhow::Result<Acc> {
+fn fly(pilot: &mut Pilot, preset: Preset, set: ScenarioSet, n: u64) -> anyhow::Result<Acc> {
     let cfg = preset.world();
     let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None)?;
     let task = Task::final_for(&cfg);
     let mut acc = Acc::default();
     for i in 0..n {
-        let sc = Scenario::from_set(ScenarioSet::Test, i, &cfg.area, &cfg.scenario);
+        let sc = Scenario::from_set(set, i, &cfg.area, &cfg.scenario);
         let mut obs = env.reset_with(sc, task)?;
         acc.episodes += 1.0;
         loop {
@@ -107,10 +108,15 @@ fn main() -> anyhow::Result<()> {
         Some(p) => Preset::parse(p)?,
         None => file.preset.unwrap_or_default(),
     };
+    let (set, set_name) = match std::env::var("EE_SET").as_deref() {
+        Ok("validation") => (ScenarioSet::Validation, "validation"),
+        Ok("test") | Err(_) => (ScenarioSet::Test, "test"),
+        Ok(other) => anyhow::bail!("EE_SET must be `test` or `validation`, got `{other}`"),
+    };
     let policy = ActorPolicy::from_file(file.clone(), None)?;
     let path_policy = ActorPolicy::from_file(file, None)?;
     println!(
-        "{n} test scenarios, {} preset, all steps of all episodes",
+        "{n} {set_name} scenarios, {} preset, all steps of all episodes",
         preset.name()
     );
     println!(
@@ -134,7 +140,7 @@ fn main() -> anyhow::Result<()> {
         ),
         ("planner, hover 0", Pilot::Planner(MissionPlanner::new(0))),
     ] {
-        let a = fly(&mut pilot, preset, n)?;
+        let a = fly(&mut pilot, preset, set, n)?;
         println!(
             "{:<26} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1}% {:>8.1} {:>8.1} {:>7.1}%",
             name,

@@ -13,13 +13,15 @@
 //! `LM_THREADS` (1), `LM_BATCH` (256), `LM_WARMUP` (5000), `LM_EVAL` (held-out scenarios, 100),
 //! `LM_SEED` (7), `LM_UTD` (updates per insert, 1), `LM_GAMMA` (0.99), `LM_TAU` (0.005), `LM_LR` (3e-4),
 //! `LM_SET` (`test` or `validation`: the scenarios evaluated, test),
-//! `LM_DUMP` (print every 5th step of the first two evaluation episodes).
+//! `LM_DUMP` (print every 5th step of the first two evaluation episodes),
+//! `LM_RHEAD` (the critics' reward head: `off`, `shared` or `myopic_radio`; off),
+//! `LM_ACTOR_OUT` (write the trained actor there as safetensors, for `ee_breakdown`).
 
 use std::time::Instant;
 
 use onboard::policy::ActorPolicy;
 use proto::actor::HeadKind;
-use server::config::{DeviceSpec, LearnerConfig};
+use server::config::{DeviceSpec, LearnerConfig, RewardHead};
 use server::core::LearnerCore;
 use server::rng::Rng;
 use shared::{
@@ -149,12 +151,19 @@ fn main() -> anyhow::Result<()> {
         tau: env_f("LM_TAU", 0.005),
         reward_scale: env_f("LM_RSCALE", 1.0),
         lr: env_f("LM_LR", 3e-4),
+        reward_head: match std::env::var("LM_RHEAD") {
+            Ok(v) => RewardHead::parse(&v).ok_or_else(|| {
+                anyhow::anyhow!("LM_RHEAD must be `off`, `shared` or `myopic_radio`, got `{v}`")
+            })?,
+            Err(_) => RewardHead::Off,
+        },
         ..LearnerConfig::default()
     };
     println!(
-        "learn_mission: preset {} λ_nav {} reward scale {} γ {} τ {} cut {cut} horizon {} \
-         batch {} warmup {} threads {} budget {budget_s} s",
+        "learn_mission: preset {} reward head {} λ_nav {} reward scale {} γ {} τ {} cut {cut} \
+         horizon {} batch {} warmup {} threads {} budget {budget_s} s",
         preset.name(),
+        cfg.reward_head.as_str(),
         world.reward.lambda_nav,
         cfg.reward_scale,
         cfg.gamma,
@@ -244,6 +253,21 @@ fn main() -> anyhow::Result<()> {
         &w.params,
         w.version,
     )?;
+    if let Ok(path) = std::env::var("LM_ACTOR_OUT") {
+        let meta = proto::actor::ActorMeta {
+            version: w.version,
+            learner_step: core.learner().updates(),
+            preset: Some(preset),
+        };
+        proto::actor::write_safetensors_file(
+            &path,
+            &w.arch.layer_sizes,
+            HeadKind::SquashedGaussian,
+            &w.params,
+            &meta,
+        )?;
+        println!("actor: {path}");
+    }
     let final_task = Task::final_for(&world);
     // Design choices are made on the validation set; the test set is for reported figures.
     let eval_set = match std::env::var("LM_SET").as_deref() {

@@ -139,6 +139,45 @@ impl Algorithm {
     }
 }
 
+/// SAC's critics as one value (`off`) or as an immediate-reward head plus the rest of the
+/// return: `Q_c(s, a) = R_c(s, a) + F_c(s, a)`, `R_c` regressed on the step's reward `r`
+/// itself, `F_c` on `y − R_c` (no gradient into `R_c` from the TD error). The radio actions
+/// (a3 … a6: the comm/sensing split and the user allocation) change the next state only
+/// through service events, so nearly all their effect on Q is in `r`; a bootstrapped critic
+/// learns that dependence through its noisy TD target, `R_c` learns it by plain regression.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardHead {
+    /// One output per critic: Q (Haarnoja et al.).
+    #[default]
+    Off,
+    /// `Q = R + F` in the critics and in the actor's objective (the same objective as `off`,
+    /// the immediate part learned without bootstrapping).
+    Shared,
+    /// As `shared`, and the actor's gradient on the radio actions comes from `R` alone
+    /// (`F` sees them with the gradient stopped): the radio steered as a per-step bandit
+    /// on the reward, the flight by the whole return.
+    MyopicRadio,
+}
+
+impl RewardHead {
+    /// The profile's name.
+    pub const fn as_str(self) -> &'static str {
+        match self {
+            RewardHead::Off => "off",
+            RewardHead::Shared => "shared",
+            RewardHead::MyopicRadio => "myopic_radio",
+        }
+    }
+
+    /// Parses the profile's name (`learn_mission`'s `LM_RHEAD`).
+    pub fn parse(s: &str) -> Option<Self> {
+        [Self::Off, Self::Shared, Self::MyopicRadio]
+            .into_iter()
+            .find(|h| h.as_str() == s)
+    }
+}
+
 /// Learner settings: SAC / CG-SAC, and the TD3 / DDPG baselines (`algorithm`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -165,6 +204,9 @@ pub struct LearnerConfig {
     pub gae_lambda: f64,
     /// PPO: gradients are scaled to at most this norm (0.5).
     pub max_grad_norm: f64,
+    /// SAC only: the critics' immediate-reward head (`off`, `shared`, `myopic_radio`; see
+    /// [`RewardHead`]). **[choice]**, not in the paper (which uses `off`).
+    pub reward_head: RewardHead,
     /// Width U of the two hidden layers of the actor and of each critic (paper: 256).
     pub hidden: usize,
     /// Adam learning rate η of actor, critics and temperature (paper: 3e-4).
@@ -240,6 +282,7 @@ impl Default for LearnerConfig {
             ppo_clip: 0.2,
             gae_lambda: 0.95,
             max_grad_norm: 0.5,
+            reward_head: RewardHead::Off,
             hidden: 256,
             lr: 3e-4,
             gamma: 0.99,
@@ -319,6 +362,16 @@ impl LearnerConfig {
         }
         if self.policy_delay == 0 {
             return bad("policy_delay", "must be at least 1");
+        }
+        if self.reward_head != RewardHead::Off && self.algorithm != Algorithm::Sac {
+            return bad(
+                "reward_head",
+                format!(
+                    "`{}` is a SAC option; algorithm `{}` takes only `off`",
+                    self.reward_head.as_str(),
+                    self.algorithm.as_str()
+                ),
+            );
         }
         if self.ppo_rollout == 0 || self.ppo_epochs == 0 {
             return bad(
@@ -456,6 +509,11 @@ mod tests {
             ("updates_per_insert = -1.0", "updates_per_insert"),
             ("device = \"tpu\"", "device"),
             ("lr = nan", "lr"),
+            ("reward_head = \"q\"", "reward_head"),
+            (
+                "algorithm = \"td3\"\nreward_head = \"shared\"",
+                "reward_head",
+            ),
         ] {
             let err = LearnerConfig::from_toml(text).unwrap_err().to_string();
             assert!(err.contains(field), "{text}: {err}");

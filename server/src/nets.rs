@@ -375,6 +375,9 @@ pub struct TwinCritic {
     hidden: i64,
     /// 2 (SAC, TD3), or 1: DDPG's single critic, the same layout with Q1 only.
     critics: i64,
+    /// Outputs of each critic's last layer: 1 (Q), or 2 (`[R, F]`, SAC's reward head:
+    /// `Q = R + F`, see `RewardHead` in the learner config).
+    outputs: i64,
     bf16: bool,
 }
 
@@ -394,7 +397,22 @@ impl TwinCritic {
         critics: i64,
         rng: &mut Rng,
     ) -> Self {
+        Self::with_outputs(device, hidden, bf16, trainable, critics, 1, rng)
+    }
+
+    /// `critics` critics (1 or 2) whose last layers have `outputs` columns (1 or 2); with
+    /// one output this is exactly [`TwinCritic::with_count`] (same layout, same draws).
+    pub fn with_outputs(
+        device: Device,
+        hidden: i64,
+        bf16: bool,
+        trainable: bool,
+        critics: i64,
+        outputs: i64,
+        rng: &mut Rng,
+    ) -> Self {
         let critics = critics.clamp(1, 2);
+        let outputs = outputs.clamp(1, 2);
         let inp = OBS_DIM + ACT_DIM;
         let b_in = 1.0 / (inp as f32).sqrt();
         let b_h = 1.0 / (hidden as f32).sqrt();
@@ -407,15 +425,21 @@ impl TwinCritic {
         for c in 1..=critics {
             specs.push(spec(format!("q{c}.l2.weight"), vec![hidden, hidden], b_h));
             specs.push(spec(format!("q{c}.l2.bias"), vec![hidden], b_h));
-            specs.push(spec(format!("q{c}.l3.weight"), vec![hidden, 1], b_h));
-            specs.push(spec(format!("q{c}.l3.bias"), vec![1], b_h));
+            specs.push(spec(format!("q{c}.l3.weight"), vec![hidden, outputs], b_h));
+            specs.push(spec(format!("q{c}.l3.bias"), vec![outputs], b_h));
         }
         Self {
             p: FlatParams::new(&specs, device, trainable, rng),
             hidden,
             critics,
+            outputs,
             bf16,
         }
+    }
+
+    /// Columns of each critic's output (1: Q; 2: `[R, F]`).
+    pub fn outputs(&self) -> i64 {
+        self.outputs
     }
 
     /// How many critics (1 or 2).
@@ -423,8 +447,8 @@ impl TwinCritic {
         self.critics
     }
 
-    /// `[Q1(s,a), Q2(s,a)]`, each `[B, 1]`, for `sa = [s, a]` of shape `[B, 29]`. A single
-    /// critic returns Q1 twice (the same tensor).
+    /// `[Q1(s,a), Q2(s,a)]`, each `[B, outputs]` (`[B, 1]`: Q), for `sa = [s, a]` of shape
+    /// `[B, 29]`. A single critic returns Q1 twice (the same tensor).
     pub fn forward(&self, sa: &Tensor) -> [Tensor; 2] {
         let mut q = self.forward_all(sa).into_iter();
         let q1 = q.next().expect("at least one critic");
@@ -432,7 +456,7 @@ impl TwinCritic {
         [q1, q2]
     }
 
-    /// Every critic's `Q_c(s, a)` `[B, 1]`, in order.
+    /// Every critic's output `[B, outputs]` (`Q_c(s, a)` `[B, 1]` with one output), in order.
     pub fn forward_all(&self, sa: &Tensor) -> Vec<Tensor> {
         let w = &self.p.params;
         let h1 = dense(sa, &w[0], &w[1], true, self.bf16);

@@ -18,12 +18,17 @@
 //!
 //! α of the update is the value before step 4 (as in CleanRL). Vanilla SAC is this with the
 //! floor off (`use_alpha_floor = false`) and the final constraints from episode 0.
+//!
+//! With a reward head (`reward_head = shared | myopic_radio`, not in the paper) each critic
+//! outputs `[R_c, F_c]` and `Q_c = R_c + F_c`: step 2 minimises
+//! `½ (R_c − r)² + ½ (sg(R_c) + F_c − y)²` (`sg`: no gradient), and step 3 uses `Q_c`, or
+//! under `myopic_radio` `R_c(s, ã) + F_c(s, [ã_flight, sg(ã_radio)])`.
 
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
 use super::{ActorParams, Learner, LearnerError, LearnerState, UpdateStats};
-use crate::config::LearnerConfig;
+use crate::config::{LearnerConfig, RewardHead};
 use crate::nets::{ACT_DIM, Actor, TwinCritic};
 use crate::optim::{Adam, ScalarAdam};
 use crate::replay::{Batch, ROW};
@@ -50,6 +55,26 @@ pub fn critic_losses(q: &[Tensor; 2], y: &Tensor) -> [Tensor; 2] {
     [l(&q[0]), l(&q[1])]
 }
 
+/// The action's first `FLIGHT_DIMS` components are the velocity command; the rest (a3 … a6)
+/// the radio: the comm/sensing split and the user allocation.
+pub const FLIGHT_DIMS: i64 = 3;
+
+/// `[J_c]` = `½ mean((R_c − r)²) + ½ mean((sg(R_c) + F_c − y)²)` for reward-head critic
+/// outputs `out_c = [R_c, F_c]` `[B, 2]`, step rewards `r [B, 1]` and TD targets `y [B, 1]`.
+pub fn reward_head_losses(out: &[Tensor; 2], r: &Tensor, y: &Tensor) -> [Tensor; 2] {
+    let l = |o: &Tensor| {
+        let rc = o.narrow(1, 0, 1);
+        let q = rc.detach() + o.narrow(1, 1, 1);
+        ((&rc - r).square().mean(Kind::Float) + (q - y).square().mean(Kind::Float)) * 0.5
+    };
+    [l(&out[0]), l(&out[1])]
+}
+
+/// `Q_c = R_c + F_c` `[B, 1]` of reward-head outputs `[B, 2]`.
+pub fn q_of_heads(out: &Tensor) -> Tensor {
+    out.sum_dim_intlist(1, true, Kind::Float)
+}
+
 /// `J_π = mean(α log π − min_c Q_c)` for `log_prob [B, 1]`, twin `q_c [B, 1]`.
 pub fn actor_loss(log_prob: &Tensor, q: &[Tensor; 2], alpha: f64) -> Tensor {
     (log_prob * alpha - q[0].minimum(&q[1])).mean(Kind::Float)
@@ -66,6 +91,9 @@ pub fn alpha_loss_and_grad(log_alpha: f64, mean_log_prob: f64, target_entropy: f
 struct SacMeta {
     format: String,
     hidden: usize,
+    /// Absent in states written before the option existed: `off`.
+    #[serde(default)]
+    reward_head: RewardHead,
     log_alpha: f64,
     alpha_floor: f64,
     alpha_opt: ScalarAdam,
@@ -84,6 +112,7 @@ pub struct Sac {
     reward_scale: f64,
     target_entropy: f64,
     use_floor: bool,
+    reward_head: RewardHead,
     device: Device,
     actor: Actor,
     critic: TwinCritic,
@@ -104,8 +133,15 @@ impl Sac {
         let mut init = Rng::derived(cfg.seed, 1);
         let h = cfg.hidden as i64;
         let actor = Actor::new(device, h, cfg.bf16_matmul, &mut init);
-        let critic = TwinCritic::new(device, h, cfg.bf16_matmul, true, &mut init);
-        let mut target = TwinCritic::new(device, h, cfg.bf16_matmul, false, &mut init);
+        let outputs = if cfg.reward_head == RewardHead::Off {
+            1
+        } else {
+            2
+        };
+        let critic =
+            TwinCritic::with_outputs(device, h, cfg.bf16_matmul, true, 2, outputs, &mut init);
+        let mut target =
+            TwinCritic::with_outputs(device, h, cfg.bf16_matmul, false, 2, outputs, &mut init);
         tch::no_grad(|| target.p.flat.copy_(&critic.p.flat));
         Self {
             hidden: cfg.hidden,
@@ -114,6 +150,7 @@ impl Sac {
             reward_scale: cfg.reward_scale,
             target_entropy: cfg.target_entropy,
             use_floor: cfg.use_alpha_floor,
+            reward_head: cfg.reward_head,
             device,
             actor_opt: Adam::new(&actor.p.flat, cfg.lr),
             critic_opt: Adam::new(&critic.p.flat, cfg.lr),
@@ -167,15 +204,20 @@ impl Learner for Sac {
             .view([2, n, ACT_DIM])
             .to_device(self.device);
         let (obs, next_obs) = (batch.obs(), batch.next_obs());
+        let heads = self.reward_head != RewardHead::Off;
+        let reward = batch.reward() * self.reward_scale;
 
         // 1. TD target, no autograd.
         let y = tch::no_grad(|| {
             let next = self.actor.sample(&next_obs, &noise.get(0));
-            let q_next = self
+            let mut q_next = self
                 .target
                 .forward(&Tensor::cat(&[&next_obs, &next.action], 1));
+            if heads {
+                q_next = q_next.map(|o| q_of_heads(&o));
+            }
             td_target(
-                &(batch.reward() * self.reward_scale),
+                &reward,
                 &batch.done(),
                 &q_next[0].minimum(&q_next[1]),
                 &next.log_prob,
@@ -185,8 +227,13 @@ impl Learner for Sac {
         });
 
         // 2. Critics: one backward for both, gradients only for the critic parameters.
-        let q = self.critic.forward(&batch.obs_action());
-        let qf_losses = critic_losses(&q, &y);
+        let out = self.critic.forward(&batch.obs_action());
+        let (qf_losses, q) = if heads {
+            let l = reward_head_losses(&out, &reward, &y);
+            (l, out.each_ref().map(q_of_heads))
+        } else {
+            (critic_losses(&out, &y), out)
+        };
         let grads = Tensor::f_run_backward(
             &[&qf_losses[0] + &qf_losses[1]],
             &self.critic.p.params,
@@ -201,7 +248,23 @@ impl Learner for Sac {
         //    gradients only is not enough: 107 → 120 updates/s at batch 512, BENCHMARKS.md).
         self.critic.p.set_trainable(false);
         let pi = self.actor.sample(&obs, &noise.get(1));
-        let q_pi = self.critic.forward(&Tensor::cat(&[&obs, &pi.action], 1));
+        let out_pi = self.critic.forward(&Tensor::cat(&[&obs, &pi.action], 1));
+        let q_pi = match self.reward_head {
+            RewardHead::Off => out_pi,
+            RewardHead::Shared => out_pi.each_ref().map(q_of_heads),
+            RewardHead::MyopicRadio => {
+                // Same action values, the radio's gradient path cut for F.
+                let flight = pi.action.narrow(1, 0, FLIGHT_DIMS);
+                let radio = pi
+                    .action
+                    .narrow(1, FLIGHT_DIMS, ACT_DIM - FLIGHT_DIMS)
+                    .detach();
+                let out_f = self
+                    .critic
+                    .forward(&Tensor::cat(&[&obs, &flight, &radio], 1));
+                [0, 1].map(|c| out_pi[c].narrow(1, 0, 1) + out_f[c].narrow(1, 1, 1))
+            }
+        };
         let pi_loss = actor_loss(&pi.log_prob, &q_pi, alpha);
         let grads = Tensor::f_run_backward(&[&pi_loss], &self.actor.p.params, false, false);
         self.critic.p.set_trainable(true);
@@ -291,6 +354,7 @@ impl Learner for Sac {
         let meta = SacMeta {
             format: STATE_FORMAT.to_owned(),
             hidden: self.hidden,
+            reward_head: self.reward_head,
             log_alpha: self.log_alpha,
             alpha_floor: self.alpha_floor,
             alpha_opt: self.alpha_opt,
@@ -319,6 +383,13 @@ impl Learner for Sac {
         let meta: SacMeta = serde_json::from_value(st.meta.clone())
             .map_err(|e| LearnerError::BadState(format!("SAC scalars: {e}")))?;
         super::check_format((&meta.format, meta.hidden), (STATE_FORMAT, self.hidden))?;
+        if meta.reward_head != self.reward_head {
+            return Err(LearnerError::BadState(format!(
+                "the state's critics have reward_head `{}`, this learner's `{}`",
+                meta.reward_head.as_str(),
+                self.reward_head.as_str()
+            )));
+        }
         st.restore_into(&mut [
             ("actor", &mut self.actor.p.flat),
             ("critic", &mut self.critic.p.flat),
@@ -395,6 +466,39 @@ mod tests {
             0.2,
         );
         assert!((l.double_value(&[]) + 1.3).abs() < 1e-6);
+    }
+
+    #[test]
+    fn reward_head_losses_by_hand() {
+        // Critic 1: R = [1, 0], F = [2, 1]; r = [0, 0], y = [3, 3]:
+        //   ½·mean(1, 0) + ½·mean((3 − 3)², (1 − 3)²) = 0.25 + 1 = 1.25.
+        // Critic 2: R = r, F = y − r: zero.
+        let out = [
+            t(&[1.0, 2.0, 0.0, 1.0], &[2, 2]),
+            t(&[0.0, 3.0, 0.0, 3.0], &[2, 2]),
+        ];
+        let r = t(&[0.0, 0.0], &[2, 1]);
+        let y = t(&[3.0, 3.0], &[2, 1]);
+        let l: Vec<f64> = reward_head_losses(&out, &r, &y)
+            .iter()
+            .map(|x| x.double_value(&[]))
+            .collect();
+        assert!((l[0] - 1.25).abs() < 1e-6 && l[1].abs() < 1e-9, "{l:?}");
+        assert_eq!(vals(&q_of_heads(&out[0])), [3.0, 1.0]);
+    }
+
+    #[test]
+    fn the_td_error_leaves_the_reward_head_alone() {
+        // R already equals r; a TD error on Q must move F only: the gradient of the loss
+        // with respect to R's column is zero.
+        let out = t(&[0.5, 0.0, -1.0, 0.0], &[2, 2]).set_requires_grad(true);
+        let r = t(&[0.5, -1.0], &[2, 1]);
+        let y = t(&[10.0, 10.0], &[2, 1]);
+        let l = reward_head_losses(&[out.shallow_clone(), out.shallow_clone()], &r, &y);
+        let g = Tensor::run_backward(&[&l[0]], &[&out], false, false);
+        let g = vals(&g[0]);
+        assert!(g[0].abs() < 1e-9 && g[2].abs() < 1e-9, "{g:?}");
+        assert!(g[1] < -1.0 && g[3] < -1.0, "{g:?}");
     }
 
     #[test]
@@ -487,6 +591,12 @@ mod tests {
 
     #[test]
     fn learns_a_one_step_bandit() {
+        for head in [RewardHead::Off, RewardHead::Shared, RewardHead::MyopicRadio] {
+            learn_a_one_step_bandit(head);
+        }
+    }
+
+    fn learn_a_one_step_bandit(reward_head: RewardHead) {
         // One-step episodes (d = 1), r = −Σ_i (a_i − 0.5)²: Q learns r, the actor must move
         // its mean action towards 0.5 in every dimension (from ≈ 0 at initialisation).
         tch::set_num_threads(1);
@@ -504,6 +614,7 @@ mod tests {
             hidden: 64,
             batch_size: 128,
             lr: 1e-3,
+            reward_head,
             ..small_cfg()
         };
         let mut sac = Sac::new(&cfg, Device::Cpu);
@@ -515,8 +626,71 @@ mod tests {
         let mut o = vec![0.0f32; 64 * 22];
         rng.fill_normal(&mut o);
         let a = sac.actor().mean_action(&t(&o, &[64, 22]));
-        let mean = a.mean(Kind::Float).double_value(&[]);
-        assert!((mean - 0.5).abs() < 0.15, "mean action {mean}");
+        // Every dimension, the radio ones (a3 … a6) included: under `myopic_radio` only R
+        // steers those.
+        let means: Vec<f64> = (0..ACT_DIM)
+            .map(|d| a.narrow(1, d, 1).mean(Kind::Float).double_value(&[]))
+            .collect();
+        for (what, dims) in [("flight", 0..FLIGHT_DIMS), ("radio", FLIGHT_DIMS..ACT_DIM)] {
+            let m = dims.clone().map(|d| means[d as usize]).sum::<f64>() / dims.count() as f64;
+            assert!(
+                (m - 0.5).abs() < 0.15,
+                "{reward_head:?}: mean {what} action {m} ({means:?})"
+            );
+        }
+    }
+
+    #[test]
+    fn the_reward_head_learns_the_step_reward_under_bootstrapping() {
+        // Non-terminal transitions with r = a4 (a radio dimension) and γ = 0.9: after
+        // training on a fixed batch, R tracks r (the TD part lives in F).
+        tch::set_num_threads(1);
+        let mut replay = Replay::new(256);
+        let mut rng = Rng::new(21);
+        for _ in 0..256 {
+            let mut o = [0.0f32; 22];
+            let mut a = [0.0f32; 7];
+            let mut o2 = [0.0f32; 22];
+            rng.fill_normal(&mut o);
+            rng.fill_uniform(&mut a, -1.0, 1.0);
+            rng.fill_normal(&mut o2);
+            replay.push(&o, &a, a[4], &o2, false, 0).unwrap();
+        }
+        let cfg = LearnerConfig {
+            hidden: 64,
+            lr: 3e-3,
+            gamma: 0.9,
+            reward_head: RewardHead::Shared,
+            ..small_cfg()
+        };
+        let mut sac = Sac::new(&cfg, Device::Cpu);
+        let mut buf = Vec::new();
+        let b = replay.sample(&mut Rng::new(4), 256, Device::Cpu, &mut buf);
+        for _ in 0..400 {
+            sac.update(&b).unwrap();
+        }
+        let out = tch::no_grad(|| sac.critic.forward(&b.obs_action()));
+        let err = (out[0].narrow(1, 0, 1) - b.reward())
+            .abs()
+            .mean(Kind::Float)
+            .double_value(&[]);
+        // r is uniform on [−1, 1]: mean |r| = 0.5.
+        assert!(err < 0.1, "mean |R − r| = {err}");
+    }
+
+    #[test]
+    fn a_state_with_another_reward_head_is_refused_by_name() {
+        let cfg = small_cfg();
+        let st = Sac::new(&cfg, Device::Cpu).state().unwrap();
+        let mut b = Sac::new(
+            &LearnerConfig {
+                reward_head: RewardHead::MyopicRadio,
+                ..cfg
+            },
+            Device::Cpu,
+        );
+        let err = b.load_state(&st).unwrap_err().to_string();
+        assert!(err.contains("reward_head"), "{err}");
     }
 
     #[test]
