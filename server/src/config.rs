@@ -143,8 +143,12 @@ impl Algorithm {
 /// return: `Q_c(s, a) = R_c(s, a) + F_c(s, a)`, `R_c` regressed on the step's reward `r`
 /// itself, `F_c` on `y − R_c` (no gradient into `R_c` from the TD error). The radio actions
 /// (a3 … a6: the comm/sensing split and the user allocation) change the next state only
-/// through service events, so nearly all their effect on Q is in `r`; a bootstrapped critic
+/// through service events, so most of their effect on Q is in `r`; a bootstrapped critic
 /// learns that dependence through its noisy TD target, `R_c` learns it by plain regression.
+/// Measured through the main job (README, "Making it learn", step 9): neither variant is
+/// kept. Under `myopic_radio` the actors starve the sensing at service instants (a service
+/// is worth far more through the rest of the mission, which only `F` sees, than through
+/// its step), and its second critic pass costs a quarter of the updates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RewardHead {

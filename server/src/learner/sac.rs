@@ -512,6 +512,17 @@ mod tests {
     }
 
     fn filled_replay(n: usize, seed: u64) -> Replay {
+        filled_replay_with(n, seed, |rng, _, i| {
+            (rng.uniform() as f32 - 0.5, i % 50 == 49)
+        })
+    }
+
+    /// `n` random transitions; `reward_done(rng, a, i)` gives each one's reward and end.
+    fn filled_replay_with(
+        n: usize,
+        seed: u64,
+        reward_done: impl Fn(&mut Rng, &[f32; 7], usize) -> (f32, bool),
+    ) -> Replay {
         let mut r = Replay::new(n);
         let mut rng = Rng::new(seed);
         for i in 0..n {
@@ -521,8 +532,8 @@ mod tests {
             rng.fill_normal(&mut o);
             rng.fill_uniform(&mut a, -1.0, 1.0);
             rng.fill_normal(&mut o2);
-            let r_ = rng.uniform() as f32 - 0.5;
-            r.push(&o, &a, r_, &o2, i % 50 == 49, 0).unwrap();
+            let (r_, done) = reward_done(&mut rng, &a, i);
+            r.push(&o, &a, r_, &o2, done, 0).unwrap();
         }
         r
     }
@@ -645,17 +656,7 @@ mod tests {
         // Non-terminal transitions with r = a4 (a radio dimension) and γ = 0.9: after
         // training on a fixed batch, R tracks r (the TD part lives in F).
         tch::set_num_threads(1);
-        let mut replay = Replay::new(256);
-        let mut rng = Rng::new(21);
-        for _ in 0..256 {
-            let mut o = [0.0f32; 22];
-            let mut a = [0.0f32; 7];
-            let mut o2 = [0.0f32; 22];
-            rng.fill_normal(&mut o);
-            rng.fill_uniform(&mut a, -1.0, 1.0);
-            rng.fill_normal(&mut o2);
-            replay.push(&o, &a, a[4], &o2, false, 0).unwrap();
-        }
+        let replay = filled_replay_with(256, 21, |_, a, _| (a[4], false));
         let cfg = LearnerConfig {
             hidden: 64,
             lr: 3e-3,
