@@ -173,9 +173,11 @@ impl LearnerState {
     }
 
     /// Copies the named tensors into `dst` (on their device), after checking every one is
-    /// there as f32 of its destination's shape: a wrong state changes nothing.
-    pub fn restore_into(&self, dst: &mut [(&str, &mut Tensor)]) -> Result<(), LearnerError> {
-        for (name, d) in dst.iter() {
+    /// there as f32 of its destination's shape: a wrong state changes nothing. The copy goes
+    /// through a shallow clone of each destination (the same storage), so a learner hands in
+    /// the one tensor list it also gives [`LearnerState::of`].
+    pub fn restore_into(&self, dst: &[(&str, &Tensor)]) -> Result<(), LearnerError> {
+        for (name, d) in dst {
             let src = self
                 .tensors
                 .get(*name)
@@ -190,9 +192,9 @@ impl LearnerState {
             }
         }
         tch::no_grad(|| -> Result<(), LearnerError> {
-            for (name, d) in dst.iter_mut() {
+            for (name, d) in dst {
                 let src = self.tensors[*name].to_device(d.device());
-                d.f_copy_(&src)?;
+                d.shallow_clone().f_copy_(&src)?;
             }
             Ok(())
         })

@@ -147,6 +147,19 @@ impl Ppo {
     pub fn rounds(&self) -> u64 {
         self.rounds
     }
+
+    /// Every tensor of the checkpoint, by name: the one list `state` writes and `load_state`
+    /// restores.
+    fn checkpoint_tensors(&self) -> [(&'static str, &Tensor); 6] {
+        [
+            ("actor", &self.actor.p.flat),
+            ("value", &self.value.p.flat),
+            ("adam_actor.m", &self.actor_opt.m),
+            ("adam_actor.v", &self.actor_opt.v),
+            ("adam_value.m", &self.value_opt.m),
+            ("adam_value.v", &self.value_opt.v),
+        ]
+    }
 }
 
 /// Where each segment of an ordered rollout ends.
@@ -329,31 +342,14 @@ impl Learner for Ppo {
             shuffle_rng: self.shuffle_rng.state(),
         })
         .map_err(|e| LearnerError::BadState(format!("encoding the PPO scalars: {e}")))?;
-        Ok(LearnerState::of(
-            &[
-                ("actor", &self.actor.p.flat),
-                ("value", &self.value.p.flat),
-                ("adam_actor.m", &self.actor_opt.m),
-                ("adam_actor.v", &self.actor_opt.v),
-                ("adam_value.m", &self.value_opt.m),
-                ("adam_value.v", &self.value_opt.v),
-            ],
-            meta,
-        ))
+        Ok(LearnerState::of(&self.checkpoint_tensors(), meta))
     }
 
     fn load_state(&mut self, st: &LearnerState) -> Result<(), LearnerError> {
         let meta: PpoMeta = serde_json::from_value(st.meta.clone())
             .map_err(|e| LearnerError::BadState(format!("PPO scalars: {e}")))?;
         super::check_format((&meta.format, meta.hidden), (STATE_FORMAT, self.hidden))?;
-        st.restore_into(&mut [
-            ("actor", &mut self.actor.p.flat),
-            ("value", &mut self.value.p.flat),
-            ("adam_actor.m", &mut self.actor_opt.m),
-            ("adam_actor.v", &mut self.actor_opt.v),
-            ("adam_value.m", &mut self.value_opt.m),
-            ("adam_value.v", &mut self.value_opt.v),
-        ])?;
+        st.restore_into(&self.checkpoint_tensors())?;
         self.actor_opt.t = meta.actor_opt_t;
         self.value_opt.t = meta.value_opt_t;
         self.updates = meta.updates;

@@ -181,6 +181,20 @@ impl Sac {
             self.log_alpha = self.log_alpha.max(self.alpha_floor.ln());
         }
     }
+
+    /// Every tensor of the checkpoint, by name: the one list `state` writes and `load_state`
+    /// restores.
+    fn checkpoint_tensors(&self) -> [(&'static str, &Tensor); 7] {
+        [
+            ("actor", &self.actor.p.flat),
+            ("critic", &self.critic.p.flat),
+            ("critic_target", &self.target.p.flat),
+            ("adam_actor.m", &self.actor_opt.m),
+            ("adam_actor.v", &self.actor_opt.v),
+            ("adam_critic.m", &self.critic_opt.m),
+            ("adam_critic.v", &self.critic_opt.v),
+        ]
+    }
 }
 
 impl Learner for Sac {
@@ -365,18 +379,7 @@ impl Learner for Sac {
         };
         let meta = serde_json::to_value(meta)
             .map_err(|e| LearnerError::BadState(format!("encoding the SAC scalars: {e}")))?;
-        Ok(LearnerState::of(
-            &[
-                ("actor", &self.actor.p.flat),
-                ("critic", &self.critic.p.flat),
-                ("critic_target", &self.target.p.flat),
-                ("adam_actor.m", &self.actor_opt.m),
-                ("adam_actor.v", &self.actor_opt.v),
-                ("adam_critic.m", &self.critic_opt.m),
-                ("adam_critic.v", &self.critic_opt.v),
-            ],
-            meta,
-        ))
+        Ok(LearnerState::of(&self.checkpoint_tensors(), meta))
     }
 
     fn load_state(&mut self, st: &LearnerState) -> Result<(), LearnerError> {
@@ -390,15 +393,7 @@ impl Learner for Sac {
                 self.reward_head.as_str()
             )));
         }
-        st.restore_into(&mut [
-            ("actor", &mut self.actor.p.flat),
-            ("critic", &mut self.critic.p.flat),
-            ("critic_target", &mut self.target.p.flat),
-            ("adam_actor.m", &mut self.actor_opt.m),
-            ("adam_actor.v", &mut self.actor_opt.v),
-            ("adam_critic.m", &mut self.critic_opt.m),
-            ("adam_critic.v", &mut self.critic_opt.v),
-        ])?;
+        st.restore_into(&self.checkpoint_tensors())?;
         self.actor_opt.t = meta.actor_opt_t;
         self.critic_opt.t = meta.critic_opt_t;
         self.log_alpha = meta.log_alpha;

@@ -155,6 +155,21 @@ impl Td3 {
     pub fn actor(&self) -> &Actor {
         &self.actor
     }
+
+    /// Every tensor of the checkpoint, by name: the one list `state` writes and `load_state`
+    /// restores.
+    fn checkpoint_tensors(&self) -> [(&'static str, &Tensor); 8] {
+        [
+            ("actor", &self.actor.p.flat),
+            ("actor_target", &self.actor_target.p.flat),
+            ("critic", &self.critic.p.flat),
+            ("critic_target", &self.target.p.flat),
+            ("adam_actor.m", &self.actor_opt.m),
+            ("adam_actor.v", &self.actor_opt.v),
+            ("adam_critic.m", &self.critic_opt.m),
+            ("adam_critic.v", &self.critic_opt.v),
+        ]
+    }
 }
 
 impl Learner for Td3 {
@@ -313,19 +328,7 @@ impl Learner for Td3 {
         };
         let meta = serde_json::to_value(meta)
             .map_err(|e| LearnerError::BadState(format!("encoding the TD3 scalars: {e}")))?;
-        Ok(LearnerState::of(
-            &[
-                ("actor", &self.actor.p.flat),
-                ("actor_target", &self.actor_target.p.flat),
-                ("critic", &self.critic.p.flat),
-                ("critic_target", &self.target.p.flat),
-                ("adam_actor.m", &self.actor_opt.m),
-                ("adam_actor.v", &self.actor_opt.v),
-                ("adam_critic.m", &self.critic_opt.m),
-                ("adam_critic.v", &self.critic_opt.v),
-            ],
-            meta,
-        ))
+        Ok(LearnerState::of(&self.checkpoint_tensors(), meta))
     }
 
     fn load_state(&mut self, st: &LearnerState) -> Result<(), LearnerError> {
@@ -333,16 +336,7 @@ impl Learner for Td3 {
             .map_err(|e| LearnerError::BadState(format!("{} scalars: {e}", self.variant.name)))?;
         let format = format!("{}/1", self.variant.name);
         super::check_format((&meta.format, meta.hidden), (&format, self.hidden))?;
-        st.restore_into(&mut [
-            ("actor", &mut self.actor.p.flat),
-            ("actor_target", &mut self.actor_target.p.flat),
-            ("critic", &mut self.critic.p.flat),
-            ("critic_target", &mut self.target.p.flat),
-            ("adam_actor.m", &mut self.actor_opt.m),
-            ("adam_actor.v", &mut self.actor_opt.v),
-            ("adam_critic.m", &mut self.critic_opt.m),
-            ("adam_critic.v", &mut self.critic_opt.v),
-        ])?;
+        st.restore_into(&self.checkpoint_tensors())?;
         self.actor_opt.t = meta.actor_opt_t;
         self.critic_opt.t = meta.critic_opt_t;
         self.updates = meta.updates;
