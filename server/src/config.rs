@@ -146,9 +146,10 @@ impl Algorithm {
 /// through service events, so most of their effect on Q is in `r`; a bootstrapped critic
 /// learns that dependence through its noisy TD target, `R_c` learns it by plain regression.
 /// Measured through the main job (README, "Making it learn", step 9): neither variant is
-/// kept. Under `myopic_radio` the actors starve the sensing at service instants (a service
-/// is worth far more through the rest of the mission, which only `F` sees, than through
-/// its step), and its second critic pass costs a quarter of the updates.
+/// kept. Under `myopic_radio` the actors starved the sensing at service instants on two
+/// seeds of three (likely: a service is worth more through the rest of the mission, which
+/// only `F` sees, than through its step), and its second critic pass costs a fifth to a
+/// quarter of the updates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum RewardHead {
