@@ -4,7 +4,9 @@
 //! that reaches the CU with the best channel, speed, altitude and hover time. A third row
 //! flies the actor's motion with the planner's radio decision (`with_planner_radio`): what
 //! the actor's path would be worth with a perfect power split, which separates the EE the
-//! actor loses on its radio from what it loses on its path (longer, no hover).
+//! actor loses on its radio from what it loses on its path (longer, no hover). Two more rows
+//! take one part of the planner's radio each (the sensing split a3, or the user allocation
+//! a4 … a6) and leave the rest of the actor's action as it is: which part of the radio costs.
 //!
 //! `cargo run --release -p onboard --example ee_breakdown -- ACTOR.safetensors [N] [PRESET]`
 //! (N test scenarios, 200; PRESET: the one the file records, else `paper`). `EE_SET=validation`
@@ -37,6 +39,10 @@ enum Pilot {
     Actor(Box<ActorPolicy>),
     /// The actor's velocity command, the planner's radio.
     ActorPathPlannerRadio(Box<ActorPolicy>),
+    /// The actor's action with the planner's sensing split (a3) only.
+    PlannerSensing(Box<ActorPolicy>),
+    /// The actor's action with the planner's user allocation (a4 … a6) only.
+    PlannerAllocation(Box<ActorPolicy>),
     Planner(MissionPlanner),
 }
 
@@ -55,6 +61,22 @@ fn fly(pilot: &mut Pilot, preset: Preset, set: ScenarioSet, n: u64) -> anyhow::R
                 Pilot::ActorPathPlannerRadio(p) => {
                     let own = env.decode_action(&p.mean_action(&obs).map(f64::from));
                     env.action_from_world(&with_planner_radio(&env, own.v_cmd_mps))
+                }
+                Pilot::PlannerSensing(p) | Pilot::PlannerAllocation(p) => {
+                    let mut own = p.mean_action(&obs).map(f64::from);
+                    let dec = env.decode_action(&own);
+                    let radio = env.action_from_world(&with_planner_radio(&env, dec.v_cmd_mps));
+                    // The planner's radio under the actor's own velocity command; one part
+                    // of it replaces the actor's, the rest stays the actor's.
+                    let slots = if matches!(pilot, Pilot::PlannerSensing(_)) {
+                        3..4
+                    } else {
+                        4..7
+                    };
+                    for i in slots {
+                        own[i] = radio[i];
+                    }
+                    own
                 }
                 Pilot::Planner(p) => p.act(&env),
             };
@@ -114,19 +136,22 @@ fn main() -> anyhow::Result<()> {
         Ok(other) => anyhow::bail!("EE_SET must be `test` or `validation`, got `{other}`"),
     };
     let policy = ActorPolicy::from_file(file.clone(), None)?;
-    let path_policy = ActorPolicy::from_file(file, None)?;
+    let path_policy = ActorPolicy::from_file(file.clone(), None)?;
+    let sensing_policy = ActorPolicy::from_file(file.clone(), None)?;
+    let allocation_policy = ActorPolicy::from_file(file, None)?;
     println!(
         "{n} {set_name} scenarios, {} preset, all steps of all episodes",
         preset.name()
     );
     println!(
-        "{:<26} {:>7} {:>7} {:>9} {:>10} {:>10} {:>9} {:>8} {:>8} {:>8}",
+        "{:<26} {:>7} {:>7} {:>9} {:>10} {:>10} {:>8} {:>9} {:>8} {:>8} {:>8}",
         "policy",
         "done",
         "steps",
         "EE pooled",
         "P_sens far",
         "P_sens near",
+        "near/ep",
         "best CU",
         "speed",
         "alt",
@@ -138,17 +163,26 @@ fn main() -> anyhow::Result<()> {
             "actor path, planner radio",
             Pilot::ActorPathPlannerRadio(Box::new(path_policy)),
         ),
+        (
+            "actor, planner sensing",
+            Pilot::PlannerSensing(Box::new(sensing_policy)),
+        ),
+        (
+            "actor, planner allocation",
+            Pilot::PlannerAllocation(Box::new(allocation_policy)),
+        ),
         ("planner, hover 0", Pilot::Planner(MissionPlanner::new(0))),
     ] {
         let a = fly(&mut pilot, preset, set, n)?;
         println!(
-            "{:<26} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1}% {:>8.1} {:>8.1} {:>7.1}%",
+            "{:<26} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1} {:>8.1}% {:>8.1} {:>8.1} {:>7.1}%",
             name,
             100.0 * a.completed / a.episodes,
             a.steps / a.episodes,
             a.bits / a.energy_j / 1e6,
             a.far_p_sens_w / a.far_steps.max(1.0),
             a.near_p_sens_w / a.near_steps.max(1.0),
+            a.near_steps / a.episodes,
             100.0 * a.best_cu_share / a.steps,
             a.speed_mps / a.steps,
             a.altitude_m / a.steps,
@@ -156,7 +190,7 @@ fn main() -> anyhow::Result<()> {
         );
     }
     println!(
-        "P_sens far/near: mean sensing power away from / within d_th of the tracked target; best CU: \
+        "P_sens far/near: mean sensing power away from / within d_th of the tracked target; near/ep: steps within d_th of it per episode; best CU: \
          mean share of the communication power given to the CU with the best channel; speed: mean \
          horizontal m/s; alt: mean altitude m; hover: steps below 3 m/s"
     );

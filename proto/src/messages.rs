@@ -458,6 +458,7 @@ mod wire_order {
             Preset::EfficientRadio,
             Preset::EfficientTour,
             Preset::EfficientHover,
+            Preset::EfficientRanked,
         ];
         let outcomes = [
             Outcome::Running,

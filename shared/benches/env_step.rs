@@ -33,7 +33,8 @@ fn bench_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("env");
     group.throughput(Throughput::Elements(STEPS_PER_ITER));
     // The paper's world, the default profile's, and the tour order's (which searches the
-    // shortest path through the unserved nodes for the tracked node, up to 720 orders).
+    // shortest path through the unserved nodes for the tracked node, up to 720 orders), and
+    // the channel-rank allocation's (three channel gains more per decode).
     for (name, cfg) in [
         ("step_paper_preset", WorldConfig::default()),
         (
@@ -41,6 +42,10 @@ fn bench_step(c: &mut Criterion) {
             Preset::EfficientRadio.world(),
         ),
         ("step_efficient_tour_preset", Preset::EfficientTour.world()),
+        (
+            "step_efficient_ranked_preset",
+            Preset::EfficientRanked.world(),
+        ),
     ] {
         let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
         let mut episode = 0u64;

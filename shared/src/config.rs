@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -125,10 +125,18 @@ pub enum Preset {
     /// SpeedForm::OverOnly, was tried first: the learner then flew at 12 m/s, 92 % at 166.5
     /// steps and 0.43 Mbit/J, README "Making it learn".)
     EfficientHover,
+    /// `efficient_radio` with the user allocation read in channel-rank order
+    /// (AllocationOrder::ChannelRank: a4 is the logit of the CU with the best channel at
+    /// q_t). Measured on the default's actors (`onboard --example ee_breakdown`, 2026-12-18):
+    /// the best-channel CU got 59–77 % of the communication power, and the planner's
+    /// allocation alone on the actors' own actions was worth +0.05 … +0.09 Mbit/J, the
+    /// planner's sensing split alone +0.02. Which CU is best is a function of the position;
+    /// here giving it everything is the constant action a4 = 1, a5 = a6 = −1.
+    EfficientRanked,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 8] = [
+    pub const ALL: [Preset; 9] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -137,6 +145,7 @@ impl Preset {
         Preset::EfficientRadio,
         Preset::EfficientTour,
         Preset::EfficientHover,
+        Preset::EfficientRanked,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -149,6 +158,7 @@ impl Preset {
             "efficient_radio" => Ok(Preset::EfficientRadio),
             "efficient_tour" => Ok(Preset::EfficientTour),
             "efficient_hover" => Ok(Preset::EfficientHover),
+            "efficient_ranked" => Ok(Preset::EfficientRanked),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -163,6 +173,7 @@ impl Preset {
             Preset::EfficientRadio => "efficient_radio",
             Preset::EfficientTour => "efficient_tour",
             Preset::EfficientHover => "efficient_hover",
+            Preset::EfficientRanked => "efficient_ranked",
         }
     }
 
@@ -177,6 +188,7 @@ impl Preset {
                 | Preset::EfficientRadio
                 | Preset::EfficientTour
                 | Preset::EfficientHover
+                | Preset::EfficientRanked
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -195,6 +207,7 @@ impl Preset {
                 | Preset::EfficientRadio
                 | Preset::EfficientTour
                 | Preset::EfficientHover
+                | Preset::EfficientRanked
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -205,6 +218,7 @@ impl Preset {
                 | Preset::EfficientRadio
                 | Preset::EfficientTour
                 | Preset::EfficientHover
+                | Preset::EfficientRanked
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -213,11 +227,17 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::EfficientRadio | Preset::EfficientTour | Preset::EfficientHover
+            Preset::EfficientRadio
+                | Preset::EfficientTour
+                | Preset::EfficientHover
+                | Preset::EfficientRanked
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
             w.power.beta_softmax_sharpness = 10.0;
+        }
+        if self == Preset::EfficientRanked {
+            w.power.allocation_order = AllocationOrder::ChannelRank;
         }
         if matches!(self, Preset::EfficientTour | Preset::EfficientHover) {
             w.tracked_order = TrackedOrder::Tour;
@@ -404,6 +424,23 @@ pub struct PowerConfig {
     pub sensing_split: SensingSplit,
     /// Decades of sensing power that a3 spans under `sensing_split = "logarithmic"`.
     pub sensing_split_decades: f64,
+    /// Which CU each of a4 … a6 allocates to (spec §3.1: CU 1, 2, 3).
+    pub allocation_order: AllocationOrder,
+}
+
+/// Which CU each allocation logit a4 … a6 belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AllocationOrder {
+    /// Spec §3.1: a4, a5, a6 are the logits of CU 1, 2, 3.
+    #[default]
+    Users,
+    /// a4 is the logit of the CU with the best channel gain at q_t (the position the
+    /// observation s_t describes), a5 of the second best, a6 of the third (ties to the lower
+    /// index). Which CU is best changes with the position, so under `users` "all to the best
+    /// CU" is a sharp function of the state that the critics must resolve; here it is one
+    /// constant action, as the tracked frame made "towards the node" one.
+    ChannelRank,
 }
 
 /// How the action's a3 splits P_max between communication and sensing.
@@ -431,6 +468,7 @@ impl Default for PowerConfig {
             beta_softmax_sharpness: 3.0,
             sensing_split: SensingSplit::Linear,
             sensing_split_decades: 3.0,
+            allocation_order: AllocationOrder::Users,
         }
     }
 }

@@ -3,8 +3,8 @@
 //! observations in f32. No I/O, no clock, no allocation per step.
 
 use crate::config::{
-    ACT_DIM, Ablation, ConfigError, EeForm, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM,
-    ObservationMode, SensingSplit, SpeedForm, Task, TrackedOrder, WorldConfig,
+    ACT_DIM, AllocationOrder, Ablation, ConfigError, EeForm, NUM_CUS, NUM_NODES, NUM_TARGETS,
+    OBS_DIM, ObservationMode, SensingSplit, SpeedForm, Task, TrackedOrder, WorldConfig,
 };
 use crate::physics::{self, Derived};
 use crate::scenario::{Scenario, ScenarioSet};
@@ -525,7 +525,14 @@ impl UavIsacEnv {
             }
         }
         let sum = e[0] + e[1] + e[2];
-        let beta = [e[0] / sum, e[1] / sum, e[2] / sum];
+        let mut beta = [e[0] / sum, e[1] / sum, e[2] / sum];
+        if let Some(rank) = self.allocation_rank() {
+            // beta is in rank order here: slot i belongs to the CU ranked i.
+            let ranked = beta;
+            for (i, &cu) in rank.iter().enumerate() {
+                beta[cu] = ranked[i];
+            }
+        }
         let p_comm = comm_share * self.cfg.power.p_max_w;
         let p_sens = (1.0 - comm_share) * self.cfg.power.p_max_w;
         DecodedAction {
@@ -536,6 +543,19 @@ impl UavIsacEnv {
             p_sens_w: p_sens,
             p_cu_w: [beta[0] * p_comm, beta[1] * p_comm, beta[2] * p_comm],
         }
+    }
+
+    /// Under [`AllocationOrder::ChannelRank`]: the CUs by channel gain at q_t, best first (ties
+    /// to the lower index); `None` under the spec's order.
+    pub fn allocation_rank(&self) -> Option<[usize; NUM_CUS]> {
+        if self.cfg.power.allocation_order != AllocationOrder::ChannelRank {
+            return None;
+        }
+        let g = self.channel_gains_at(self.state.position_m);
+        let mut rank = [0, 1, 2];
+        // Stable sort: equal gains keep the lower index first.
+        rank.sort_by(|&i, &j| g[j].total_cmp(&g[i]));
+        Some(rank)
     }
 
     /// Channel gain g_m of every CU from position `q` (spec §3.5), for policies that choose
@@ -587,14 +607,21 @@ impl UavIsacEnv {
             .map(|(_, u, _)| u)
     }
 
-    /// A world-frame action (spec §3.1: a0, a1 along x and y) as this environment reads
-    /// actions: rotated into the tracked node's frame in [`ObservationMode::TrackedFrame`],
-    /// unchanged otherwise. Non-learned policies written in world axes go through it.
+    /// A world-frame action (spec §3.1: a0, a1 along x and y, a4 … a6 for CU 1 … 3) as this
+    /// environment reads actions: rotated into the tracked node's frame in
+    /// [`ObservationMode::TrackedFrame`], the allocation logits put in channel-rank order
+    /// under [`AllocationOrder::ChannelRank`], unchanged otherwise. Non-learned policies
+    /// written in world axes go through it.
     pub fn action_from_world(&self, world: &Action) -> Action {
         let mut a = *world;
         if let Some(u) = self.frame_bearing() {
             a[0] = world[0] * u[0] + world[1] * u[1];
             a[1] = -world[0] * u[1] + world[1] * u[0];
+        }
+        if let Some(rank) = self.allocation_rank() {
+            for (i, &cu) in rank.iter().enumerate() {
+                a[4 + i] = world[4 + cu];
+            }
         }
         a
     }

@@ -406,6 +406,34 @@ fn logarithmic_sensing_split_spans_its_decades_and_inverts() {
 }
 
 #[test]
+fn channel_rank_allocation_reads_a4_as_the_best_channel_cu() {
+    // CU order reversed from the hand layout: from (500, 500, 100) CU 2 at (500, 600) is
+    // nearest (100 m), then CU 1 (200 m), then CU 0 (≈ 424 m).
+    let sc = Scenario {
+        cus: [[200.0, 200.0], [700.0, 500.0], [500.0, 600.0]],
+        ..hand_scenario()
+    };
+    let mut env = UavIsacEnv::new(Preset::EfficientRanked.world(), Ablation::None).unwrap();
+    env.reset_with(sc, Task::default()).unwrap();
+    assert_eq!(env.allocation_rank(), Some([2, 1, 0]));
+    let all_to_best = env.decode_action(&[0.0, 0.0, 0.0, 1.0, 1.0, -1.0, -1.0]);
+    assert!(all_to_best.beta[2] > 0.999_999, "{:?}", all_to_best.beta);
+    let second = env.decode_action(&[0.0, 0.0, 0.0, 1.0, -1.0, 1.0, -1.0]);
+    assert!(second.beta[1] > 0.999_999, "{:?}", second.beta);
+    // A world-order allocation comes back unchanged through action_from_world + decode.
+    let mut radio = UavIsacEnv::new(Preset::EfficientRadio.world(), Ablation::None).unwrap();
+    radio.reset_with(sc, Task::default()).unwrap();
+    let world = [0.3, -0.7, 0.2, 0.1, 0.05, -0.02, 0.04];
+    let a = radio.decode_action(&radio.action_from_world(&world));
+    let b = env.decode_action(&env.action_from_world(&world));
+    for m in 0..NUM_CUS {
+        assert!((a.beta[m] - b.beta[m]).abs() < 1e-12, "{:?} vs {:?}", a.beta, b.beta);
+    }
+    // Every other preset keeps the spec's order.
+    assert_eq!(radio.allocation_rank(), None);
+}
+
+#[test]
 fn tracked_node_observation_points_at_the_nearest_unserved_node() {
     // From (500, 500, 100) the nearest node in 3-D is CU0 at (500, 600): offset (0, 0.1), kind +1.
     let mut env = UavIsacEnv::new(Preset::FinishTracked.world(), Ablation::None).unwrap();
@@ -456,6 +484,29 @@ fn guided_frame_reads_forward_as_towards_the_tracked_node() {
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    #[test]
+    fn channel_rank_order_flies_a_world_order_policy_exactly_as_the_spec_order(
+        seed in any::<u64>(),
+        actions in prop::collection::vec(action_strategy(), 1..120),
+    ) {
+        // The same world-order actions through action_from_world: the same rates, reward and
+        // path under efficient_ranked as under efficient_radio, whichever CU is best.
+        let mut ranked = UavIsacEnv::new(Preset::EfficientRanked.world(), Ablation::None).unwrap();
+        let mut users = UavIsacEnv::new(Preset::EfficientRadio.world(), Ablation::None).unwrap();
+        ranked.reset(seed);
+        users.reset(seed);
+        for w in &actions {
+            let r = ranked.step(&ranked.action_from_world(w)).unwrap();
+            let u = users.step(&users.action_from_world(w)).unwrap();
+            for m in 0..NUM_CUS {
+                prop_assert!((r.rates_bps[m] - u.rates_bps[m]).abs() <= 1e-6 * u.rates_bps[m].max(1.0));
+            }
+            prop_assert!((r.reward.total - u.reward.total).abs() < 1e-9);
+            prop_assert_eq!(r.position_m, u.position_m);
+            if r.terminated { break; }
+        }
+    }
 
     #[test]
     fn tracked_observations_stay_in_their_bounds(
