@@ -33,7 +33,17 @@ struct Acc {
     speed_mps: f64,
     altitude_m: f64,
     slow_steps: f64,
+    /// Σ over episodes of the return discounted at γ = 0.95 from the start (the training
+    /// reward of the preset, final curriculum).
+    discounted_return: f64,
+    /// Σ over steps of the training reward, undiscounted.
+    reward_sum: f64,
+    /// Σ over steps of w_pen · pen_sens: what the sensing penalty charged.
+    sensing_penalty: f64,
 }
+
+/// The default profile's discount, for the return column.
+const GAMMA: f64 = 0.95;
 
 enum Pilot {
     Actor(Box<ActorPolicy>),
@@ -55,6 +65,7 @@ fn fly(pilot: &mut Pilot, preset: Preset, set: ScenarioSet, n: u64) -> anyhow::R
         let sc = Scenario::from_set(set, i, &cfg.area, &cfg.scenario);
         let mut obs = env.reset_with(sc, task)?;
         acc.episodes += 1.0;
+        let mut discount = 1.0;
         loop {
             let a: [f64; 7] = match pilot {
                 Pilot::Actor(p) => p.mean_action(&obs).map(f64::from),
@@ -97,6 +108,10 @@ fn fly(pilot: &mut Pilot, preset: Preset, set: ScenarioSet, n: u64) -> anyhow::R
                 acc.far_steps += 1.0;
                 acc.far_p_sens_w += dec.p_sens_w;
             }
+            acc.discounted_return += discount * s.reward.total;
+            acc.reward_sum += s.reward.total;
+            discount *= GAMMA;
+            acc.sensing_penalty += task.w_pen * s.reward.pen_sens;
             acc.speed_mps += s.speed_xy_mps;
             acc.altitude_m += q[2];
             if s.speed_xy_mps < 3.0 {
@@ -144,7 +159,7 @@ fn main() -> anyhow::Result<()> {
         preset.name()
     );
     println!(
-        "{:<26} {:>7} {:>7} {:>9} {:>10} {:>10} {:>8} {:>9} {:>8} {:>8} {:>8}",
+        "{:<26} {:>7} {:>7} {:>9} {:>10} {:>10} {:>8} {:>9} {:>8} {:>8} {:>8} {:>8} {:>9} {:>9}",
         "policy",
         "done",
         "steps",
@@ -155,7 +170,10 @@ fn main() -> anyhow::Result<()> {
         "best CU",
         "speed",
         "alt",
-        "hover"
+        "hover",
+        "return",
+        "reward/ep",
+        "sens pen"
     );
     for (name, mut pilot) in [
         ("actor", Pilot::Actor(Box::new(policy))),
@@ -175,7 +193,7 @@ fn main() -> anyhow::Result<()> {
     ] {
         let a = fly(&mut pilot, preset, set, n)?;
         println!(
-            "{:<26} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1} {:>8.1}% {:>8.1} {:>8.1} {:>7.1}%",
+            "{:<26} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1} {:>8.1}% {:>8.1} {:>8.1} {:>7.1}% {:>8.1} {:>9.1} {:>9.1}",
             name,
             100.0 * a.completed / a.episodes,
             a.steps / a.episodes,
@@ -186,13 +204,18 @@ fn main() -> anyhow::Result<()> {
             100.0 * a.best_cu_share / a.steps,
             a.speed_mps / a.steps,
             a.altitude_m / a.steps,
-            100.0 * a.slow_steps / a.steps
+            100.0 * a.slow_steps / a.steps,
+            a.discounted_return / a.episodes,
+            a.reward_sum / a.episodes,
+            a.sensing_penalty / a.episodes
         );
     }
     println!(
         "P_sens far/near: mean sensing power away from / within d_th of the tracked target; near/ep: steps within d_th of it per episode; best CU: \
          mean share of the communication power given to the CU with the best channel; speed: mean \
-         horizontal m/s; alt: mean altitude m; hover: steps below 3 m/s"
+         horizontal m/s; alt: mean altitude m; hover: steps below 3 m/s; return: the preset's \
+         training reward discounted at γ = 0.95 from the start, per episode (what the learner is paid); \
+         reward/ep: the same undiscounted; sens pen: w_pen · pen_sens summed per episode"
     );
     Ok(())
 }

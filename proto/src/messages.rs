@@ -459,6 +459,7 @@ mod wire_order {
             Preset::EfficientTour,
             Preset::EfficientHover,
             Preset::EfficientRanked,
+            Preset::EfficientRankedTour,
         ];
         let outcomes = [
             Outcome::Running,

@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -133,10 +133,13 @@ pub enum Preset {
     /// planner's sensing split alone +0.02. Which CU is best is a function of the position;
     /// here giving it everything is the constant action a4 = 1, a5 = a6 = −1.
     EfficientRanked,
+    /// `efficient_ranked` with the tour order (TrackedOrder::Tour, as `efficient_tour`): the
+    /// two changes that each shortened the path or sharpened the radio, together.
+    EfficientRankedTour,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 9] = [
+    pub const ALL: [Preset; 10] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -146,6 +149,7 @@ impl Preset {
         Preset::EfficientTour,
         Preset::EfficientHover,
         Preset::EfficientRanked,
+        Preset::EfficientRankedTour,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -159,6 +163,7 @@ impl Preset {
             "efficient_tour" => Ok(Preset::EfficientTour),
             "efficient_hover" => Ok(Preset::EfficientHover),
             "efficient_ranked" => Ok(Preset::EfficientRanked),
+            "efficient_ranked_tour" => Ok(Preset::EfficientRankedTour),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -174,6 +179,7 @@ impl Preset {
             Preset::EfficientTour => "efficient_tour",
             Preset::EfficientHover => "efficient_hover",
             Preset::EfficientRanked => "efficient_ranked",
+            Preset::EfficientRankedTour => "efficient_ranked_tour",
         }
     }
 
@@ -189,6 +195,7 @@ impl Preset {
                 | Preset::EfficientTour
                 | Preset::EfficientHover
                 | Preset::EfficientRanked
+                | Preset::EfficientRankedTour
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -208,6 +215,7 @@ impl Preset {
                 | Preset::EfficientTour
                 | Preset::EfficientHover
                 | Preset::EfficientRanked
+                | Preset::EfficientRankedTour
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -219,6 +227,7 @@ impl Preset {
                 | Preset::EfficientTour
                 | Preset::EfficientHover
                 | Preset::EfficientRanked
+                | Preset::EfficientRankedTour
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -231,15 +240,19 @@ impl Preset {
                 | Preset::EfficientTour
                 | Preset::EfficientHover
                 | Preset::EfficientRanked
+                | Preset::EfficientRankedTour
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
             w.power.beta_softmax_sharpness = 10.0;
         }
-        if self == Preset::EfficientRanked {
+        if matches!(self, Preset::EfficientRanked | Preset::EfficientRankedTour) {
             w.power.allocation_order = AllocationOrder::ChannelRank;
         }
-        if matches!(self, Preset::EfficientTour | Preset::EfficientHover) {
+        if matches!(
+            self,
+            Preset::EfficientTour | Preset::EfficientHover | Preset::EfficientRankedTour
+        ) {
             w.tracked_order = TrackedOrder::Tour;
         }
         if self == Preset::EfficientHover {
