@@ -1,5 +1,5 @@
-//! Env steps per second on one core (the paper, `efficient_radio` and `efficient_tour`
-//! presets), with a fixed action stream
+//! Env steps per second on one core (the paper, `efficient_radio`, `efficient_tour`,
+//! `efficient_ranked` and `efficient_ranked_tour` presets), with a fixed action stream
 //! (resets included when an episode ends). Goal: ≥ 5 M steps/s.
 //!
 //! `cargo bench -p shared --bench env_step`
@@ -45,6 +45,10 @@ fn bench_step(c: &mut Criterion) {
         (
             "step_efficient_ranked_preset",
             Preset::EfficientRanked.world(),
+        ),
+        (
+            "step_efficient_ranked_tour_preset",
+            Preset::EfficientRankedTour.world(),
         ),
     ] {
         let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
