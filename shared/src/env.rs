@@ -3,7 +3,7 @@
 //! observations in f32. No I/O, no clock, no allocation per step.
 
 use crate::config::{
-    ACT_DIM, AllocationOrder, Ablation, ConfigError, EeForm, NUM_CUS, NUM_NODES, NUM_TARGETS,
+    ACT_DIM, Ablation, AllocationOrder, ConfigError, EeForm, NUM_CUS, NUM_NODES, NUM_TARGETS,
     OBS_DIM, ObservationMode, SensingSplit, SpeedForm, Task, TrackedOrder, WorldConfig,
 };
 use crate::physics::{self, Derived};

@@ -24,8 +24,8 @@ pub mod planner;
 pub mod scenario;
 
 pub use config::{
-    ACT_DIM, Ablation, ConfigError, EeForm, Interference, NUM_CUS, NUM_NODES, NUM_TARGETS, OBS_DIM,
-    AllocationOrder, Preset, SensingSplit, SpeedForm, Task, TrackedOrder, WorldConfig,
+    ACT_DIM, Ablation, AllocationOrder, ConfigError, EeForm, Interference, NUM_CUS, NUM_NODES,
+    NUM_TARGETS, OBS_DIM, Preset, SensingSplit, SpeedForm, Task, TrackedOrder, WorldConfig,
 };
 pub use curriculum::{CurriculumConfig, CurriculumValues};
 pub use env::{

@@ -427,7 +427,12 @@ fn channel_rank_allocation_reads_a4_as_the_best_channel_cu() {
     let a = radio.decode_action(&radio.action_from_world(&world));
     let b = env.decode_action(&env.action_from_world(&world));
     for m in 0..NUM_CUS {
-        assert!((a.beta[m] - b.beta[m]).abs() < 1e-12, "{:?} vs {:?}", a.beta, b.beta);
+        assert!(
+            (a.beta[m] - b.beta[m]).abs() < 1e-12,
+            "{:?} vs {:?}",
+            a.beta,
+            b.beta
+        );
     }
     // Every other preset keeps the spec's order.
     assert_eq!(radio.allocation_rank(), None);
