@@ -460,6 +460,7 @@ mod wire_order {
             Preset::EfficientHover,
             Preset::EfficientRanked,
             Preset::EfficientRankedTour,
+            Preset::EfficientRankedHover,
         ];
         let outcomes = [
             Outcome::Running,

@@ -27,7 +27,7 @@ use crate::messages::{
 
 /// Version of the wire schema (header layout and every message type). Bump it with every
 /// change of the bytes; the golden-bytes tests make such a change visible.
-pub const SCHEMA_VERSION: u16 = 8;
+pub const SCHEMA_VERSION: u16 = 9;
 /// First four bytes of every frame.
 pub const MAGIC: [u8; 4] = *b"UAVL";
 /// Length of the fixed header.

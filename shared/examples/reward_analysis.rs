@@ -119,6 +119,8 @@ fn main() {
         Preset::EfficientRadio,
         Preset::EfficientTour,
         Preset::EfficientHover,
+        Preset::EfficientRankedTour,
+        Preset::EfficientRankedHover,
     ] {
         let mut cfg = preset.world();
         if let Ok(v) = std::env::var("RA_EE_PRICE") {

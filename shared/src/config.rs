@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -136,10 +136,19 @@ pub enum Preset {
     /// `efficient_ranked` with the tour order (TrackedOrder::Tour, as `efficient_tour`): the
     /// two changes that each shortened the path or sharpened the radio, together.
     EfficientRankedTour,
+    /// `efficient_ranked_tour` with `efficient_hover`'s paid hover (a 1.5 Gbit service window
+    /// per CU, no speed term inside an open window) and the window's CU kept tracked while
+    /// the UAV is inside it (TrackedOrder::TourHoldingWindows). Under `efficient_hover` the
+    /// actor did not hover (README "Making it learn", step 8): the moment a CU was served
+    /// the frame, the nav term and slot 14 turned to the next node, so holding station was
+    /// nowhere in what the actor sees or is paid for. Here holding is the frame's
+    /// "towards the node" at low speed, slot 14 says the node is a window (0.5), and leaving
+    /// before the window is used costs nav.
+    EfficientRankedHover,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 10] = [
+    pub const ALL: [Preset; 11] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -150,6 +159,7 @@ impl Preset {
         Preset::EfficientHover,
         Preset::EfficientRanked,
         Preset::EfficientRankedTour,
+        Preset::EfficientRankedHover,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -164,6 +174,7 @@ impl Preset {
             "efficient_hover" => Ok(Preset::EfficientHover),
             "efficient_ranked" => Ok(Preset::EfficientRanked),
             "efficient_ranked_tour" => Ok(Preset::EfficientRankedTour),
+            "efficient_ranked_hover" => Ok(Preset::EfficientRankedHover),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -180,6 +191,7 @@ impl Preset {
             Preset::EfficientHover => "efficient_hover",
             Preset::EfficientRanked => "efficient_ranked",
             Preset::EfficientRankedTour => "efficient_ranked_tour",
+            Preset::EfficientRankedHover => "efficient_ranked_hover",
         }
     }
 
@@ -196,6 +208,7 @@ impl Preset {
                 | Preset::EfficientHover
                 | Preset::EfficientRanked
                 | Preset::EfficientRankedTour
+                | Preset::EfficientRankedHover
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -216,6 +229,7 @@ impl Preset {
                 | Preset::EfficientHover
                 | Preset::EfficientRanked
                 | Preset::EfficientRankedTour
+                | Preset::EfficientRankedHover
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -228,6 +242,7 @@ impl Preset {
                 | Preset::EfficientHover
                 | Preset::EfficientRanked
                 | Preset::EfficientRankedTour
+                | Preset::EfficientRankedHover
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -241,12 +256,16 @@ impl Preset {
                 | Preset::EfficientHover
                 | Preset::EfficientRanked
                 | Preset::EfficientRankedTour
+                | Preset::EfficientRankedHover
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
             w.power.beta_softmax_sharpness = 10.0;
         }
-        if matches!(self, Preset::EfficientRanked | Preset::EfficientRankedTour) {
+        if matches!(
+            self,
+            Preset::EfficientRanked | Preset::EfficientRankedTour | Preset::EfficientRankedHover
+        ) {
             w.power.allocation_order = AllocationOrder::ChannelRank;
         }
         if matches!(
@@ -258,6 +277,13 @@ impl Preset {
         if self == Preset::EfficientHover {
             w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
             w.reward.cu_window_bit = 2.0e9;
+        }
+        if self == Preset::EfficientRankedHover {
+            w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
+            // ≈ 10 steps at the ≈ 145 Mbps of a hover over the CU, part of it spent on the
+            // way through d_th (sized with examples/reward_analysis.rs).
+            w.reward.cu_window_bit = 1.5e9;
+            w.tracked_order = TrackedOrder::TourHoldingWindows;
         }
         w
     }
@@ -738,6 +764,12 @@ pub enum TrackedOrder {
     /// the distance flown; no other path's can fall faster), so the tracked node does not
     /// flicker.
     Tour,
+    /// [`TrackedOrder::Tour`], except that while the UAV is within d_th of a served CU whose
+    /// service window (`reward.cu_window_bit`) is not used up, that CU is tracked (the nearest
+    /// such CU if several): the frame points at it, slot 14 reads 0.5, and the nav term pays
+    /// closing on it and charges leaving it. A pure function of the state too (the window's
+    /// use is state); needs `reward.cu_window_bit` > 0.
+    TourHoldingWindows,
 }
 
 impl WorldConfig {
@@ -858,6 +890,13 @@ impl WorldConfig {
         non_negative("reward.ee_price_bit_per_j", r.ee_price_bit_per_j)?;
         positive("reward.ee_bits_scale_bps", r.ee_bits_scale_bps)?;
         non_negative("reward.cu_window_bit", r.cu_window_bit)?;
+        if self.tracked_order == TrackedOrder::TourHoldingWindows && r.cu_window_bit <= 0.0 {
+            return Err(invalid(
+                "tracked_order",
+                "`tour_holding_windows` holds a served CU while its service window is open, \
+                 so it needs reward.cu_window_bit > 0",
+            ));
+        }
         let sc = &self.scenario;
         non_negative("scenario.node_margin_m", sc.node_margin_m)?;
         non_negative("scenario.min_node_separation_m", sc.min_node_separation_m)?;

@@ -349,7 +349,30 @@ impl UavIsacEnv {
         match self.cfg.tracked_order {
             TrackedOrder::Nearest => nearest_unserved(dist, served),
             TrackedOrder::Tour => tour_first(q, &self.nodes, &self.tour_rest, served),
+            TrackedOrder::TourHoldingWindows => self
+                .open_window_at(dist, served)
+                .or_else(|| tour_first(q, &self.nodes, &self.tour_rest, served)),
         }
+    }
+
+    /// The nearest served CU within d_th whose service window is not used up (the window's
+    /// use is the current state's): the CU that [`TrackedOrder::TourHoldingWindows`] holds.
+    fn open_window_at(&self, dist: &[f64; NUM_NODES], served: &[bool; NUM_NODES]) -> Option<usize> {
+        let window = self.cfg.reward.cu_window_bit;
+        (0..NUM_CUS)
+            .filter(|&m| {
+                served[m] && dist[m] <= self.task.d_th_m && self.state.window_bits[m] < window
+            })
+            .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))
+    }
+
+    /// Whether the tracked node at (`dist`, `served`) is a CU held for its open service
+    /// window (slot 14 reads 0.5 then).
+    fn holds_window(&self, j: usize, dist: &[f64; NUM_NODES], served: &[bool; NUM_NODES]) -> bool {
+        self.cfg.tracked_order == TrackedOrder::TourHoldingWindows
+            && j < NUM_CUS
+            && served[j]
+            && self.open_window_at(dist, served) == Some(j)
     }
 
     /// [`Self::tracked_index`] as (index, unit horizontal bearing from `q`, horizontal
@@ -427,7 +450,10 @@ impl UavIsacEnv {
             self.nodes[j] = [p[0], p[1], 0.0];
             self.dist_t[j] = dist3(scenario.start, self.nodes[j]);
         }
-        if self.cfg.tracked_order == TrackedOrder::Tour {
+        if matches!(
+            self.cfg.tracked_order,
+            TrackedOrder::Tour | TrackedOrder::TourHoldingWindows
+        ) {
             let mut pair_xy = [[0.0; NUM_NODES]; NUM_NODES];
             for i in 0..NUM_NODES {
                 for j in 0..NUM_NODES {
@@ -879,7 +905,7 @@ impl UavIsacEnv {
             }
             // Progress towards the node the tour visits next (chosen at q_t, like the spec's
             // nearest node).
-            TrackedOrder::Tour => {
+            TrackedOrder::Tour | TrackedOrder::TourHoldingWindows => {
                 if let Some(j) = self.tracked_index(self.state.position_m, &self.dist_t, &served_t)
                 {
                     near_t = self.dist_t[j];
@@ -1033,7 +1059,13 @@ impl UavIsacEnv {
                     o[4] = ((-v[0] * u[1] + v[1] * u[0]) / k.v_max_mps) as f32;
                     o[12] = (r / FRAME_NEAR_M).min(1.0) as f32;
                     o[13] = (r / side) as f32;
-                    o[14] = if j < NUM_CUS { 1.0 } else { -1.0 };
+                    o[14] = if self.holds_window(j, dist, served) {
+                        0.5
+                    } else if j < NUM_CUS {
+                        1.0
+                    } else {
+                        -1.0
+                    };
                 }
             }
         }

@@ -198,13 +198,14 @@ fn foreign_schema_and_garbage_are_refused_with_named_errors() {
     let mut server = ServerLink::open(&c).unwrap();
     let mut inj = RawInjector::open(&c, "transitions").unwrap();
     let mut f = crate::wire::encode(&samples::transition_batch(), 0, 9).unwrap();
-    f[4..6].copy_from_slice(&9u16.to_le_bytes());
+    let foreign = crate::SCHEMA_VERSION + 1;
+    f[4..6].copy_from_slice(&foreign.to_le_bytes());
     inj.send(&f).unwrap();
     inj.send(b"not a frame at all").unwrap();
     let e = server.try_recv_transitions().unwrap_err();
     assert!(
         e.to_string().contains(&format!(
-            "peer sends schema version 9, this build speaks version {}",
+            "peer sends schema version {foreign}, this build speaks version {}",
             crate::SCHEMA_VERSION
         )),
         "{e}"

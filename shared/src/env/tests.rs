@@ -748,3 +748,75 @@ fn over_only_speed_form_charges_only_speed_above_v_eco() {
         }
     }
 }
+
+#[test]
+fn holding_windows_tracks_a_served_cu_until_its_window_is_used_then_the_tour() {
+    let mut cfg = Preset::EfficientRankedHover.world();
+    assert_eq!(cfg.tracked_order, TrackedOrder::TourHoldingWindows);
+    let window = 3.0e8;
+    cfg.reward.cu_window_bit = window;
+    let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None).unwrap();
+    // 10 m east of CU0 at H_min: served at the first step, then held at rest.
+    let mut sc = hand_scenario();
+    sc.start = [510.0, 600.0, cfg.area.altitude_min_m];
+    env.reset_with(sc, Task::final_for(&cfg)).unwrap();
+    let served0 = [false; NUM_NODES];
+    let tour_first_at_start = env.tracked_index(sc.start, &env.dist_t, &served0).unwrap();
+    assert_eq!(
+        tour_first_at_start, 0,
+        "CU0 is under the UAV, the tour starts there"
+    );
+    let a3 = env.split_action_for_sensing_power(0.0);
+    let rest = [0.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0];
+    let mut used = 0.0;
+    let mut held_steps = 0;
+    for _ in 0..6 {
+        let a = env.action_from_world(&rest);
+        let s = env.step(&a).unwrap();
+        assert!(s.served[0]);
+        used += s.rates_bps[0];
+        let held = used < window;
+        // The frame points at CU0 (west of the UAV) while held, slot 14 says "window".
+        let u = env.frame_bearing().unwrap();
+        if held {
+            held_steps += 1;
+            assert_eq!(s.obs[14], 0.5);
+            assert!((u[0] + 1.0).abs() < 1e-9 && u[1].abs() < 1e-9, "{u:?}");
+        } else {
+            let j = env
+                .tracked_index(s.position_m, &env.dist_t, &env.state().served)
+                .unwrap();
+            assert_ne!(j, 0);
+            let want = if j < NUM_CUS { 1.0 } else { -1.0 };
+            assert_eq!(s.obs[14], want);
+        }
+    }
+    // ≈ 145 Mbps: the 300 Mbit window is used up within the third step.
+    assert_eq!(held_steps, 2);
+
+    // Leaving a held CU costs nav: fly east, away from CU0, from inside a fresh window.
+    env.reset_with(sc, Task::final_for(&cfg)).unwrap();
+    env.step(&env.action_from_world(&rest)).unwrap();
+    assert_eq!(env.frame_bearing().map(|u| u[0] < 0.0), Some(true));
+    let d_before = env.dist_t[0];
+    let away = env.action_from_world(&[1.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0]);
+    let s = env.step(&away).unwrap();
+    let d_after = env.dist_t[0];
+    let want =
+        ((d_before - d_after) / (cfg.kinematics.v_max_mps * cfg.kinematics.dt_s)).clamp(-1.0, 1.0);
+    assert!(want < 0.0);
+    assert!(
+        (s.reward.nav - want).abs() < 1e-12,
+        "{} vs {want}",
+        s.reward.nav
+    );
+}
+
+#[test]
+fn holding_windows_without_a_window_is_a_config_error() {
+    let mut cfg = Preset::EfficientRankedHover.world();
+    cfg.reward.cu_window_bit = 0.0;
+    let err = UavIsacEnv::new(cfg, Ablation::None).unwrap_err();
+    assert!(err.to_string().contains("tracked_order"), "{err}");
+    assert!(err.to_string().contains("cu_window_bit"), "{err}");
+}
