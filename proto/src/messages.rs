@@ -461,6 +461,7 @@ mod wire_order {
             Preset::EfficientRanked,
             Preset::EfficientRankedTour,
             Preset::EfficientRankedHover,
+            Preset::EfficientNearSensing,
         ];
         let outcomes = [
             Outcome::Running,

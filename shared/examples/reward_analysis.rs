@@ -121,6 +121,7 @@ fn main() {
         Preset::EfficientHover,
         Preset::EfficientRankedTour,
         Preset::EfficientRankedHover,
+        Preset::EfficientNearSensing,
     ] {
         let mut cfg = preset.world();
         if let Ok(v) = std::env::var("RA_EE_PRICE") {

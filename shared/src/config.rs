@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -145,10 +145,17 @@ pub enum Preset {
     /// "towards the node" at low speed, slot 14 says the node is a window (0.5), and leaving
     /// before the window is used costs nav.
     EfficientRankedHover,
+    /// `efficient_ranked_hover` with the sensing penalty charged only where a service can
+    /// happen (PenSensScope::NearService: k* within d_th + 30 m) and a 1.3 Gbit window. On `efficient_ranked_hover`'s
+    /// first actor (`ee_breakdown`, 200 validation scenarios) sensing took 1.05 W of the 5 W
+    /// far from any target, and the planner's sensing split alone was worth +0.04 Mbit/J
+    /// but earned less return (−230.1 against the actor's own −212.2): the spec's penalty
+    /// pays for sensing on the approach.
+    EfficientNearSensing,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 11] = [
+    pub const ALL: [Preset; 12] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -160,6 +167,7 @@ impl Preset {
         Preset::EfficientRanked,
         Preset::EfficientRankedTour,
         Preset::EfficientRankedHover,
+        Preset::EfficientNearSensing,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -175,6 +183,7 @@ impl Preset {
             "efficient_ranked" => Ok(Preset::EfficientRanked),
             "efficient_ranked_tour" => Ok(Preset::EfficientRankedTour),
             "efficient_ranked_hover" => Ok(Preset::EfficientRankedHover),
+            "efficient_near_sensing" => Ok(Preset::EfficientNearSensing),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -192,6 +201,7 @@ impl Preset {
             Preset::EfficientRanked => "efficient_ranked",
             Preset::EfficientRankedTour => "efficient_ranked_tour",
             Preset::EfficientRankedHover => "efficient_ranked_hover",
+            Preset::EfficientNearSensing => "efficient_near_sensing",
         }
     }
 
@@ -209,6 +219,7 @@ impl Preset {
                 | Preset::EfficientRanked
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
+                | Preset::EfficientNearSensing
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -230,6 +241,7 @@ impl Preset {
                 | Preset::EfficientRanked
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
+                | Preset::EfficientNearSensing
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -243,6 +255,7 @@ impl Preset {
                 | Preset::EfficientRanked
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
+                | Preset::EfficientNearSensing
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -257,6 +270,7 @@ impl Preset {
                 | Preset::EfficientRanked
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
+                | Preset::EfficientNearSensing
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
@@ -264,7 +278,10 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::EfficientRanked | Preset::EfficientRankedTour | Preset::EfficientRankedHover
+            Preset::EfficientRanked
+                | Preset::EfficientRankedTour
+                | Preset::EfficientRankedHover
+                | Preset::EfficientNearSensing
         ) {
             w.power.allocation_order = AllocationOrder::ChannelRank;
         }
@@ -278,12 +295,21 @@ impl Preset {
             w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
             w.reward.cu_window_bit = 2.0e9;
         }
-        if self == Preset::EfficientRankedHover {
+        if matches!(
+            self,
+            Preset::EfficientRankedHover | Preset::EfficientNearSensing
+        ) {
             w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
             // ≈ 10 steps at the ≈ 145 Mbps of a hover over the CU, part of it spent on the
             // way through d_th (sized with examples/reward_analysis.rs).
             w.reward.cu_window_bit = 1.5e9;
             w.tracked_order = TrackedOrder::TourHoldingWindows;
+        }
+        if self == Preset::EfficientNearSensing {
+            w.reward.pen_sens_scope = PenSensScope::NearService;
+            // `efficient_ranked_hover`'s 1.5 Gbit flew 111.7 steps with 30 minutes of
+            // training (issue 9 asks for ≤ 110): about two hover steps fewer per CU.
+            w.reward.cu_window_bit = 1.3e9;
         }
         w
     }
@@ -624,6 +650,27 @@ pub struct RewardConfig {
     /// window's use (the CU's served slot: 0.5 at service, 1 when used up). The metrics
     /// count every bit either way.
     pub cu_window_bit: f64,
+    /// Where pen_sens is charged (spec: wherever a tracked target k* exists).
+    pub pen_sens_scope: PenSensScope,
+    /// With `pen_sens_scope = "near_service"`: how far beyond d_th of k* the sensing penalty
+    /// is still charged, in metres (one step at V_max is 30 m: the step before an arrival).
+    pub pen_sens_margin_m: f64,
+}
+
+/// Where the sensing penalty pen_sens is charged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PenSensScope {
+    /// Spec §3.8: on every step with a tracked target k*, however far it is.
+    #[default]
+    Everywhere,
+    /// Only while k* is within d_th + `pen_sens_margin_m` (3-D): where a service can happen.
+    /// Measured on `efficient_ranked`'s actors (`onboard --example ee_breakdown`): the spec's
+    /// penalty pays the actor for sensing 1 W on the approach to a target, where ε falls
+    /// with more power long before any service (L_sens = 2 decades saturate only beyond
+    /// ≈ 180 m at 1 W), so its own sensing split earned more return than the planner's
+    /// just-enough-within-d_th one and cost 0.02–0.04 Mbit/J.
+    NearService,
 }
 
 /// How R_spd reads the horizontal speed.
@@ -679,6 +726,8 @@ impl Default for RewardConfig {
             ee_bits_scale_bps: 1.0e8,
             spd_form: SpeedForm::Symmetric,
             cu_window_bit: 0.0,
+            pen_sens_scope: PenSensScope::Everywhere,
+            pen_sens_margin_m: 30.0,
         }
     }
 }
@@ -890,6 +939,7 @@ impl WorldConfig {
         non_negative("reward.ee_price_bit_per_j", r.ee_price_bit_per_j)?;
         positive("reward.ee_bits_scale_bps", r.ee_bits_scale_bps)?;
         non_negative("reward.cu_window_bit", r.cu_window_bit)?;
+        non_negative("reward.pen_sens_margin_m", r.pen_sens_margin_m)?;
         if self.tracked_order == TrackedOrder::TourHoldingWindows && r.cu_window_bit <= 0.0 {
             return Err(invalid(
                 "tracked_order",

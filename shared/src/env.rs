@@ -4,7 +4,8 @@
 
 use crate::config::{
     ACT_DIM, Ablation, AllocationOrder, ConfigError, EeForm, NUM_CUS, NUM_NODES, NUM_TARGETS,
-    OBS_DIM, ObservationMode, SensingSplit, SpeedForm, Task, TrackedOrder, WorldConfig,
+    OBS_DIM, ObservationMode, PenSensScope, SensingSplit, SpeedForm, Task, TrackedOrder,
+    WorldConfig,
 };
 use crate::physics::{self, Derived};
 use crate::scenario::{Scenario, ScenarioSet};
@@ -940,6 +941,12 @@ impl UavIsacEnv {
         pen_rate /= NUM_CUS as f64;
         let pen_sens = match radio.tracked {
             None => 0.0,
+            Some(kk)
+                if rw.pen_sens_scope == PenSensScope::NearService
+                    && radio.dist[NUM_CUS + kk] > task.d_th_m + rw.pen_sens_margin_m =>
+            {
+                0.0
+            }
             Some(kk) => {
                 let e = radio.eps[kk];
                 let ratio = e / task.gamma_sens;

@@ -820,3 +820,57 @@ fn holding_windows_without_a_window_is_a_config_error() {
     assert!(err.to_string().contains("tracked_order"), "{err}");
     assert!(err.to_string().contains("cu_window_bit"), "{err}");
 }
+
+#[test]
+fn near_service_scope_charges_pen_sens_only_near_the_tracked_target() {
+    // The same far-from-every-target flight under both scopes: the spec's penalty is charged
+    // (no sensing power, ε = ∞: pen 1), the near-service one is not until k* is within
+    // d_th + margin.
+    let everywhere = Preset::EfficientRankedHover.world();
+    let near = Preset::EfficientNearSensing.world();
+    assert_eq!(near.reward.pen_sens_scope, PenSensScope::NearService);
+    let margin = near.reward.pen_sens_margin_m;
+    let task = Task::final_for(&near);
+    let mut sc = hand_scenario();
+    // Start 200 m west of target 0 (800, 800) at H_min, fly east at it without sensing.
+    sc.start = [600.0, 800.0, near.area.altitude_min_m];
+    let mut envs = [
+        UavIsacEnv::new(everywhere, Ablation::None).unwrap(),
+        UavIsacEnv::new(near, Ablation::None).unwrap(),
+    ];
+    for env in &mut envs {
+        env.reset_with(sc, task).unwrap();
+    }
+    let a3 = envs[0].split_action_for_sensing_power(0.0);
+    let (mut charged_far, mut charged_near) = (0, 0);
+    for _ in 0..15 {
+        let world = [1.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0];
+        let steps: Vec<_> = envs
+            .iter_mut()
+            .map(|env| {
+                let a = env.action_from_world(&world);
+                env.step(&a).unwrap()
+            })
+            .collect();
+        assert_eq!(steps[0].position_m, steps[1].position_m);
+        let d = dist3(steps[1].position_m, [800.0, 800.0, 0.0]);
+        assert_eq!(
+            steps[0].reward.pen_sens, 1.0,
+            "the spec charges at {d:.0} m"
+        );
+        if d > task.d_th_m + margin {
+            assert_eq!(steps[1].reward.pen_sens, 0.0, "charged at {d:.0} m");
+            charged_far += 1;
+        } else {
+            assert_eq!(steps[1].reward.pen_sens, 1.0, "not charged at {d:.0} m");
+            charged_near += 1;
+        }
+        if steps.iter().any(|s| s.terminated) {
+            break;
+        }
+    }
+    assert!(
+        charged_far > 0 && charged_near > 0,
+        "{charged_far} {charged_near}"
+    );
+}
