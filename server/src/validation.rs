@@ -183,10 +183,14 @@ fn fly(
 
 /// How a validation ranks, best first: more completed missions, then the higher mission
 /// energy efficiency (the paper's objective; on completed missions when there are any),
-/// then fewer steps. Compare with `>` (lexicographic); kept in checkpoints.
-pub fn score(s: &EvalSummary) -> [f64; 3] {
+/// then fewer steps. Compare with `>` (lexicographic); kept in checkpoints. With a step
+/// limit (`max_steps` > 0) a validation whose mean steps on completed missions exceed it
+/// (or that completes none) ranks below every one within it: its first component is
+/// lowered by 2, below any completion rate.
+pub fn score(s: &EvalSummary, max_steps: f64) -> [f64; 3] {
+    let over = max_steps > 0.0 && s.mean_steps_completed.is_none_or(|n| n > max_steps);
     [
-        s.completion_rate,
+        s.completion_rate - if over { 2.0 } else { 0.0 },
         s.mean_ee_completed_mbit_per_j
             .unwrap_or(s.mean_ee_mbit_per_j),
         // Finite, so that the score survives JSON (checkpoints).
@@ -249,8 +253,29 @@ mod tests {
         a.completion_rate = 0.6;
         b.completion_rate = 0.4;
         b.mean_ee_mbit_per_j = 9.0;
-        assert!(score(&a) > score(&b) && score(&b) <= score(&a));
+        assert!(score(&a, 0.0) > score(&b, 0.0) && score(&b, 0.0) <= score(&a, 0.0));
         b.completion_rate = 0.6;
-        assert!(score(&b) > score(&a));
+        assert!(score(&b, 0.0) > score(&a, 0.0));
+    }
+
+    #[test]
+    fn a_step_limit_ranks_every_validation_within_it_first() {
+        let mut within = EvalSummary::from_reports(&[], 25e6, 1e10);
+        within.completion_rate = 0.9;
+        within.mean_ee_completed_mbit_per_j = Some(0.6);
+        within.mean_steps_completed = Some(105.0);
+        let mut over = within.clone();
+        over.completion_rate = 1.0;
+        over.mean_ee_completed_mbit_per_j = Some(0.7);
+        over.mean_steps_completed = Some(112.0);
+        // Without a limit the longer, more efficient one wins; with one the other does.
+        assert!(score(&over, 0.0) > score(&within, 0.0));
+        assert!(score(&within, 110.0) > score(&over, 110.0));
+        assert!(score(&over, 112.0) > score(&within, 112.0));
+        // No completed mission: no length to judge, so not within the limit.
+        let mut none = within.clone();
+        none.mean_steps_completed = None;
+        assert!(score(&none, 110.0) < score(&within, 110.0));
+        assert!(score(&none, 110.0)[0] < 0.0);
     }
 }

@@ -323,7 +323,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 path: "<validation>".into(),
                 source: Box::new(e),
             })?;
-        let score = crate::validation::score(&s);
+        let score = crate::validation::score(&s, run.validation_max_steps);
         let improved = best.as_ref().is_none_or(|b| score > b.score);
         let wall_s = started.elapsed().as_secs_f64();
         let line = serde_json::json!({

@@ -38,6 +38,12 @@ pub struct RunConfig {
     pub validation_every_s: u64,
     /// Scenarios of the validation set each validation flies (disjoint from the test set).
     pub validation_scenarios: usize,
+    /// Choose the exported actor under a mission-length limit: a validation whose mean
+    /// steps on completed missions exceed this ranks below every one that keeps to it
+    /// (0: no limit). EE can be bought with time, so "the most efficient actor" means
+    /// little without a length; this is the length the run is asked to keep (issue 9's
+    /// `reference`: ≤ 110 steps), judged on the validation set only.
+    pub validation_max_steps: f64,
 }
 
 impl Default for RunConfig {
@@ -53,6 +59,7 @@ impl Default for RunConfig {
             episode_step_limit: 0,
             validation_every_s: 60,
             validation_scenarios: 50,
+            validation_max_steps: 0.0,
         }
     }
 }
@@ -110,6 +117,13 @@ impl TrainProfile {
                     .into(),
             ));
         }
+        let max_steps = self.run.validation_max_steps;
+        if !(max_steps.is_finite() && max_steps >= 0.0) {
+            return Err(bad(
+                "run.validation_max_steps",
+                format!("must be a finite number of steps >= 0 (0: no limit), got {max_steps}"),
+            ));
+        }
         let mut world = self.run.preset.world();
         world.task = self.task.clone();
         world.validate().map_err(|e| bad("task", e.to_string()))?;
@@ -128,6 +142,13 @@ mod tests {
         assert_eq!(p.curriculum.horizon_episodes, 3000);
         assert_eq!(p.learner.batch_size, 512);
         p.validate().unwrap();
+    }
+
+    #[test]
+    fn a_negative_step_limit_is_refused_by_name() {
+        let e = TrainProfile::from_toml("[run]\nvalidation_max_steps = -1.0\n").unwrap_err();
+        let msg = format!("{:#}", anyhow::Error::from(e));
+        assert!(msg.contains("run.validation_max_steps"), "{msg}");
     }
 
     #[test]
