@@ -367,12 +367,10 @@ impl UavIsacEnv {
             .min_by(|&a, &b| dist[a].total_cmp(&dist[b]))
     }
 
-    /// Whether the tracked node at (`dist`, `served`) is a CU held for its open service
+    /// Whether the tracked node `j` at (`dist`, `served`) is a CU held for its open service
     /// window (slot 14 reads 0.5 then).
     fn holds_window(&self, j: usize, dist: &[f64; NUM_NODES], served: &[bool; NUM_NODES]) -> bool {
         self.cfg.tracked_order == TrackedOrder::TourHoldingWindows
-            && j < NUM_CUS
-            && served[j]
             && self.open_window_at(dist, served) == Some(j)
     }
 
