@@ -1,5 +1,6 @@
 //! Env steps per second on one core (the paper, `efficient_radio`, `efficient_tour`,
-//! `efficient_ranked` and `efficient_ranked_tour` presets), with a fixed action stream
+//! `efficient_ranked`, `efficient_ranked_tour` and `efficient_near_sensing` presets), with a
+//! fixed action stream
 //! (resets included when an episode ends). Goal: ≥ 5 M steps/s.
 //!
 //! `cargo bench -p shared --bench env_step`
@@ -34,7 +35,8 @@ fn bench_step(c: &mut Criterion) {
     group.throughput(Throughput::Elements(STEPS_PER_ITER));
     // The paper's world, the default profile's, and the tour order's (which searches the
     // shortest path through the unserved nodes for the tracked node, up to 720 orders), and
-    // the channel-rank allocation's (three channel gains more per decode).
+    // the channel-rank allocation's (three channel gains more per decode), and the held
+    // hover's (a service-window check per tracked-node lookup).
     for (name, cfg) in [
         ("step_paper_preset", WorldConfig::default()),
         (
@@ -49,6 +51,10 @@ fn bench_step(c: &mut Criterion) {
         (
             "step_efficient_ranked_tour_preset",
             Preset::EfficientRankedTour.world(),
+        ),
+        (
+            "step_efficient_near_sensing_preset",
+            Preset::EfficientNearSensing.world(),
         ),
     ] {
         let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
