@@ -405,13 +405,45 @@ fn episodes_of(metrics: &std::path::Path, actor: u32) -> usize {
         .map_or(0, |s| s.lines().filter(|l| l.contains(&needle)).count())
 }
 
+/// What the server's metrics say so far: episodes per actor and its last line (for a
+/// failure message: a starved learner and a daemon that never joined look different).
+fn metrics_state(metrics: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(metrics).unwrap_or_default();
+    let counts: Vec<String> = (0..8)
+        .map(|a| (a, episodes_of(metrics, a)))
+        .filter(|&(_, n)| n > 0)
+        .map(|(a, n)| format!("actor {a}: {n}"))
+        .collect();
+    format!(
+        "metrics.jsonl: {} lines ({}); last: {}",
+        text.lines().count(),
+        counts.join(", "),
+        text.lines().last().unwrap_or("-")
+    )
+}
+
 /// Waits until `f` holds or `within` passes (then fails the test, naming `what`).
-fn wait_until(within: Duration, what: &str, mut f: impl FnMut() -> bool) {
-    let end = Instant::now() + within;
+fn wait_until(within: Duration, what: &str, f: impl FnMut() -> bool) {
+    wait_until_or(within, what, f, String::new);
+}
+
+/// [`wait_until`], adding what `diagnose` says to the failure (the state of the run).
+fn wait_until_or(
+    within: Duration,
+    what: &str,
+    mut f: impl FnMut() -> bool,
+    diagnose: impl FnOnce() -> String,
+) {
+    let start = Instant::now();
     while !f() {
-        assert!(Instant::now() < end, "timed out waiting for {what}");
+        assert!(
+            start.elapsed() < within,
+            "timed out after {within:?} waiting for {what}\n{}",
+            diagnose()
+        );
         std::thread::sleep(Duration::from_millis(100));
     }
+    eprintln!("{what}: {:.1} s", start.elapsed().as_secs_f64());
 }
 
 /// `s` without its terminal colour sequences (ESC [ … m), as tracing writes them.
@@ -528,10 +560,10 @@ fn a_resumed_server_after_a_kill_9_continues_its_run_in_a_new_epoch() {
     remove_fleet_files(&fleet);
 }
 
-/// The time budget of a `LongRun`'s server: a ceiling that a loaded CI machine (where the
-/// three daemons' first episodes alone took most of 30 s) stays well inside; `finish` stops
-/// the server with SIGTERM once the test has seen what it waits for.
-const LONG_RUN_CEILING_S: u64 = 300;
+/// The time budget of a `LongRun`'s server: a ceiling above every wait of its tests (120 s,
+/// then up to 180 s; a loaded CI machine once took over 90 s for a restarted daemon's two
+/// episodes); `finish` stops the server with SIGTERM once the test has seen what it waits for.
+const LONG_RUN_CEILING_S: u64 = 480;
 
 /// A `server train` on a long smoke profile (`time_budget_s` seconds) in a fresh fleet and
 /// folder; daemons are the caller's.
@@ -557,6 +589,23 @@ impl LongRun {
         let fleet = fleet(tag);
         let dir = tempfile::tempdir().unwrap();
         let profile = long_smoke(dir.path(), time_budget_s);
+        // These tests are about who feeds the server, not learning: a low update-to-data
+        // ratio keeps a starved learner (CI: 8 updates a second) from holding every daemon
+        // to a few transitions a second, and rarer checkpoints (the smoke's every 4 episodes
+        // save the whole replay, seconds each in a debug build) keep the loop turning.
+        let text = std::fs::read_to_string(&profile).unwrap();
+        let tuned = text
+            .replace("[learner]\n", "[learner]\nupdates_per_insert = 0.1\n")
+            .replace(
+                "checkpoint_every_episodes = 4\n",
+                "checkpoint_every_episodes = 50\n",
+            );
+        assert_eq!(
+            tuned.matches("updates_per_insert").count() + tuned.matches("= 50\n").count(),
+            2,
+            "smoke.toml changed shape; adjust this test"
+        );
+        std::fs::write(&profile, tuned).unwrap();
         let out = dir.path().join("run");
         let server = server_train(&fleet, &profile, &out)
             .stdout(Stdio::piped())
@@ -635,10 +684,18 @@ fn three_daemons_one_killed_and_restarted_all_feed_one_server() {
     let _ = daemons[1].log();
     let before = episodes_of(&run.metrics, 4);
     daemons[1] = Daemon::spawn_as(&run.fleet, 4);
-    wait_until(
-        Duration::from_secs(90),
+    let restarted = &mut daemons[1];
+    wait_until_or(
+        Duration::from_secs(180),
         "episodes of the restarted daemon 4",
         || episodes_of(&run.metrics, 4) >= before + 2,
+        || {
+            format!(
+                "{} before the restart: {before}\nrestarted daemon's log:\n{}",
+                metrics_state(&run.metrics),
+                restarted.log()
+            )
+        },
     );
     let logs: Vec<String> = daemons.iter_mut().map(|d| d.log()).collect();
     run.finish(&logs.join("\n"));

@@ -236,20 +236,27 @@ fn td3_ddpg_and_ppo_train_through_the_daemon_and_export_flyable_actors() {
         ("ppo", "squashed_gaussian", "ppo_rollout = 256\n"),
     ] {
         let profile = dir.path().join(format!("{algorithm}.toml"));
-        // 40 episodes, not the smoke's 12: a free-running daemon can fly 12 short episodes
-        // before the end-of-warm-up hold reaches it (CI saw 4 updates and no publication);
-        // past that, flow control holds it to the ratio, so updates and publications follow.
+        // 40 episodes, not the smoke's 12, and a paced daemon: a free-running debug daemon
+        // flies a send window (4096 steps, 27 episodes) before the end-of-warm-up hold
+        // reaches it, and with a checkpoint every 4 episodes the queued summaries ended the
+        // run after 4 updates and no publication (seen here and in CI); checkpoints every
+        // 20 episodes still write two.
         let text = smoke
             .replace(
                 "[learner]\n",
                 &format!("[learner]\nalgorithm = \"{algorithm}\"\n{extra}"),
             )
-            .replace("episodes = 12\n", "episodes = 40\n");
+            .replace("episodes = 12\n", "episodes = 40\n")
+            .replace(
+                "checkpoint_every_episodes = 4\n",
+                "checkpoint_every_episodes = 20\n",
+            );
         assert_ne!(text, smoke, "smoke.toml has no [learner] table");
         std::fs::write(&profile, text).unwrap();
         let fleet = Fleet::new(format!("it-base-{algorithm}-{}", std::process::id())).unwrap();
         let run = dir.path().join(algorithm);
-        let (stdout, _) = train_beside_daemon(&fleet, &[], &profile, &run);
+        let (stdout, _) =
+            train_beside_daemon(&fleet, &["--realtime", "--speedup", "2000"], &profile, &run);
         remove_fleet_files(&fleet);
         assert!(stdout.contains("episodes=40 "), "{algorithm}: {stdout}");
         let updates: u64 = summary_value(&stdout, "updates").parse().unwrap();
