@@ -462,6 +462,7 @@ mod wire_order {
             Preset::EfficientRankedTour,
             Preset::EfficientRankedHover,
             Preset::EfficientNearSensing,
+            Preset::EfficientLeanSensing,
         ];
         let outcomes = [
             Outcome::Running,

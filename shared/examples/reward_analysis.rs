@@ -122,6 +122,7 @@ fn main() {
         Preset::EfficientRankedTour,
         Preset::EfficientRankedHover,
         Preset::EfficientNearSensing,
+        Preset::EfficientLeanSensing,
     ] {
         let mut cfg = preset.world();
         if let Ok(v) = std::env::var("RA_EE_PRICE") {

@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -152,10 +152,19 @@ pub enum Preset {
     /// but earned less return (−230.1 against the actor's own −212.2): the spec's penalty
     /// pays for sensing on the approach.
     EfficientNearSensing,
+    /// `efficient_near_sensing` that pays a target's visit for meeting the sensing
+    /// requirement, not for beating it (SensingVisit::Requirement: ρ = 1 at ε ≤ Γ, the
+    /// spec's ½Γ/ε pays full only at ε ≤ Γ/2), and prices sensing power where no service
+    /// can happen (reward.idle_sensing_price_bit_per_j = 10 Mbit/J: no k*, or k* beyond
+    /// d_th + 30 m). On the reference actors (`ee_breakdown`, 2026-12-18) sensing took 4.6 W
+    /// of the 5 W on the steps of a target's service (the planner's split: 0.93 W, enough)
+    /// and 0.6–1.3 W far from any target; the planner's sensing split alone was worth
+    /// +0.02 … +0.05 Mbit/J and earned less return than the actors' own.
+    EfficientLeanSensing,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 12] = [
+    pub const ALL: [Preset; 13] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -168,6 +177,7 @@ impl Preset {
         Preset::EfficientRankedTour,
         Preset::EfficientRankedHover,
         Preset::EfficientNearSensing,
+        Preset::EfficientLeanSensing,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -184,6 +194,7 @@ impl Preset {
             "efficient_ranked_tour" => Ok(Preset::EfficientRankedTour),
             "efficient_ranked_hover" => Ok(Preset::EfficientRankedHover),
             "efficient_near_sensing" => Ok(Preset::EfficientNearSensing),
+            "efficient_lean_sensing" => Ok(Preset::EfficientLeanSensing),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -202,6 +213,7 @@ impl Preset {
             Preset::EfficientRankedTour => "efficient_ranked_tour",
             Preset::EfficientRankedHover => "efficient_ranked_hover",
             Preset::EfficientNearSensing => "efficient_near_sensing",
+            Preset::EfficientLeanSensing => "efficient_lean_sensing",
         }
     }
 
@@ -220,6 +232,7 @@ impl Preset {
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
+                | Preset::EfficientLeanSensing
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -242,6 +255,7 @@ impl Preset {
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
+                | Preset::EfficientLeanSensing
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -256,6 +270,7 @@ impl Preset {
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
+                | Preset::EfficientLeanSensing
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -271,6 +286,7 @@ impl Preset {
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
+                | Preset::EfficientLeanSensing
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
@@ -282,6 +298,7 @@ impl Preset {
                 | Preset::EfficientRankedTour
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
+                | Preset::EfficientLeanSensing
         ) {
             w.power.allocation_order = AllocationOrder::ChannelRank;
         }
@@ -297,7 +314,9 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::EfficientRankedHover | Preset::EfficientNearSensing
+            Preset::EfficientRankedHover
+                | Preset::EfficientNearSensing
+                | Preset::EfficientLeanSensing
         ) {
             w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
             // ≈ 10 steps at the ≈ 145 Mbps of a hover over the CU, part of it spent on the
@@ -305,11 +324,20 @@ impl Preset {
             w.reward.cu_window_bit = 1.5e9;
             w.tracked_order = TrackedOrder::TourHoldingWindows;
         }
-        if self == Preset::EfficientNearSensing {
+        if matches!(
+            self,
+            Preset::EfficientNearSensing | Preset::EfficientLeanSensing
+        ) {
             w.reward.pen_sens_scope = PenSensScope::NearService;
             // `efficient_ranked_hover`'s 1.5 Gbit flew 111.7 steps with 30 minutes of
             // training (issue 9 asks for ≤ 110): about two hover steps fewer per CU.
             w.reward.cu_window_bit = 1.3e9;
+        }
+        if self == Preset::EfficientLeanSensing {
+            w.reward.sensing_visit = SensingVisit::Requirement;
+            // 1 W where no service can happen costs λ_EE · 1e7 / 1e8 = 4 a step on top of the
+            // ≈ 1 a step its communication share is worth there.
+            w.reward.idle_sensing_price_bit_per_j = 1.0e7;
         }
         w
     }
@@ -655,6 +683,25 @@ pub struct RewardConfig {
     /// With `pen_sens_scope = "near_service"`: how far beyond d_th of k* the sensing penalty
     /// is still charged, in metres (one step at V_max is 30 m: the step before an arrival).
     pub pen_sens_margin_m: f64,
+    /// What a target's visit bonus ρ pays for (spec: `margin`, ρ = clip(½Γ/ε, 0, 1)).
+    pub sensing_visit: SensingVisit,
+    /// With `ee_form = "bits_minus_energy"`: an extra price, in bit/J, on the sensing power
+    /// spent where no service can happen (no tracked target k*, or k* beyond d_th +
+    /// `pen_sens_margin_m`); 0 (the spec) prices it like all other power, at η*.
+    pub idle_sensing_price_bit_per_j: f64,
+}
+
+/// What a target's visit bonus ρ pays for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensingVisit {
+    /// Spec §3.7: ρ = clip(½Γ/ε, 0, 1), full only at twice the required accuracy (ε ≤ Γ/2),
+    /// so a service pays λ_visit/2 more for doubling the sensing power at that instant.
+    #[default]
+    Margin,
+    /// ρ = 1 for a target served (ε ≤ Γ while tracked within d_th): the requirement is what
+    /// the mission asks for, and power beyond it only lowers the mission's EE.
+    Requirement,
 }
 
 /// Where the sensing penalty pen_sens is charged.
@@ -728,6 +775,8 @@ impl Default for RewardConfig {
             cu_window_bit: 0.0,
             pen_sens_scope: PenSensScope::Everywhere,
             pen_sens_margin_m: 30.0,
+            sensing_visit: SensingVisit::Margin,
+            idle_sensing_price_bit_per_j: 0.0,
         }
     }
 }
@@ -940,6 +989,17 @@ impl WorldConfig {
         positive("reward.ee_bits_scale_bps", r.ee_bits_scale_bps)?;
         non_negative("reward.cu_window_bit", r.cu_window_bit)?;
         non_negative("reward.pen_sens_margin_m", r.pen_sens_margin_m)?;
+        non_negative(
+            "reward.idle_sensing_price_bit_per_j",
+            r.idle_sensing_price_bit_per_j,
+        )?;
+        if r.idle_sensing_price_bit_per_j > 0.0 && r.ee_form != EeForm::BitsMinusEnergy {
+            return Err(invalid(
+                "reward.idle_sensing_price_bit_per_j",
+                "prices power inside the `bits_minus_energy` EE term, so it needs \
+                 reward.ee_form = \"bits_minus_energy\"",
+            ));
+        }
         if self.tracked_order == TrackedOrder::TourHoldingWindows && r.cu_window_bit <= 0.0 {
             return Err(invalid(
                 "tracked_order",

@@ -4,8 +4,8 @@
 
 use crate::config::{
     ACT_DIM, Ablation, AllocationOrder, ConfigError, EeForm, NUM_CUS, NUM_NODES, NUM_TARGETS,
-    OBS_DIM, ObservationMode, PenSensScope, SensingSplit, SpeedForm, Task, TrackedOrder,
-    WorldConfig,
+    OBS_DIM, ObservationMode, PenSensScope, SensingSplit, SensingVisit, SpeedForm, Task,
+    TrackedOrder, WorldConfig,
 };
 use crate::physics::{self, Derived};
 use crate::scenario::{Scenario, ScenarioSet};
@@ -686,6 +686,7 @@ impl UavIsacEnv {
                 ee_norm_sum,
                 paid_bps,
                 in_open_window,
+                p_sens_w: act.p_sens_w,
             },
         );
 
@@ -831,7 +832,12 @@ impl UavIsacEnv {
                 let kk = j - NUM_CUS;
                 let e = radio.eps[kk];
                 let met = radio.tracked == Some(kk) && e <= task.gamma_sens;
-                (e, met, (0.5 * task.gamma_sens / e).clamp(0.0, 1.0))
+                let rho = match self.cfg.reward.sensing_visit {
+                    SensingVisit::Margin => (0.5 * task.gamma_sens / e).clamp(0.0, 1.0),
+                    // `met` is the requirement; ρ counts only where it holds.
+                    SensingVisit::Requirement => 1.0,
+                };
+                (e, met, rho)
             };
             if within {
                 if met {
@@ -923,7 +929,16 @@ impl UavIsacEnv {
         let ee_term = match rw.ee_form {
             EeForm::Normalised => ee - rw.ee_baseline,
             EeForm::BitsMinusEnergy => {
-                (m.paid_bps - rw.ee_price_bit_per_j * m.p_total) / rw.ee_bits_scale_bps
+                let idle_sensing = if rw.idle_sensing_price_bit_per_j > 0.0
+                    && radio.tracked.is_none_or(|kk| {
+                        radio.dist[NUM_CUS + kk] > task.d_th_m + rw.pen_sens_margin_m
+                    }) {
+                    rw.idle_sensing_price_bit_per_j * m.p_sens_w
+                } else {
+                    0.0
+                };
+                (m.paid_bps - rw.ee_price_bit_per_j * m.p_total - idle_sensing)
+                    / rw.ee_bits_scale_bps
             }
         };
         let spd = match rw.spd_form {
@@ -1150,6 +1165,8 @@ struct Motion {
     paid_bps: f64,
     /// Within d_th of a served CU whose service window is not used up.
     in_open_window: bool,
+    /// P_sens of the step's action.
+    p_sens_w: f64,
 }
 
 #[cfg(test)]

@@ -25,8 +25,8 @@ pub mod scenario;
 
 pub use config::{
     ACT_DIM, Ablation, AllocationOrder, ConfigError, EeForm, Interference, NUM_CUS, NUM_NODES,
-    NUM_TARGETS, OBS_DIM, PenSensScope, Preset, SensingSplit, SpeedForm, Task, TrackedOrder,
-    WorldConfig,
+    NUM_TARGETS, OBS_DIM, PenSensScope, Preset, SensingSplit, SensingVisit, SpeedForm, Task,
+    TrackedOrder, WorldConfig,
 };
 pub use curriculum::{CurriculumConfig, CurriculumValues};
 pub use env::{

@@ -874,3 +874,70 @@ fn near_service_scope_charges_pen_sens_only_near_the_tracked_target() {
         "{charged_far} {charged_near}"
     );
 }
+
+#[test]
+fn lean_sensing_prices_idle_sensing_and_pays_a_target_visit_for_the_requirement() {
+    // The same flight at a target in `efficient_near_sensing` and `efficient_lean_sensing`,
+    // once for each of several sensing powers: far from k* the lean world charges exactly
+    // the idle price on P_sens, near it nothing more; at the service step its visit pays 1
+    // where the spec's ½Γ/ε pays less.
+    let near = Preset::EfficientNearSensing.world();
+    let lean = Preset::EfficientLeanSensing.world();
+    assert_eq!(lean.reward.sensing_visit, SensingVisit::Requirement);
+    let price = lean.reward.idle_sensing_price_bit_per_j;
+    assert!(price > 0.0);
+    let task = Task::final_for(&lean);
+    let mut sc = hand_scenario();
+    sc.start = [600.0, 800.0, lean.area.altitude_min_m];
+    let (mut idle_steps, mut margin_short_of_full) = (0, 0);
+    for p_sens in [0.2, 0.5, 1.0, 2.0, 5.0] {
+        let mut envs = [
+            UavIsacEnv::new(near.clone(), Ablation::None).unwrap(),
+            UavIsacEnv::new(lean.clone(), Ablation::None).unwrap(),
+        ];
+        for env in &mut envs {
+            env.reset_with(sc, task).unwrap();
+        }
+        let a3 = envs[0].split_action_for_sensing_power(p_sens);
+        for _ in 0..20 {
+            let world = [1.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0];
+            let steps: Vec<_> = envs
+                .iter_mut()
+                .map(|env| {
+                    let a = env.action_from_world(&world);
+                    env.step(&a).unwrap()
+                })
+                .collect();
+            let (s_near, s_lean) = (&steps[0], &steps[1]);
+            assert_eq!(s_near.position_m, s_lean.position_m);
+            assert_eq!(s_near.served, s_lean.served);
+            assert!(!s_lean.served[..NUM_CUS].contains(&true), "a CU on this flight");
+            let d = dist3(s_lean.position_m, [800.0, 800.0, 0.0]);
+            let idle = s_lean.tracked.is_none() || d > task.d_th_m + lean.reward.pen_sens_margin_m;
+            let diff = s_lean.reward.total - s_near.reward.total;
+            if s_lean.served[NUM_CUS] {
+                // Target 0 served at this step (the flight ends with it).
+                let rho = (0.5 * task.gamma_sens / s_lean.eps_sens[0]).clamp(0.0, 1.0);
+                assert_eq!(s_lean.reward.visit, 1.0, "{p_sens} W");
+                assert!(rel(s_near.reward.visit, rho) < 1e-12, "{p_sens} W");
+                let want = lean.reward.lambda_visit * (1.0 - rho);
+                assert!(rel(diff, want) < 1e-9, "{p_sens} W: {diff} vs {want}");
+                margin_short_of_full += usize::from(rho < 1.0);
+                break;
+            } else if idle {
+                let want = -lean.reward.lambda_ee * price * p_sens / lean.reward.ee_bits_scale_bps;
+                assert!(rel(diff, want) < 1e-9, "{p_sens} W at {d:.0} m: {diff} vs {want}");
+                idle_steps += 1;
+            } else {
+                assert_eq!(diff, 0.0, "{p_sens} W at {d:.0} m");
+            }
+            if s_lean.terminated {
+                break;
+            }
+        }
+    }
+    assert!(
+        idle_steps > 0 && margin_short_of_full > 0,
+        "{idle_steps} {margin_short_of_full}"
+    );
+}
