@@ -911,7 +911,10 @@ fn lean_sensing_prices_idle_sensing_and_pays_a_target_visit_for_the_requirement(
             let (s_near, s_lean) = (&steps[0], &steps[1]);
             assert_eq!(s_near.position_m, s_lean.position_m);
             assert_eq!(s_near.served, s_lean.served);
-            assert!(!s_lean.served[..NUM_CUS].contains(&true), "a CU on this flight");
+            assert!(
+                !s_lean.served[..NUM_CUS].contains(&true),
+                "a CU on this flight"
+            );
             let d = dist3(s_lean.position_m, [800.0, 800.0, 0.0]);
             let idle = s_lean.tracked.is_none() || d > task.d_th_m + lean.reward.pen_sens_margin_m;
             let diff = s_lean.reward.total - s_near.reward.total;
@@ -926,7 +929,10 @@ fn lean_sensing_prices_idle_sensing_and_pays_a_target_visit_for_the_requirement(
                 break;
             } else if idle {
                 let want = -lean.reward.lambda_ee * price * p_sens / lean.reward.ee_bits_scale_bps;
-                assert!(rel(diff, want) < 1e-9, "{p_sens} W at {d:.0} m: {diff} vs {want}");
+                assert!(
+                    rel(diff, want) < 1e-9,
+                    "{p_sens} W at {d:.0} m: {diff} vs {want}"
+                );
                 idle_steps += 1;
             } else {
                 assert_eq!(diff, 0.0, "{p_sens} W at {d:.0} m");
