@@ -821,6 +821,26 @@ fn holding_windows_without_a_window_is_a_config_error() {
     assert!(err.to_string().contains("cu_window_bit"), "{err}");
 }
 
+/// Two worlds flown side by side from the same scenario and task (one reward term apart).
+fn side_by_side(a: WorldConfig, b: WorldConfig, sc: Scenario, task: Task) -> [UavIsacEnv; 2] {
+    let mut envs = [
+        UavIsacEnv::new(a, Ablation::None).unwrap(),
+        UavIsacEnv::new(b, Ablation::None).unwrap(),
+    ];
+    for env in &mut envs {
+        env.reset_with(sc, task).unwrap();
+    }
+    envs
+}
+
+/// One step of each of `envs` on the same world-frame action.
+fn step_both(envs: &mut [UavIsacEnv; 2], world: &Action) -> [StepResult; 2] {
+    envs.each_mut().map(|env| {
+        let a = env.action_from_world(world);
+        env.step(&a).unwrap()
+    })
+}
+
 #[test]
 fn near_service_scope_charges_pen_sens_only_near_the_tracked_target() {
     // The same far-from-every-target flight under both scopes: the spec's penalty is charged
@@ -834,24 +854,11 @@ fn near_service_scope_charges_pen_sens_only_near_the_tracked_target() {
     let mut sc = hand_scenario();
     // Start 200 m west of target 0 (800, 800) at H_min, fly east at it without sensing.
     sc.start = [600.0, 800.0, near.area.altitude_min_m];
-    let mut envs = [
-        UavIsacEnv::new(everywhere, Ablation::None).unwrap(),
-        UavIsacEnv::new(near, Ablation::None).unwrap(),
-    ];
-    for env in &mut envs {
-        env.reset_with(sc, task).unwrap();
-    }
+    let mut envs = side_by_side(everywhere, near, sc, task);
     let a3 = envs[0].split_action_for_sensing_power(0.0);
     let (mut charged_far, mut charged_near) = (0, 0);
     for _ in 0..15 {
-        let world = [1.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0];
-        let steps: Vec<_> = envs
-            .iter_mut()
-            .map(|env| {
-                let a = env.action_from_world(&world);
-                env.step(&a).unwrap()
-            })
-            .collect();
+        let steps = step_both(&mut envs, &[1.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0]);
         assert_eq!(steps[0].position_m, steps[1].position_m);
         let d = dist3(steps[1].position_m, [800.0, 800.0, 0.0]);
         assert_eq!(
@@ -891,23 +898,10 @@ fn lean_sensing_prices_idle_sensing_and_pays_a_target_visit_for_the_requirement(
     sc.start = [600.0, 800.0, lean.area.altitude_min_m];
     let (mut idle_steps, mut margin_short_of_full) = (0, 0);
     for p_sens in [0.2, 0.5, 1.0, 2.0, 5.0] {
-        let mut envs = [
-            UavIsacEnv::new(near.clone(), Ablation::None).unwrap(),
-            UavIsacEnv::new(lean.clone(), Ablation::None).unwrap(),
-        ];
-        for env in &mut envs {
-            env.reset_with(sc, task).unwrap();
-        }
+        let mut envs = side_by_side(near.clone(), lean.clone(), sc, task);
         let a3 = envs[0].split_action_for_sensing_power(p_sens);
         for _ in 0..20 {
-            let world = [1.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0];
-            let steps: Vec<_> = envs
-                .iter_mut()
-                .map(|env| {
-                    let a = env.action_from_world(&world);
-                    env.step(&a).unwrap()
-                })
-                .collect();
+            let steps = step_both(&mut envs, &[1.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0]);
             let (s_near, s_lean) = (&steps[0], &steps[1]);
             assert_eq!(s_near.position_m, s_lean.position_m);
             assert_eq!(s_near.served, s_lean.served);
