@@ -924,18 +924,20 @@ impl UavIsacEnv {
             0.0
         };
         let rw = &cfg.reward;
+        // k* within d_th + margin: where a target's service can happen (the near-service
+        // sensing penalty's scope; sensing elsewhere is idle).
+        let near_service = radio
+            .tracked
+            .is_some_and(|kk| radio.dist[NUM_CUS + kk] <= task.d_th_m + rw.pen_sens_margin_m);
         let ee =
             ((rates[0] + rates[1] + rates[2]) / m.p_total / rw.eta_ref_bit_per_j).clamp(0.0, 1.0);
         let ee_term = match rw.ee_form {
             EeForm::Normalised => ee - rw.ee_baseline,
             EeForm::BitsMinusEnergy => {
-                let idle_sensing = if rw.idle_sensing_price_bit_per_j > 0.0
-                    && radio.tracked.is_none_or(|kk| {
-                        radio.dist[NUM_CUS + kk] > task.d_th_m + rw.pen_sens_margin_m
-                    }) {
-                    rw.idle_sensing_price_bit_per_j * m.p_sens_w
-                } else {
+                let idle_sensing = if near_service {
                     0.0
+                } else {
+                    rw.idle_sensing_price_bit_per_j * m.p_sens_w
                 };
                 (m.paid_bps - rw.ee_price_bit_per_j * m.p_total - idle_sensing)
                     / rw.ee_bits_scale_bps
@@ -954,12 +956,7 @@ impl UavIsacEnv {
         pen_rate /= NUM_CUS as f64;
         let pen_sens = match radio.tracked {
             None => 0.0,
-            Some(kk)
-                if rw.pen_sens_scope == PenSensScope::NearService
-                    && radio.dist[NUM_CUS + kk] > task.d_th_m + rw.pen_sens_margin_m =>
-            {
-                0.0
-            }
+            Some(_) if rw.pen_sens_scope == PenSensScope::NearService && !near_service => 0.0,
             Some(kk) => {
                 let e = radio.eps[kk];
                 let ratio = e / task.gamma_sens;
