@@ -1,5 +1,6 @@
 //! `server bench`: SAC learner updates per second (paper sizes: 22 → 256 → 256 → 14 actor,
-//! twin 29 → 256 → 256 → 1 critics) at batch 512 and 256, for
+//! twin 29 → 256 → 256 → 1 critics; `--hidden` adds this learner's rows at other widths U) at
+//! batch 512 and 256, for
 //!
 //! * `tch (this learner)`: [`crate::learner::Sac`] — flat parameter buffers, twin critics as
 //!   one flat buffer, no critic gradients in the actor step, one actor forward per batch
@@ -33,6 +34,8 @@ pub const PY_SCRIPT: &str = "bench/sac_update.py";
 /// The torch wheel the venv gets (the libtorch the server links).
 pub const TORCH_REQUIREMENT: &str = "torch==2.15.0";
 const REPLAY: usize = 100_000;
+/// The paper's hidden width (the straight port's and the Python reference's).
+pub const PAPER_HIDDEN: usize = 256;
 
 /// Bench settings.
 #[derive(Debug, Clone)]
@@ -55,6 +58,9 @@ pub struct BenchConfig {
     pub device: Device,
     /// Rounds over all variants; each row reports its best round.
     pub repeat: usize,
+    /// Hidden widths U of this learner's rows (actor and critics); the straight port and
+    /// PyTorch run the paper's 256 only. First one is the headline.
+    pub hidden: Vec<usize>,
 }
 
 impl Default for BenchConfig {
@@ -69,6 +75,7 @@ impl Default for BenchConfig {
             python: true,
             device: Device::Cpu,
             repeat: 3,
+            hidden: vec![PAPER_HIDDEN],
         }
     }
 }
@@ -80,6 +87,8 @@ pub struct BenchRow {
     pub variant: String,
     /// Batch size.
     pub batch: usize,
+    /// Hidden width U of actor and critics.
+    pub hidden: usize,
     /// Updates per second (`None`: not available, see `note`).
     pub updates_per_s: Option<f64>,
     /// Why a figure is missing, or extra facts.
@@ -97,6 +106,8 @@ pub struct BenchReport {
     pub repeat: usize,
     /// Headline batch.
     pub batch: usize,
+    /// Headline hidden width.
+    pub hidden: usize,
 }
 
 fn random_replay(seed: u64, n: usize) -> Replay {
@@ -173,7 +184,7 @@ fn q_net(p: nn::Path, h: i64) -> nn::Sequential {
 impl StraightSac {
     /// Paper-sized networks on `device`.
     pub fn new(device: Device, lr: f64) -> Result<Self, tch::TchError> {
-        let h = 256;
+        let h = PAPER_HIDDEN as i64;
         let vs_actor = nn::VarStore::new(device);
         let r = vs_actor.root();
         let fc1 = nn::linear(&r / "fc1", OBS_DIM, h, Default::default());
@@ -363,23 +374,30 @@ pub fn run(cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> BenchReport {
     // interference only ever slows a round down).
     for round in 0..cfg.repeat.max(1) {
         for &batch in &cfg.batches {
-            let mut variants: Vec<(&str, bool)> = vec![("tch (this learner)", false)];
-            if cfg.bf16 {
-                variants.push(("tch bf16 matmul", true));
+            let mut variants: Vec<(&str, bool, usize)> = Vec::new();
+            for &hidden in &cfg.hidden {
+                variants.push(("tch (this learner)", false, hidden));
+                if cfg.bf16 {
+                    variants.push(("tch bf16 matmul", true, hidden));
+                }
             }
             let mut measured = Vec::new();
-            for (name, bf16) in variants {
+            for (name, bf16, hidden) in variants {
                 let lc = LearnerConfig {
                     batch_size: batch,
                     bf16_matmul: bf16,
+                    hidden,
                     ..LearnerConfig::default()
                 };
-                let mut sac = Sac::new(&lc, cfg.device);
-                sac.set_alpha_floor(0.05);
-                let r = time_updates(&replay, batch, cfg.warmup, cfg.iters, cfg.device, |b| {
-                    sac.update(b).map(|_| ()).map_err(|e| e.to_string())
+                // A bad width or batch is a row that names the problem, not a panic.
+                let r = lc.validate().map_err(|e| e.to_string()).and_then(|()| {
+                    let mut sac = Sac::new(&lc, cfg.device);
+                    sac.set_alpha_floor(0.05);
+                    time_updates(&replay, batch, cfg.warmup, cfg.iters, cfg.device, |b| {
+                        sac.update(b).map(|_| ()).map_err(|e| e.to_string())
+                    })
                 });
-                measured.push((name, r));
+                measured.push((name, hidden, r));
             }
             if cfg.straight {
                 let r = StraightSac::new(cfg.device, 3e-4)
@@ -390,15 +408,17 @@ pub fn run(cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> BenchReport {
                             Ok(())
                         })
                     });
-                measured.push(("tch straight port", r));
+                measured.push(("tch straight port", PAPER_HIDDEN, r));
             }
             let r = python
                 .clone()
                 .and_then(|py| python_updates_per_s(&py, &script, batch, cfg));
-            measured.push(("pytorch (python)", r));
-            for (name, r) in measured {
-                log(&format!("round {round} {name} batch {batch}: {r:?}"));
-                keep_best(&mut rows, row(name, batch, r));
+            measured.push(("pytorch (python)", PAPER_HIDDEN, r));
+            for (name, hidden, r) in measured {
+                log(&format!(
+                    "round {round} {name} batch {batch} hidden {hidden}: {r:?}"
+                ));
+                keep_best(&mut rows, row(name, batch, hidden, r));
             }
         }
     }
@@ -407,13 +427,14 @@ pub fn run(cfg: &BenchConfig, log: &mut dyn FnMut(&str)) -> BenchReport {
         threads: cfg.threads,
         repeat: cfg.repeat.max(1),
         batch: cfg.batches.first().copied().unwrap_or(512),
+        hidden: cfg.hidden.first().copied().unwrap_or(PAPER_HIDDEN),
     }
 }
 
 fn keep_best(rows: &mut Vec<BenchRow>, new: BenchRow) {
     match rows
         .iter_mut()
-        .find(|r| r.variant == new.variant && r.batch == new.batch)
+        .find(|r| r.variant == new.variant && r.batch == new.batch && r.hidden == new.hidden)
     {
         Some(old) => {
             if new.updates_per_s.unwrap_or(0.0) > old.updates_per_s.unwrap_or(0.0) {
@@ -424,7 +445,7 @@ fn keep_best(rows: &mut Vec<BenchRow>, new: BenchRow) {
     }
 }
 
-fn row(variant: &str, batch: usize, r: Result<f64, String>) -> BenchRow {
+fn row(variant: &str, batch: usize, hidden: usize, r: Result<f64, String>) -> BenchRow {
     let (updates_per_s, note) = match r {
         Ok(v) => (Some(v), String::new()),
         Err(e) => (None, e),
@@ -432,16 +453,17 @@ fn row(variant: &str, batch: usize, r: Result<f64, String>) -> BenchRow {
     BenchRow {
         variant: variant.to_owned(),
         batch,
+        hidden,
         updates_per_s,
         note,
     }
 }
 
 impl BenchReport {
-    fn get(&self, variant: &str, batch: usize) -> Option<f64> {
+    fn get(&self, variant: &str, batch: usize, hidden: usize) -> Option<f64> {
         self.rows
             .iter()
-            .find(|r| r.variant == variant && r.batch == batch)
+            .find(|r| r.variant == variant && r.batch == batch && r.hidden == hidden)
             .and_then(|r| r.updates_per_s)
     }
 
@@ -451,7 +473,7 @@ impl BenchReport {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "SAC learner update, actor 22-256-256-14, twin critics 29-256-256-1, \
+            "SAC learner update, actor 22-U-U-14, twin critics 29-U-U-1 (paper: U = 256), \
              libtorch threads = {} (interop default), device = {}, best of {} rounds",
             self.threads,
             if tch::Cuda::is_available() {
@@ -463,11 +485,12 @@ impl BenchReport {
         );
         let _ = writeln!(
             s,
-            "{:<22} {:>6} {:>12} {:>10} {:>9}  note",
-            "variant", "batch", "updates/s", "ms/update", "vs torch"
+            "{:<22} {:>6} {:>6} {:>12} {:>10} {:>9}  note",
+            "variant", "batch", "U", "updates/s", "ms/update", "vs torch"
         );
         for r in &self.rows {
-            let py = self.get("pytorch (python)", r.batch);
+            // Against PyTorch at the same batch and the paper's width: what a width buys.
+            let py = self.get("pytorch (python)", r.batch, PAPER_HIDDEN);
             let (ups, ms, ratio) = match r.updates_per_s {
                 Some(v) => (
                     format!("{v:.1}"),
@@ -478,12 +501,12 @@ impl BenchReport {
             };
             let _ = writeln!(
                 s,
-                "{:<22} {:>6} {:>12} {:>10} {:>9}  {}",
-                r.variant, r.batch, ups, ms, ratio, r.note
+                "{:<22} {:>6} {:>6} {:>12} {:>10} {:>9}  {}",
+                r.variant, r.batch, r.hidden, ups, ms, ratio, r.note
             );
         }
-        let ours = self.get("tch (this learner)", self.batch);
-        let py = self.get("pytorch (python)", self.batch);
+        let ours = self.get("tch (this learner)", self.batch, self.hidden);
+        let py = self.get("pytorch (python)", self.batch, PAPER_HIDDEN);
         let fmt = |v: Option<f64>| v.map_or("n/a".to_owned(), |v| format!("{v:.1}"));
         let ratio = match (ours, py) {
             (Some(a), Some(b)) => format!("{:.2}", a / b),
@@ -513,12 +536,13 @@ mod tests {
         s.update(&b);
         let report = BenchReport {
             rows: vec![
-                row("tch (this learner)", 512, Ok(100.0)),
-                row("pytorch (python)", 512, Err("pip failed".into())),
+                row("tch (this learner)", 512, 256, Ok(100.0)),
+                row("pytorch (python)", 512, 256, Err("pip failed".into())),
             ],
             threads: 2,
             repeat: 1,
             batch: 512,
+            hidden: 256,
         };
         let text = report.render();
         assert!(

@@ -133,4 +133,8 @@ pub struct BenchArgs {
     /// Rounds over all variants; each row reports its best round (shared machines).
     #[arg(long, default_value_t = 3)]
     pub repeat: usize,
+    /// Hidden widths U of this learner's rows (comma-separated; the first is the headline);
+    /// the straight port and PyTorch run the paper's 256.
+    #[arg(long, value_delimiter = ',', default_values_t = [256])]
+    pub hidden: Vec<usize>,
 }

@@ -216,6 +216,13 @@ pub struct LearnerConfig {
     pub hidden: usize,
     /// Adam learning rate η of actor, critics and temperature (paper: 3e-4).
     pub lr: f64,
+    /// **[choice]** the actor's and critics' learning rate at the end of the run: it falls
+    /// geometrically from `lr` to this over the run's budget (the largest used fraction of
+    /// its `episodes`, `env_steps` and `time_budget_s`; [`LearnerConfig::lr_at`]), so that
+    /// the last updates refine the policy instead of moving it by as much as the first.
+    /// The temperature keeps `lr`. Unset (the paper): constant. A resumed run's time budget
+    /// starts again, and so does its schedule.
+    pub lr_final: Option<f64>,
     /// Discount γ (paper: 0.99).
     pub gamma: f64,
     /// Soft target-update coefficient τ (paper: 0.005).
@@ -290,6 +297,7 @@ impl Default for LearnerConfig {
             reward_head: RewardHead::Off,
             hidden: 256,
             lr: 3e-4,
+            lr_final: None,
             gamma: 0.99,
             tau: 0.005,
             reward_scale: 1.0,
@@ -329,6 +337,23 @@ impl LearnerConfig {
         Ok(cfg)
     }
 
+    /// The actor's and critics' learning rate at run fraction `fraction` (0 at the start, 1
+    /// at the end of the budget; clamped to [0, 1]): `lr · (lr_final / lr)^fraction`, or `lr`
+    /// without `lr_final`.
+    pub fn lr_at(&self, fraction: f64) -> f64 {
+        match self.lr_final {
+            None => self.lr,
+            Some(end) => {
+                let f = if fraction.is_finite() {
+                    fraction.clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                self.lr * (end / self.lr).powf(f)
+            }
+        }
+    }
+
     /// Checks every field; the error names the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         fn bad(field: &'static str, reason: impl Into<String>) -> Result<(), ConfigError> {
@@ -346,6 +371,11 @@ impl LearnerConfig {
         }
         if !positive(self.lr) {
             return bad("lr", format!("must be finite and > 0, got {}", self.lr));
+        }
+        if let Some(end) = self.lr_final {
+            if !positive(end) {
+                return bad("lr_final", format!("must be finite and > 0, got {end}"));
+            }
         }
         if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
             return bad("gamma", format!("must be in [0, 1], got {}", self.gamma));
@@ -504,6 +534,27 @@ mod tests {
     }
 
     #[test]
+    fn the_learning_rate_falls_geometrically_to_lr_final_and_stays_without_it() {
+        let c = LearnerConfig::from_toml("lr = 1e-3\nlr_final = 1e-4").unwrap();
+        assert_eq!(c.lr_final, Some(1e-4));
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1e-12);
+        assert!(close(c.lr_at(0.0), 1e-3));
+        assert!(
+            close(c.lr_at(0.5), 1e-3 * 0.1f64.sqrt()),
+            "{}",
+            c.lr_at(0.5)
+        );
+        assert!(close(c.lr_at(1.0), 1e-4));
+        // Past the budget (the last episodes finish after it) and before it: clamped.
+        assert!(close(c.lr_at(1.7), 1e-4));
+        assert!(close(c.lr_at(-0.2), 1e-3));
+        assert!(close(c.lr_at(f64::NAN), 1e-3));
+        let constant = LearnerConfig::from_toml("lr = 1e-3").unwrap();
+        assert_eq!(constant.lr_final, None);
+        assert_eq!(constant.lr_at(0.9), 1e-3);
+    }
+
+    #[test]
     fn validate_names_the_field() {
         for (text, field) in [
             ("tau = 0.0", "tau"),
@@ -514,6 +565,8 @@ mod tests {
             ("updates_per_insert = -1.0", "updates_per_insert"),
             ("device = \"tpu\"", "device"),
             ("lr = nan", "lr"),
+            ("lr_final = 0.0", "lr_final"),
+            ("lr_final = inf", "lr_final"),
             ("reward_head = \"q\"", "reward_head"),
             (
                 "algorithm = \"td3\"\nreward_head = \"shared\"",

@@ -299,6 +299,16 @@ impl LearnerCore {
         self.run
     }
 
+    /// The run is `fraction` of the way through its budget: the learning rate of the schedule
+    /// (`lr_final`; nothing changes without it). Returns the rate in force.
+    pub fn set_run_fraction(&mut self, fraction: f64) -> f64 {
+        let lr = self.cfg.lr_at(fraction);
+        if self.cfg.lr_final.is_some() {
+            self.learner.set_learning_rate(lr);
+        }
+        lr
+    }
+
     /// Starts an episode at curriculum progress `progress` (Algorithm 1 line 7: α_min from
     /// the phase). With `use_alpha_floor = false` (vanilla SAC) the floor stays off.
     pub fn begin_episode(&mut self, progress: f64, curriculum: &CurriculumConfig) {

@@ -132,6 +132,10 @@ pub trait Learner: Send + std::fmt::Debug {
     /// Current temperature, if the algorithm has one.
     fn alpha(&self) -> Option<f64>;
 
+    /// Sets the learning rate of the policy's and the value functions' optimisers (the run's
+    /// schedule, `lr_final`); a temperature keeps its own.
+    fn set_learning_rate(&mut self, lr: f64);
+
     /// How the daemons explore once the warm-up is over: SAC samples its squashed Gaussian
     /// (`Stochastic`), TD3 and DDPG add Gaussian noise to μ(s) (`MeanPlusNoise`).
     fn exploration(&self) -> proto::ExplorationMode;

@@ -324,6 +324,11 @@ impl Learner for Ppo {
         proto::ExplorationMode::Stochastic
     }
 
+    fn set_learning_rate(&mut self, lr: f64) {
+        self.actor_opt.lr = lr;
+        self.value_opt.lr = lr;
+    }
+
     /// No temperature.
     fn set_alpha_floor(&mut self, _alpha_min: f64) {}
 

@@ -347,6 +347,11 @@ impl Learner for Sac {
         self.actor.actor_params()
     }
 
+    fn set_learning_rate(&mut self, lr: f64) {
+        self.actor_opt.lr = lr;
+        self.critic_opt.lr = lr;
+    }
+
     fn set_alpha_floor(&mut self, alpha_min: f64) {
         self.alpha_floor = if alpha_min.is_finite() && alpha_min > 0.0 {
             alpha_min
@@ -540,6 +545,37 @@ mod tests {
             seed: 11,
             ..LearnerConfig::default()
         }
+    }
+
+    #[test]
+    fn the_learning_rate_set_is_the_step_the_networks_take() {
+        tch::set_num_threads(1);
+        let replay = filled_replay(200, 1);
+        let mut buf = Vec::new();
+        let batch = replay.sample(&mut Rng::new(3), 16, Device::Cpu, &mut buf);
+        // Adam's first step moves every parameter by at most lr (by ≈ lr where the gradient
+        // is not ≈ 0), so the largest move of one update is the rate in force.
+        let largest_move = |lr: Option<f64>| {
+            let mut sac = Sac::new(&small_cfg(), Device::Cpu);
+            if let Some(lr) = lr {
+                sac.set_learning_rate(lr);
+            }
+            let before = sac.actor_params().unwrap().params;
+            sac.update(&batch).unwrap();
+            let after = sac.actor_params().unwrap().params;
+            before
+                .iter()
+                .zip(&after)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max) as f64
+        };
+        let configured = largest_move(None);
+        let lowered = largest_move(Some(3e-6));
+        assert!(
+            configured > 0.5 * 3e-4 && configured <= 3e-4 * 1.01,
+            "{configured}"
+        );
+        assert!(lowered > 0.5 * 3e-6 && lowered <= 3e-6 * 1.01, "{lowered}");
     }
 
     #[test]

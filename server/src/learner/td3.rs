@@ -308,6 +308,11 @@ impl Learner for Td3 {
         }
     }
 
+    fn set_learning_rate(&mut self, lr: f64) {
+        self.actor_opt.lr = lr;
+        self.critic_opt.lr = lr;
+    }
+
     /// No temperature: the curriculum's α floor does not apply.
     fn set_alpha_floor(&mut self, _alpha_min: f64) {}
 
