@@ -16,6 +16,10 @@ use crate::curves::{CurvesError, draw_legend, read_jsonl, register_font};
 /// The paper's headline (steps, EE on completed missions), drawn as a quoted reference.
 const PAPER_POINT: (f64, f64) = (107.6, 0.72);
 
+/// The planner's hover settings whose points make the frontier: `deploy/run.sh` flies them
+/// on the test set (`planner_hovers`), validation on the validation set.
+pub const PLANNER_HOVER_STEPS: [u32; 5] = [0, 5, 10, 20, 30];
+
 /// One point of the plane: mean steps and mean EE over completed missions.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlanePoint {

@@ -41,6 +41,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 python: !a.no_python,
                 device: a.device.available()?,
                 repeat: a.repeat,
+                hidden: a.hidden,
             };
             let report = server::bench::run(&cfg, &mut |line| eprintln!("bench: {line}"));
             println!("{}", report.render());
@@ -82,7 +83,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             let s = server::train::train(&opts, &stop)?;
             println!(
-                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={} frames_refused={} transitions_refused={} transport_errors={} run={} transitions_off_policy={}",
+                "episodes={} env_steps={} updates={} weights_version={} wall_s={:.1} completion_100={:.3} ee_100={:.3} transitions_lost={} transitions_dropped_onboard={} validation_completion={} best_validation_at_s={} frames_refused={} transitions_refused={} transport_errors={} run={} transitions_off_policy={} validation_margin={}",
                 s.episodes,
                 s.env_steps,
                 s.updates,
@@ -101,6 +102,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 s.transport_errors,
                 s.run,
                 s.transitions_off_policy,
+                s.validation_margin
+                    .map_or("-".into(), |v| format!("{v:.4}")),
             );
             println!(
                 "policy lag (versions behind): {}",

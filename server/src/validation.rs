@@ -13,6 +13,7 @@ use shared::{
 };
 use tch::{Device, Kind, Tensor};
 
+use crate::frontier::{FrontierPoint, PLANNER_HOVER_STEPS, PlanePoint, frontier_ee};
 use crate::learner::ActorParams;
 
 /// Why a validation run could not fly.
@@ -181,21 +182,85 @@ fn fly(
     ))
 }
 
-/// How a validation ranks, best first: more completed missions, then the higher mission
-/// energy efficiency (the paper's objective; on completed missions when there are any),
-/// then fewer steps. Compare with `>` (lexicographic); kept in checkpoints. With a step
-/// limit (`max_steps` > 0) a validation whose mean steps on completed missions exceed it
-/// (or that completes none) ranks below every one within it: its first component is
-/// lowered by 2, below any completion rate.
-pub fn score(s: &EvalSummary, max_steps: f64) -> [f64; 3] {
+/// How validations rank, best first (which validated actor the run exports); see
+/// [`score`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ranking {
+    /// More completed missions, then the higher mission energy efficiency (the paper's
+    /// objective; on completed missions when there are any), then fewer steps.
+    Ee,
+    /// Completion up to `min_completion` (every validation at or above it ties there), then
+    /// the margin over the planner frontier flown on the same validation scenarios, at the
+    /// actor's own mean steps (issue 13's measure: EE can be bought with time, so EE alone
+    /// rewards slower actors), then completion.
+    FrontierMargin {
+        frontier: Vec<FrontierPoint>,
+        min_completion: f64,
+    },
+}
+
+/// The planner frontier on the first `scenarios` validation scenarios: the mission planner
+/// at every hover setting of [`PLANNER_HOVER_STEPS`] (the list `deploy/run.sh` flies on the
+/// test set).
+pub fn planner_frontier(
+    world: &WorldConfig,
+    ablation: Ablation,
+    scenarios: usize,
+) -> Result<Vec<FrontierPoint>, ValidationError> {
+    let mut out = Vec::with_capacity(PLANNER_HOVER_STEPS.len());
+    for hover_steps in PLANNER_HOVER_STEPS {
+        let s = evaluate_planner(world, ablation, scenarios, hover_steps)?;
+        if let (Some(steps), Some(ee)) = (s.mean_steps_completed, s.mean_ee_completed_mbit_per_j) {
+            out.push(FrontierPoint {
+                hover_steps,
+                point: PlanePoint {
+                    steps,
+                    ee_mbit_per_j: ee,
+                    completion: s.completion_rate,
+                },
+            });
+        }
+    }
+    if out.is_empty() {
+        return Err(ValidationError::World(format!(
+            "the planner completed none of {scenarios} validation scenarios at any hover setting: no frontier to rank against"
+        )));
+    }
+    Ok(out)
+}
+
+/// The margin of a validation over `frontier`: EE on completed missions minus the
+/// frontier's EE at their mean steps; `None` without a completed mission.
+pub fn frontier_margin(s: &EvalSummary, frontier: &[FrontierPoint]) -> Option<f64> {
+    let ee = s.mean_ee_completed_mbit_per_j?;
+    Some(ee - frontier_ee(frontier, s.mean_steps_completed?)?)
+}
+
+/// A validation's rank under `ranking`, best first; compare with `>` (lexicographic); kept
+/// in checkpoints. With a step limit (`max_steps` > 0) a validation whose mean steps on
+/// completed missions exceed it (or that completes none) ranks below every one within it:
+/// its first component is lowered by 2, below any completion rate.
+pub fn score(s: &EvalSummary, max_steps: f64, ranking: &Ranking) -> [f64; 3] {
     let over = max_steps > 0.0 && s.mean_steps_completed.is_none_or(|n| n > max_steps);
-    [
-        s.completion_rate - if over { 2.0 } else { 0.0 },
-        s.mean_ee_completed_mbit_per_j
-            .unwrap_or(s.mean_ee_mbit_per_j),
-        // Finite, so that the score survives JSON (checkpoints).
-        -s.mean_steps_completed.unwrap_or(1e9),
-    ]
+    let lowered = if over { 2.0 } else { 0.0 };
+    match ranking {
+        Ranking::Ee => [
+            s.completion_rate - lowered,
+            s.mean_ee_completed_mbit_per_j
+                .unwrap_or(s.mean_ee_mbit_per_j),
+            // Finite, so that the score survives JSON (checkpoints).
+            -s.mean_steps_completed.unwrap_or(1e9),
+        ],
+        Ranking::FrontierMargin {
+            frontier,
+            min_completion,
+        } => [
+            s.completion_rate.min(*min_completion) - lowered,
+            // Finite (JSON): below any margin an EE in Mbit/J can have.
+            frontier_margin(s, frontier).unwrap_or(-1e9),
+            s.completion_rate,
+        ],
+    }
 }
 
 #[cfg(test)]
@@ -253,9 +318,12 @@ mod tests {
         a.completion_rate = 0.6;
         b.completion_rate = 0.4;
         b.mean_ee_mbit_per_j = 9.0;
-        assert!(score(&a, 0.0) > score(&b, 0.0) && score(&b, 0.0) <= score(&a, 0.0));
+        assert!(
+            score(&a, 0.0, &Ranking::Ee) > score(&b, 0.0, &Ranking::Ee)
+                && score(&b, 0.0, &Ranking::Ee) <= score(&a, 0.0, &Ranking::Ee)
+        );
         b.completion_rate = 0.6;
-        assert!(score(&b, 0.0) > score(&a, 0.0));
+        assert!(score(&b, 0.0, &Ranking::Ee) > score(&a, 0.0, &Ranking::Ee));
     }
 
     #[test]
@@ -269,13 +337,90 @@ mod tests {
         over.mean_ee_completed_mbit_per_j = Some(0.7);
         over.mean_steps_completed = Some(112.0);
         // Without a limit the longer, more efficient one wins; with one the other does.
-        assert!(score(&over, 0.0) > score(&within, 0.0));
-        assert!(score(&within, 110.0) > score(&over, 110.0));
-        assert!(score(&over, 112.0) > score(&within, 112.0));
+        assert!(score(&over, 0.0, &Ranking::Ee) > score(&within, 0.0, &Ranking::Ee));
+        assert!(score(&within, 110.0, &Ranking::Ee) > score(&over, 110.0, &Ranking::Ee));
+        assert!(score(&over, 112.0, &Ranking::Ee) > score(&within, 112.0, &Ranking::Ee));
         // No completed mission: no length to judge, so not within the limit.
         let mut none = within.clone();
         none.mean_steps_completed = None;
-        assert!(score(&none, 110.0) < score(&within, 110.0));
-        assert!(score(&none, 110.0)[0] < 0.0);
+        assert!(score(&none, 110.0, &Ranking::Ee) < score(&within, 110.0, &Ranking::Ee));
+        assert!(score(&none, 110.0, &Ranking::Ee)[0] < 0.0);
+    }
+
+    fn summary(completion: f64, ee: f64, steps: f64) -> EvalSummary {
+        let mut s = EvalSummary::from_reports(&[], 25e6, 1e10);
+        s.completion_rate = completion;
+        s.mean_ee_completed_mbit_per_j = Some(ee);
+        s.mean_steps_completed = Some(steps);
+        s
+    }
+
+    #[test]
+    fn the_frontier_margin_ranks_efficiency_at_the_actors_own_steps() {
+        let point = |hover_steps, steps, ee| FrontierPoint {
+            hover_steps,
+            point: PlanePoint {
+                steps,
+                ee_mbit_per_j: ee,
+                completion: 1.0,
+            },
+        };
+        let ranking = Ranking::FrontierMargin {
+            frontier: vec![point(0, 80.0, 0.5), point(10, 100.0, 0.7)],
+            min_completion: 0.95,
+        };
+        // 0.62 at 90 steps is 0.02 above the frontier (0.60 there); 0.68 at 100 is 0.02
+        // under it (0.70): EE alone ranks them the other way round.
+        let fast = summary(1.0, 0.62, 90.0);
+        let slow = summary(1.0, 0.68, 100.0);
+        assert!(score(&slow, 0.0, &Ranking::Ee) > score(&fast, 0.0, &Ranking::Ee));
+        assert!(score(&fast, 0.0, &ranking) > score(&slow, 0.0, &ranking));
+        let m = frontier_margin(
+            &fast,
+            match &ranking {
+                Ranking::FrontierMargin { frontier, .. } => frontier,
+                Ranking::Ee => unreachable!(),
+            },
+        )
+        .unwrap();
+        assert!((m - 0.02).abs() < 1e-12, "{m}");
+        // Completion counts up to the floor: 96 % and 100 % tie on it and the margin decides;
+        // under the floor more completion wins whatever the margin.
+        let fewer = summary(0.96, 0.66, 90.0);
+        assert!(score(&fewer, 0.0, &ranking) > score(&fast, 0.0, &ranking));
+        let short = summary(0.90, 0.80, 90.0);
+        assert!(score(&fast, 0.0, &ranking) > score(&short, 0.0, &ranking));
+        // The step limit applies as under the EE ranking.
+        assert!(score(&fast, 95.0, &ranking) > score(&slow, 95.0, &ranking));
+        assert!(score(&slow, 95.0, &ranking)[0] < 0.0);
+        // No completed mission: no margin, below every one with a margin, finite.
+        let mut none = fast.clone();
+        none.mean_ee_completed_mbit_per_j = None;
+        none.mean_steps_completed = None;
+        assert!(score(&none, 0.0, &ranking) < score(&slow, 0.0, &ranking));
+        assert!(score(&none, 0.0, &ranking).iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn the_validation_frontier_is_the_planner_at_every_hover_setting_of_the_main_job() {
+        let world = shared::Preset::Guided.world();
+        let f = planner_frontier(&world, Ablation::None, 4).unwrap();
+        assert_eq!(
+            f.iter().map(|p| p.hover_steps).collect::<Vec<_>>(),
+            PLANNER_HOVER_STEPS
+        );
+        // Hover buys EE with steps.
+        assert!(
+            f.windows(2).all(|w| w[1].point.steps > w[0].point.steps),
+            "{f:?}"
+        );
+        assert!(f[2].point.ee_mbit_per_j > f[0].point.ee_mbit_per_j, "{f:?}");
+        // deploy/run.sh flies the same list on the test set (the frontier the issue judges).
+        let run_sh = include_str!("../../deploy/run.sh");
+        let list = PLANNER_HOVER_STEPS.map(|k| k.to_string()).join(" ");
+        assert!(
+            run_sh.contains(&format!("planner_hovers=\"{list}\"")),
+            "deploy/run.sh's planner_hovers is not {list}"
+        );
     }
 }

@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing, efficient_lean_radio)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -161,10 +161,20 @@ pub enum Preset {
     /// and 0.6–1.3 W far from any target; the planner's sensing split alone was worth
     /// +0.02 … +0.05 Mbit/J and earned less return than the actors' own.
     EfficientLeanSensing,
+    /// `efficient_lean_sensing` with the sensing penalty and the idle-sensing price split at
+    /// d_th itself (reward.pen_sens_margin_m = 0: the step before an arrival is idle, priced,
+    /// not paid for lowering ε) and a sharper user allocation (κ_β = 30). On the reference
+    /// actors (`ee_breakdown`, 200 validation scenarios, 2026-12-19) sensing took 0.13–0.23 W
+    /// away from d_th of the tracked target, most of it on the approach, where the 30 m
+    /// margin paid for it (the planner, sensing only within d_th, paid 29 of sensing penalty
+    /// an episode against the actors' 10); the best-channel CU got 92–94 % of the
+    /// communication power, a logit gap of ≈ 0.3 at κ_β = 10 (99.99 % at 30). The planner's
+    /// radio on the actors' own paths was worth +0.018 … +0.024 Mbit/J.
+    EfficientLeanRadio,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 13] = [
+    pub const ALL: [Preset; 14] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -178,6 +188,7 @@ impl Preset {
         Preset::EfficientRankedHover,
         Preset::EfficientNearSensing,
         Preset::EfficientLeanSensing,
+        Preset::EfficientLeanRadio,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -195,6 +206,7 @@ impl Preset {
             "efficient_ranked_hover" => Ok(Preset::EfficientRankedHover),
             "efficient_near_sensing" => Ok(Preset::EfficientNearSensing),
             "efficient_lean_sensing" => Ok(Preset::EfficientLeanSensing),
+            "efficient_lean_radio" => Ok(Preset::EfficientLeanRadio),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -214,6 +226,7 @@ impl Preset {
             Preset::EfficientRankedHover => "efficient_ranked_hover",
             Preset::EfficientNearSensing => "efficient_near_sensing",
             Preset::EfficientLeanSensing => "efficient_lean_sensing",
+            Preset::EfficientLeanRadio => "efficient_lean_radio",
         }
     }
 
@@ -233,6 +246,7 @@ impl Preset {
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
+                | Preset::EfficientLeanRadio
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -256,6 +270,7 @@ impl Preset {
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
+                | Preset::EfficientLeanRadio
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -271,6 +286,7 @@ impl Preset {
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
+                | Preset::EfficientLeanRadio
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -287,6 +303,7 @@ impl Preset {
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
+                | Preset::EfficientLeanRadio
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
@@ -299,6 +316,7 @@ impl Preset {
                 | Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
+                | Preset::EfficientLeanRadio
         ) {
             w.power.allocation_order = AllocationOrder::ChannelRank;
         }
@@ -317,6 +335,7 @@ impl Preset {
             Preset::EfficientRankedHover
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
+                | Preset::EfficientLeanRadio
         ) {
             w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
             // ≈ 10 steps at the ≈ 145 Mbps of a hover over the CU, part of it spent on the
@@ -326,18 +345,27 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::EfficientNearSensing | Preset::EfficientLeanSensing
+            Preset::EfficientNearSensing
+                | Preset::EfficientLeanSensing
+                | Preset::EfficientLeanRadio
         ) {
             w.reward.pen_sens_scope = PenSensScope::NearService;
             // `efficient_ranked_hover`'s 1.5 Gbit flew 111.7 steps with 30 minutes of
             // training (issue 9 asks for ≤ 110): about two hover steps fewer per CU.
             w.reward.cu_window_bit = 1.3e9;
         }
-        if self == Preset::EfficientLeanSensing {
+        if matches!(
+            self,
+            Preset::EfficientLeanSensing | Preset::EfficientLeanRadio
+        ) {
             w.reward.sensing_visit = SensingVisit::Requirement;
             // 1 W where no service can happen costs λ_EE · 1e7 / 1e8 = 4 a step on top of the
             // ≈ 1 a step its communication share is worth there.
             w.reward.idle_sensing_price_bit_per_j = 1.0e7;
+        }
+        if self == Preset::EfficientLeanRadio {
+            w.reward.pen_sens_margin_m = 0.0;
+            w.power.beta_softmax_sharpness = 30.0;
         }
         w
     }

@@ -145,6 +145,9 @@ pub struct TrainSummary {
     pub validation_completion: Option<f64>,
     /// Wall time at which the exported actor was validated.
     pub best_validation_at_s: Option<f64>,
+    /// The exported actor's margin over the planner frontier on the validation scenarios
+    /// (Mbit/J; `None`: validation off, or no completed validation mission).
+    pub validation_margin: Option<f64>,
     /// The exported actor: the best validated one, or the last without validation.
     pub actor_path: PathBuf,
     pub checkpoint_dir: PathBuf,

@@ -11,7 +11,7 @@ mod profile;
 
 use metrics::Window;
 pub use metrics::{LagHistogram, SkippedInput, TrainSummary};
-pub use profile::{RunConfig, TrainProfile};
+pub use profile::{RunConfig, TrainProfile, ValidationRank};
 
 use crate::config::ConfigError;
 use crate::core::{CoreError, LearnerCore};
@@ -149,6 +149,12 @@ struct BestValidation {
     /// [`crate::validation::score`] of this validation (what a later one must beat, also
     /// after a resume).
     score: [f64; 3],
+    /// The ranking `score` was taken under (checkpoints from before it existed: `ee`).
+    #[serde(default)]
+    rank: ValidationRank,
+    /// The margin over the validation frontier, where one was flown.
+    #[serde(default)]
+    margin_mbit_per_j: Option<f64>,
 }
 
 /// Train until a budget (episodes, environment steps, wall time) is reached, or `stop`.
@@ -304,11 +310,70 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         Warmup::Done
     };
     let budget = (run.time_budget_s > 0).then(|| Duration::from_secs(run.time_budget_s));
+    // How far through its budget the run is (the learning-rate schedule, `lr_final`): the
+    // largest used fraction of the budgets that are on.
+    let run_fraction = |episode: u64, core: &LearnerCore| {
+        let mut f: f64 = 0.0;
+        if run.episodes > 0 {
+            f = f.max(episode as f64 / run.episodes as f64);
+        }
+        if run.env_steps > 0 {
+            f = f.max(core.progress().env_steps as f64 / run.env_steps as f64);
+        }
+        if let Some(b) = budget {
+            f = f.max(started.elapsed().as_secs_f64() / b.as_secs_f64());
+        }
+        f
+    };
+    let mut lr = core.set_run_fraction(run_fraction(episode, &core));
     let within_episodes = |episode: u64| run.episodes == 0 || episode < run.episodes;
     let within_steps =
         |core: &LearnerCore| run.env_steps == 0 || core.progress().env_steps < run.env_steps;
     let validation_every = (run.validation_every_s > 0 && run.validation_scenarios > 0)
         .then(|| Duration::from_secs(run.validation_every_s));
+    // The planner frontier on the validation scenarios, for the margin every validation
+    // logs and `frontier_margin` ranks by (a few hundred planner missions: milliseconds).
+    let validation_frontier = match validation_every {
+        Some(_) => {
+            let f = crate::validation::planner_frontier(&world, ablation, run.validation_scenarios)
+                .map_err(|e| TrainError::Profile {
+                    path: "<validation frontier>".into(),
+                    source: Box::new(e),
+                })?;
+            for p in &f {
+                tracing::info!(
+                    hover_steps = p.hover_steps,
+                    steps = p.point.steps,
+                    ee_mbit_per_j = p.point.ee_mbit_per_j,
+                    completion = p.point.completion,
+                    "validation frontier: the planner on the validation scenarios"
+                );
+            }
+            f
+        }
+        None => Vec::new(),
+    };
+    let ranking = match run.validation_rank {
+        ValidationRank::Ee => crate::validation::Ranking::Ee,
+        ValidationRank::FrontierMargin => crate::validation::Ranking::FrontierMargin {
+            frontier: validation_frontier.clone(),
+            min_completion: run.validation_min_completion,
+        },
+    };
+    // A checkpoint's best taken under another ranking is scored again under this one from
+    // what it kept (its summary), so that the first validation after a resume does not
+    // replace a better actor only because the scales differ.
+    if let Some(b) = best.as_mut()
+        && b.rank != run.validation_rank
+    {
+        let mut s = shared::EvalSummary::from_reports(&[], 1.0, 1.0);
+        s.completion_rate = b.completion;
+        s.mean_ee_completed_mbit_per_j = b.ee_completed_mbit_per_j;
+        s.mean_ee_mbit_per_j = b.ee_completed_mbit_per_j.unwrap_or(0.0);
+        s.mean_steps_completed = b.steps_completed;
+        b.score = crate::validation::score(&s, run.validation_max_steps, &ranking);
+        b.rank = run.validation_rank;
+    }
     let mut last_validation = Instant::now();
 
     // Flies the current actor on the validation set, logs it, and exports it as
@@ -323,7 +388,10 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 path: "<validation>".into(),
                 source: Box::new(e),
             })?;
-        let score = crate::validation::score(&s, run.validation_max_steps);
+        let score = crate::validation::score(&s, run.validation_max_steps, &ranking);
+        let margin = (!validation_frontier.is_empty())
+            .then(|| crate::validation::frontier_margin(&s, &validation_frontier))
+            .flatten();
         let improved = best.as_ref().is_none_or(|b| score > b.score);
         let wall_s = started.elapsed().as_secs_f64();
         let line = serde_json::json!({
@@ -338,6 +406,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             "validation/ee_completed_mbit_per_j": s.mean_ee_completed_mbit_per_j,
             "validation/steps_completed": s.mean_steps_completed,
             "validation/mean_speed_mps": s.mean_speed_mps,
+            "validation/frontier_margin_mbit_per_j": margin,
             "validation/best": improved,
         });
         writeln!(log, "{line}").map_err(io(&validation_path))?;
@@ -358,6 +427,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 env_steps: core.progress().env_steps,
                 updates: core.learner().updates(),
                 score,
+                rank: run.validation_rank,
+                margin_mbit_per_j: margin,
             };
             core.extra = serde_json::json!({ "best_validation": b });
             *best = Some(b);
@@ -525,6 +596,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 line[k] = serde_json::json!(v);
             }
             line["alpha"] = serde_json::json!(last_stats.alpha_next);
+            line["learner/lr"] = serde_json::json!(lr);
             writeln!(metrics, "{line}").map_err(io(&metrics_path))?;
             bar.set_message(format!(
                 "done(100) {:.0}%  served(100) {:.2}  EE(100) {:.3} Mbit/J  α {:.3}  {:.0} upd/s",
@@ -540,6 +612,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             }
             let c = progress(episode, &core);
             core.begin_episode(c, &profile.curriculum);
+            lr = core.set_run_fraction(run_fraction(episode, &core));
             link.publish_task(task_config(profile, episode, c, exploration));
         }
         bar.set_position(bar_position(episode, &core));
@@ -601,6 +674,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         policy_lag: lag,
         validation_completion: best.as_ref().map(|b| b.completion),
         best_validation_at_s: best.as_ref().map(|b| b.wall_s),
+        validation_margin: best.as_ref().and_then(|b| b.margin_mbit_per_j),
         actor_path,
         checkpoint_dir: ckpt_dir,
     })

@@ -44,6 +44,26 @@ pub struct RunConfig {
     /// little without a length; this is the length the run is asked to keep (issue 9's
     /// `reference`: ≤ 110 steps), judged on the validation set only.
     pub validation_max_steps: f64,
+    /// How validations rank: `ee` (completion, then EE on completed missions, then fewer
+    /// steps) or `frontier_margin` (completion up to `validation_min_completion`, then the
+    /// margin over the planner frontier flown on the same validation scenarios at the
+    /// actor's own steps: issue 13's measure, judged on the validation set only).
+    pub validation_rank: ValidationRank,
+    /// With `validation_rank = "frontier_margin"`: the completion rate (a fraction) at which
+    /// validations tie on completion and the margin decides (issue 13 asks ≥ 95 %).
+    pub validation_min_completion: f64,
+}
+
+/// How validations rank (which validated actor the run exports).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ValidationRank {
+    /// Completion, then EE on completed missions, then fewer steps.
+    #[default]
+    Ee,
+    /// Completion up to `validation_min_completion`, then the margin over the planner
+    /// frontier at the actor's own steps, then completion.
+    FrontierMargin,
 }
 
 impl Default for RunConfig {
@@ -60,6 +80,8 @@ impl Default for RunConfig {
             validation_every_s: 60,
             validation_scenarios: 50,
             validation_max_steps: 0.0,
+            validation_rank: ValidationRank::Ee,
+            validation_min_completion: 0.95,
         }
     }
 }
@@ -124,6 +146,13 @@ impl TrainProfile {
                 format!("must be a finite number of steps >= 0 (0: no limit), got {max_steps}"),
             ));
         }
+        let floor = self.run.validation_min_completion;
+        if !(floor.is_finite() && (0.0..=1.0).contains(&floor)) {
+            return Err(bad(
+                "run.validation_min_completion",
+                format!("must be a completion rate in [0, 1], got {floor}"),
+            ));
+        }
         let mut world = self.run.preset.world();
         world.task = self.task.clone();
         world.validate().map_err(|e| bad("task", e.to_string()))?;
@@ -146,6 +175,19 @@ mod tests {
 
     #[test]
     fn a_negative_step_limit_is_refused_by_name() {
+        for text in [
+            "[run]\nvalidation_min_completion = 95.0\n",
+            "[run]\nvalidation_min_completion = nan\n",
+        ] {
+            let e = TrainProfile::from_toml(text).unwrap_err();
+            let msg = format!("{:#}", anyhow::Error::from(e));
+            assert!(msg.contains("run.validation_min_completion"), "{msg}");
+        }
+        let e = TrainProfile::from_toml("[run]\nvalidation_rank = \"margin\"\n").unwrap_err();
+        let msg = format!("{:#}", anyhow::Error::from(e));
+        assert!(msg.contains("validation_rank"), "{msg}");
+        let p = TrainProfile::from_toml("[run]\nvalidation_rank = \"frontier_margin\"\n").unwrap();
+        assert_eq!(p.run.validation_rank, ValidationRank::FrontierMargin);
         let e = TrainProfile::from_toml("[run]\nvalidation_max_steps = -1.0\n").unwrap_err();
         let msg = format!("{:#}", anyhow::Error::from(e));
         assert!(msg.contains("run.validation_max_steps"), "{msg}");

@@ -941,3 +941,58 @@ fn lean_sensing_prices_idle_sensing_and_pays_a_target_visit_for_the_requirement(
         "{idle_steps} {margin_short_of_full}"
     );
 }
+
+#[test]
+fn lean_radio_prices_the_approach_as_idle_and_sharpens_the_allocation() {
+    // The same flight at a target in `efficient_lean_sensing` and `efficient_lean_radio`:
+    // between d_th and d_th + 30 m of k* the first charges the sensing penalty and no idle
+    // price, the second the idle price and no penalty; everywhere else they pay alike.
+    let lean = Preset::EfficientLeanSensing.world();
+    let radio = Preset::EfficientLeanRadio.world();
+    assert_eq!(radio.reward.pen_sens_margin_m, 0.0);
+    let band = lean.reward.pen_sens_margin_m;
+    assert!(band > 0.0);
+    let price = radio.reward.idle_sensing_price_bit_per_j;
+    let task = Task::final_for(&radio);
+    let mut sc = hand_scenario();
+    sc.start = [600.0, 800.0, radio.area.altitude_min_m];
+    let mut band_steps = 0;
+    for p_sens in [0.2, 1.0, 5.0] {
+        let mut envs = side_by_side(lean.clone(), radio.clone(), sc, task);
+        let a3 = envs[0].split_action_for_sensing_power(p_sens);
+        for _ in 0..20 {
+            let steps = step_both(&mut envs, &[1.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0]);
+            let (s_lean, s_radio) = (&steps[0], &steps[1]);
+            assert_eq!(s_lean.position_m, s_radio.position_m);
+            assert_eq!(s_lean.served, s_radio.served);
+            let d = dist3(s_radio.position_m, [800.0, 800.0, 0.0]);
+            let diff = s_radio.reward.total - s_lean.reward.total;
+            if s_radio.tracked == Some(0) && d > task.d_th_m && d <= task.d_th_m + band {
+                assert_eq!(s_radio.reward.pen_sens, 0.0, "{p_sens} W at {d:.0} m");
+                let want = task.w_pen * s_lean.reward.pen_sens
+                    - radio.reward.lambda_ee * price * p_sens / radio.reward.ee_bits_scale_bps;
+                assert!(
+                    (diff - want).abs() < 1e-6,
+                    "{p_sens} W at {d:.0} m: {diff} vs {want}"
+                );
+                band_steps += 1;
+            } else {
+                // κ_β differs, but at a4 = 1, a5 = a6 = −1 both give the best CU all but
+                // e^(−20) of the power.
+                assert!(diff.abs() < 1e-6, "{p_sens} W at {d:.0} m: {diff}");
+            }
+            // Once target 0 is served k* moves on and `d` no longer measures it.
+            if s_radio.terminated || s_radio.served[NUM_CUS] {
+                break;
+            }
+        }
+    }
+    assert!(band_steps > 0);
+    // A logit gap of 0.3 (the reference actors' ≈ 92 %) gives the best CU ≥ 99.9 % here.
+    let mut envs = side_by_side(lean, radio, hand_scenario(), task);
+    let a = [0.0, 0.0, 0.0, 1.0, 0.3, 0.0, 0.0];
+    let [b_lean, b_radio] = envs.each_mut().map(|env| env.decode_action(&a).beta);
+    let best = |b: [f64; NUM_CUS]| b.iter().cloned().fold(0.0, f64::max);
+    assert!(best(b_lean) < 0.92, "{b_lean:?}");
+    assert!(best(b_radio) > 0.999, "{b_radio:?}");
+}
