@@ -190,9 +190,11 @@ pub enum Ranking {
     /// objective; on completed missions when there are any), then fewer steps.
     Ee,
     /// Completion up to `min_completion` (every validation at or above it ties there), then
-    /// the margin over the planner frontier flown on the same validation scenarios, at the
-    /// actor's own mean steps (issue 13's measure: EE can be bought with time, so EE alone
-    /// rewards slower actors), then completion.
+    /// the step limit, then the margin over the planner frontier flown on the same
+    /// validation scenarios, at the actor's own mean steps (issue 13's measure: EE can be
+    /// bought with time, so EE alone rewards slower actors), then completion. The step limit
+    /// comes after the completion floor: an actor that completes 99 % of the missions in 108
+    /// steps ranks above one that completes 5 % of them in 98.
     FrontierMargin {
         frontier: Vec<FrontierPoint>,
         min_completion: f64,
@@ -236,10 +238,16 @@ pub fn frontier_margin(s: &EvalSummary, frontier: &[FrontierPoint]) -> Option<f6
     Some(ee - frontier_ee(frontier, s.mean_steps_completed?)?)
 }
 
+/// What a margin is lowered by over the step limit: more than any two margins can differ
+/// (mission EE is a few Mbit/J at most), less than the missing margin's −1e9.
+pub const OVER_THE_STEP_LIMIT: f64 = 1e3;
+
 /// A validation's rank under `ranking`, best first; compare with `>` (lexicographic); kept
 /// in checkpoints. With a step limit (`max_steps` > 0) a validation whose mean steps on
-/// completed missions exceed it (or that completes none) ranks below every one within it:
-/// its first component is lowered by 2, below any completion rate.
+/// completed missions exceed it (or that completes none) ranks below every one within it
+/// (under [`Ranking::FrontierMargin`]: every one within it at the same completion floor):
+/// its first component is lowered by 2, below any completion rate (under
+/// [`Ranking::FrontierMargin`] its margin by [`OVER_THE_STEP_LIMIT`]).
 pub fn score(s: &EvalSummary, max_steps: f64, ranking: &Ranking) -> [f64; 3] {
     let over = max_steps > 0.0 && s.mean_steps_completed.is_none_or(|n| n > max_steps);
     let lowered = if over { 2.0 } else { 0.0 };
@@ -255,9 +263,10 @@ pub fn score(s: &EvalSummary, max_steps: f64, ranking: &Ranking) -> [f64; 3] {
             frontier,
             min_completion,
         } => [
-            s.completion_rate.min(*min_completion) - lowered,
+            s.completion_rate.min(*min_completion),
             // Finite (JSON): below any margin an EE in Mbit/J can have.
-            frontier_margin(s, frontier).unwrap_or(-1e9),
+            frontier_margin(s, frontier).unwrap_or(-1e9)
+                - if over { OVER_THE_STEP_LIMIT } else { 0.0 },
             s.completion_rate,
         ],
     }
@@ -390,9 +399,16 @@ mod tests {
         assert!(score(&fewer, 0.0, &ranking) > score(&fast, 0.0, &ranking));
         let short = summary(0.90, 0.80, 90.0);
         assert!(score(&fast, 0.0, &ranking) > score(&short, 0.0, &ranking));
-        // The step limit applies as under the EE ranking.
+        // The step limit ranks within the completion floor: over it, a better margin loses
+        // to a worse one within it, but not to an actor that completes fewer missions.
         assert!(score(&fast, 95.0, &ranking) > score(&slow, 95.0, &ranking));
-        assert!(score(&slow, 95.0, &ranking)[0] < 0.0);
+        assert!(score(&fast, 0.0, &ranking) > score(&slow, 0.0, &ranking));
+        let better_but_over = summary(1.0, 0.75, 100.0);
+        assert!(score(&better_but_over, 0.0, &ranking) > score(&fast, 0.0, &ranking));
+        assert!(score(&fast, 95.0, &ranking) > score(&better_but_over, 95.0, &ranking));
+        let early = summary(0.05, 0.60, 80.0);
+        assert!(score(&slow, 95.0, &ranking) > score(&early, 95.0, &ranking));
+        assert!(score(&slow, 95.0, &ranking).iter().all(|x| x.is_finite()));
         // No completed mission: no margin, below every one with a margin, finite.
         let mut none = fast.clone();
         none.mean_ee_completed_mbit_per_j = None;

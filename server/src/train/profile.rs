@@ -40,7 +40,7 @@ pub struct RunConfig {
     pub validation_scenarios: usize,
     /// Choose the exported actor under a mission-length limit: a validation whose mean
     /// steps on completed missions exceed this ranks below every one that keeps to it
-    /// (0: no limit). EE can be bought with time, so "the most efficient actor" means
+    /// (under `frontier_margin`: every one at the same completion floor; 0: no limit). EE can be bought with time, so "the most efficient actor" means
     /// little without a length; this is the length the run is asked to keep (issue 9's
     /// `reference`: ≤ 110 steps), judged on the validation set only.
     pub validation_max_steps: f64,
