@@ -139,7 +139,14 @@ fn main() -> anyhow::Result<()> {
     let path = args
         .get(1)
         .context("usage: ee_breakdown ACTOR.safetensors [N] [PRESET]")?;
-    let n: u64 = args.get(2).map_or(Ok(200), |s| s.parse())?;
+    let n: u64 = match args.get(2) {
+        None => 200,
+        Some(s) => s
+            .parse()
+            .ok()
+            .filter(|&n| n > 0)
+            .with_context(|| format!("N (scenarios) must be a positive integer, got `{s}`"))?,
+    };
     let file = read_safetensors_file(path).with_context(|| format!("reading {path}"))?;
     let preset = match args.get(3) {
         Some(p) => Preset::parse(p)?,
