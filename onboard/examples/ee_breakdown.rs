@@ -197,6 +197,8 @@ fn main() -> anyhow::Result<()> {
             Pilot::PlannerAllocation(Box::new(allocation_policy)),
         ),
         ("planner, hover 0", Pilot::Planner(MissionPlanner::new(0))),
+        // The frontier's point at about the learners' mission length (≈ 106 steps).
+        ("planner, hover 10", Pilot::Planner(MissionPlanner::new(10))),
     ] {
         let a = fly(&mut pilot, preset, set, n)?;
         println!(
