@@ -389,9 +389,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 source: Box::new(e),
             })?;
         let score = crate::validation::score(&s, run.validation_max_steps, &ranking);
-        let margin = (!validation_frontier.is_empty())
-            .then(|| crate::validation::frontier_margin(&s, &validation_frontier))
-            .flatten();
+        // `None` without a completed mission (the frontier is never empty here).
+        let margin = crate::validation::frontier_margin(&s, &validation_frontier);
         let improved = best.as_ref().is_none_or(|b| score > b.score);
         let wall_s = started.elapsed().as_secs_f64();
         let line = serde_json::json!({
