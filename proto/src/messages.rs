@@ -463,6 +463,8 @@ mod wire_order {
             Preset::EfficientRankedHover,
             Preset::EfficientNearSensing,
             Preset::EfficientLeanSensing,
+            Preset::EfficientLeanRadio,
+            Preset::EfficientTimePriced,
         ];
         let outcomes = [
             Outcome::Running,

@@ -1,9 +1,10 @@
 //! The mission planner's EE–steps frontier over its hover knob, pure world model (no
 //! processes): `cargo run --release -p shared --example planner_frontier [N] [HOVER...]`.
+//! `PF_CRUISE=28,30` flies it at those cruise speeds (m/s) as well as at V_eco.
 //! The evaluation suite's figures come from `onboard fly --policy planner --hover K`,
 //! which flies the same planner through the daemon's loop and metrics.
 
-use shared::planner::fly_planner;
+use shared::planner::{MissionPlanner, fly_mission_planner};
 use shared::{Ablation, Preset, ScenarioSet};
 
 fn main() {
@@ -14,23 +15,39 @@ fn main() {
     } else {
         vec![0, 5, 10, 20, 30]
     };
+    let cruises: Vec<Option<f64>> = std::iter::once(None)
+        .chain(
+            std::env::var("PF_CRUISE")
+                .unwrap_or_default()
+                .split(',')
+                .filter_map(|s| s.trim().parse().ok())
+                .map(Some),
+        )
+        .collect();
     let cfg = Preset::Paper.world();
     println!(
-        "{:>6} {:>11} {:>8} {:>12} {:>12} {:>9} {:>9}",
-        "hover", "completion", "steps", "EE completed", "EE all", "rate sat", "sens sat"
+        "{:>7} {:>6} {:>11} {:>8} {:>12} {:>12} {:>9} {:>9}",
+        "cruise", "hover", "completion", "steps", "EE completed", "EE all", "rate sat", "sens sat"
     );
-    for hover in hovers {
-        let s = fly_planner(&cfg, Ablation::None, ScenarioSet::Test, n, hover)
-            .expect("the paper preset is valid");
-        println!(
-            "{:>6} {:>10.1}% {:>8.1} {:>12.3} {:>12.3} {:>8.1}% {:>8.1}%",
-            hover,
-            100.0 * s.completion_rate,
-            s.mean_steps_completed.unwrap_or(f64::NAN),
-            s.mean_ee_completed_mbit_per_j.unwrap_or(f64::NAN),
-            s.mean_ee_mbit_per_j,
-            100.0 * s.rate_satisfaction.unwrap_or(f64::NAN),
-            100.0 * s.sensing_satisfaction.unwrap_or(f64::NAN)
-        );
+    for cruise in cruises {
+        for &hover in &hovers {
+            let planner = match cruise {
+                Some(v) => MissionPlanner::new(hover).with_cruise_speed(v),
+                None => MissionPlanner::new(hover),
+            };
+            let s = fly_mission_planner(&cfg, Ablation::None, ScenarioSet::Test, n, planner)
+                .expect("the paper preset is valid");
+            println!(
+                "{:>7} {:>6} {:>10.1}% {:>8.1} {:>12.3} {:>12.3} {:>8.1}% {:>8.1}%",
+                cruise.map_or("V_eco".to_string(), |v| format!("{v:.1}")),
+                hover,
+                100.0 * s.completion_rate,
+                s.mean_steps_completed.unwrap_or(f64::NAN),
+                s.mean_ee_completed_mbit_per_j.unwrap_or(f64::NAN),
+                s.mean_ee_mbit_per_j,
+                100.0 * s.rate_satisfaction.unwrap_or(f64::NAN),
+                100.0 * s.sensing_satisfaction.unwrap_or(f64::NAN)
+            );
+        }
     }
 }

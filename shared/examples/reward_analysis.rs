@@ -123,6 +123,7 @@ fn main() {
         Preset::EfficientRankedHover,
         Preset::EfficientNearSensing,
         Preset::EfficientLeanSensing,
+        Preset::EfficientTimePriced,
     ] {
         let mut cfg = preset.world();
         if let Ok(v) = std::env::var("RA_EE_PRICE") {
@@ -135,6 +136,18 @@ fn main() {
                 .parse()
                 .unwrap_or_else(|e| panic!("RA_WINDOW must be a number, got {v:?}: {e}"));
         }
+        // RA_NAV and RA_TIME_PRICE size `efficient_time_priced` (the only preset they touch).
+        let time_priced = preset == Preset::EfficientTimePriced;
+        if let Some(v) = std::env::var("RA_NAV").ok().filter(|_| time_priced) {
+            cfg.reward.lambda_nav = v
+                .parse()
+                .unwrap_or_else(|e| panic!("RA_NAV must be a number, got {v:?}: {e}"));
+        }
+        if let Some(v) = std::env::var("RA_TIME_PRICE").ok().filter(|_| time_priced) {
+            cfg.reward.ee_time_price_bps = v
+                .parse()
+                .unwrap_or_else(|e| panic!("RA_TIME_PRICE must be a number, got {v:?}: {e}"));
+        }
         if let Ok(v) = std::env::var("RA_EE") {
             cfg.reward.lambda_ee = v
                 .parse()
@@ -145,7 +158,11 @@ fn main() {
             let p = RefCell::new(MissionPlanner::new(hover));
             move |e: &UavIsacEnv| p.borrow_mut().act(e)
         };
-        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 9] = [
+        let fast_planner = |hover: u32| {
+            let p = RefCell::new(MissionPlanner::new(hover).with_cruise_speed(31.0));
+            move |e: &UavIsacEnv| p.borrow_mut().act(e)
+        };
+        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 11] = [
             (
                 "greedy planner (completes)",
                 Box::new(greedy_nearest_action),
@@ -158,6 +175,10 @@ fn main() {
             ("mission planner, hover 5", Box::new(planner(5))),
             ("mission planner, hover 10", Box::new(planner(10))),
             ("mission planner, hover 20", Box::new(planner(20))),
+            // Cruise at 31 m/s instead of V_eco: fewer steps in transit for a little more
+            // energy per metre, the steps spent hovering (above the V_eco frontier).
+            ("planner at 31 m/s, hover 10", Box::new(fast_planner(10))),
+            ("planner at 31 m/s, hover 15", Box::new(fast_planner(15))),
             (
                 // The same path with 20 % of the RF power for communication: what the
                 // reward pays for the power split.
@@ -216,7 +237,7 @@ fn main() {
             "pen",
             "term"
         );
-        for (name, p) in &policies {
+        for (i, (name, p)) in policies.iter().enumerate() {
             let rows: Vec<Row> = (0..n)
                 .map(|i| {
                     run(
@@ -256,10 +277,12 @@ fn main() {
                     "mission_hover5",
                     "mission_hover10",
                     "mission_hover20",
+                    "fast_cruise_hover10",
+                    "fast_cruise_hover15",
                     "split20",
                     "fast",
                     "leave"
-                ][line.len() % 9]
+                ][i]
             ));
         }
     }

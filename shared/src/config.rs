@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing, efficient_lean_radio)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing, efficient_lean_radio, efficient_time_priced)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -171,10 +171,23 @@ pub enum Preset {
     /// communication power, a logit gap of ≈ 0.3 at κ_β = 10 (99.99 % at 30). The planner's
     /// radio on the actors' own paths was worth +0.018 … +0.024 Mbit/J.
     EfficientLeanRadio,
+    /// `efficient_lean_sensing` priced for issue 13's own measure, EE at the mission's step
+    /// count: the `bits_minus_energy` term charges η* = 0.7 Mbit/J (about the frontier's EE
+    /// near 107 steps) and a time price of 60 Mbit a second (reward.ee_time_price_bps: about
+    /// the frontier's slope there, ≈ 0.006 Mbit/J a step, times a mission's ≈ 11.8 kJ), the
+    /// spec's speed term is off (λ_spd = 0), progress pays λ_nav = 90 and a CU's window
+    /// holds 1.8 Gbit. B − η*·E − μ·T is the margin's local linearisation, and the speed
+    /// that minimises its cost per metre, (η*·(P_hover + P_RF + κv³) + μ) / v, is ≈ 32 m/s,
+    /// not V_eco (which minimises energy alone): the mission planner cruising at 31 m/s
+    /// with 10 steps of hover flies 97.5 steps at 0.647 Mbit/J on the test set, where the
+    /// V_eco frontier gives 0.629 (`PF_CRUISE=31 planner_frontier`): steps saved in transit
+    /// are worth more as hover. Under `efficient_lean_sensing` λ_spd · |v − V_eco| / V_max
+    /// charged 1.25 a step per m/s away from V_eco, which made V_eco the myopic optimum.
+    EfficientTimePriced,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 14] = [
+    pub const ALL: [Preset; 15] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -189,6 +202,7 @@ impl Preset {
         Preset::EfficientNearSensing,
         Preset::EfficientLeanSensing,
         Preset::EfficientLeanRadio,
+        Preset::EfficientTimePriced,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -207,6 +221,7 @@ impl Preset {
             "efficient_near_sensing" => Ok(Preset::EfficientNearSensing),
             "efficient_lean_sensing" => Ok(Preset::EfficientLeanSensing),
             "efficient_lean_radio" => Ok(Preset::EfficientLeanRadio),
+            "efficient_time_priced" => Ok(Preset::EfficientTimePriced),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -227,6 +242,7 @@ impl Preset {
             Preset::EfficientNearSensing => "efficient_near_sensing",
             Preset::EfficientLeanSensing => "efficient_lean_sensing",
             Preset::EfficientLeanRadio => "efficient_lean_radio",
+            Preset::EfficientTimePriced => "efficient_time_priced",
         }
     }
 
@@ -247,6 +263,7 @@ impl Preset {
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
+                | Preset::EfficientTimePriced
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -271,6 +288,7 @@ impl Preset {
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
+                | Preset::EfficientTimePriced
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -287,6 +305,7 @@ impl Preset {
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
+                | Preset::EfficientTimePriced
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -304,6 +323,7 @@ impl Preset {
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
+                | Preset::EfficientTimePriced
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
@@ -317,6 +337,7 @@ impl Preset {
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
+                | Preset::EfficientTimePriced
         ) {
             w.power.allocation_order = AllocationOrder::ChannelRank;
         }
@@ -336,6 +357,7 @@ impl Preset {
                 | Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
+                | Preset::EfficientTimePriced
         ) {
             w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
             // ≈ 10 steps at the ≈ 145 Mbps of a hover over the CU, part of it spent on the
@@ -348,6 +370,7 @@ impl Preset {
             Preset::EfficientNearSensing
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
+                | Preset::EfficientTimePriced
         ) {
             w.reward.pen_sens_scope = PenSensScope::NearService;
             // `efficient_ranked_hover`'s 1.5 Gbit flew 111.7 steps with 30 minutes of
@@ -356,7 +379,7 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::EfficientLeanSensing | Preset::EfficientLeanRadio
+            Preset::EfficientLeanSensing | Preset::EfficientLeanRadio | Preset::EfficientTimePriced
         ) {
             w.reward.sensing_visit = SensingVisit::Requirement;
             // 1 W where no service can happen costs λ_EE · 1e7 / 1e8 = 4 a step on top of the
@@ -366,6 +389,17 @@ impl Preset {
         if self == Preset::EfficientLeanRadio {
             w.reward.pen_sens_margin_m = 0.0;
             w.power.beta_softmax_sharpness = 30.0;
+        }
+        if self == Preset::EfficientTimePriced {
+            w.reward.ee_price_bit_per_j = 0.7e6;
+            w.reward.ee_time_price_bps = 6.0e7;
+            w.reward.lambda_spd = 0.0;
+            // Progress paid at what the time it saves is worth at ≈ 32 m/s (≈ 72 a step,
+            // 2.25 a metre): with λ_nav = 40 the myopic optimum speed was ≈ 21 m/s.
+            w.reward.lambda_nav = 90.0;
+            // ≈ 12 steps over a CU at ≈ 145 Mbps (sized with examples/reward_analysis.rs:
+            // the planner at 31 m/s with 10 steps of hover then earns the most).
+            w.reward.cu_window_bit = 1.8e9;
         }
         w
     }
@@ -717,6 +751,11 @@ pub struct RewardConfig {
     /// spent where no service can happen (no tracked target k*, or k* beyond d_th +
     /// `pen_sens_margin_m`); 0 (the spec) prices it like all other power, at η*.
     pub idle_sensing_price_bit_per_j: f64,
+    /// With `ee_form = "bits_minus_energy"`: a price on time, in bit/s, charged every step
+    /// (μ in Σ R − η*·P − μ); 0 (the spec) charges time only through the power it takes.
+    /// EE can be bought with time, so a measure of EE at a step count (issue 13's margin over
+    /// the planner frontier) trades the two at the frontier's slope.
+    pub ee_time_price_bps: f64,
 }
 
 /// What a target's visit bonus ρ pays for.
@@ -805,6 +844,7 @@ impl Default for RewardConfig {
             pen_sens_margin_m: 30.0,
             sensing_visit: SensingVisit::Margin,
             idle_sensing_price_bit_per_j: 0.0,
+            ee_time_price_bps: 0.0,
         }
     }
 }
@@ -1028,6 +1068,14 @@ impl WorldConfig {
                  reward.ee_form = \"bits_minus_energy\"",
             ));
         }
+        non_negative("reward.ee_time_price_bps", r.ee_time_price_bps)?;
+        if r.ee_time_price_bps > 0.0 && r.ee_form != EeForm::BitsMinusEnergy {
+            return Err(invalid(
+                "reward.ee_time_price_bps",
+                "prices time inside the `bits_minus_energy` EE term, so it needs \
+                 reward.ee_form = \"bits_minus_energy\"",
+            ));
+        }
         if self.tracked_order == TrackedOrder::TourHoldingWindows && r.cu_window_bit <= 0.0 {
             return Err(invalid(
                 "tracked_order",
@@ -1220,6 +1268,24 @@ mod tests {
                 .unwrap_err()
                 .to_string()
                 .contains("area.start_m")
+        );
+
+        // The time price lives in the `bits_minus_energy` term: the spec's form refuses it,
+        // and it must be a price (≥ 0).
+        let mut cfg = WorldConfig::default();
+        cfg.reward.ee_time_price_bps = 6.0e7;
+        let err = cfg.validate().unwrap_err().to_string();
+        assert!(
+            err.contains("reward.ee_time_price_bps") && err.contains("bits_minus_energy"),
+            "{err}"
+        );
+        let mut cfg = Preset::EfficientTimePriced.world();
+        cfg.reward.ee_time_price_bps = -1.0;
+        assert!(
+            cfg.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("reward.ee_time_price_bps")
         );
 
         let mut task = Task::default();

@@ -939,7 +939,10 @@ impl UavIsacEnv {
                 } else {
                     rw.idle_sensing_price_bit_per_j * m.p_sens_w
                 };
-                (m.paid_bps - rw.ee_price_bit_per_j * m.p_total - idle_sensing)
+                (m.paid_bps
+                    - rw.ee_price_bit_per_j * m.p_total
+                    - idle_sensing
+                    - rw.ee_time_price_bps)
                     / rw.ee_bits_scale_bps
             }
         };

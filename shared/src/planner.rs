@@ -78,6 +78,8 @@ pub fn loiter_action(env: &UavIsacEnv, radius_m: f64) -> Action {
 #[derive(Debug, Clone)]
 pub struct MissionPlanner {
     hover_steps: u32,
+    /// Cruise speed between nodes; `None` = V_eco (the frontier of the evaluation suite).
+    cruise_mps: Option<f64>,
     order: [usize; NUM_NODES],
     served_seen: [bool; NUM_NODES],
     /// (CU being hovered over, steps left).
@@ -91,6 +93,7 @@ impl MissionPlanner {
     pub fn new(hover_steps: u32) -> Self {
         Self {
             hover_steps,
+            cruise_mps: None,
             order: [0, 1, 2, 3, 4, 5],
             served_seen: [false; NUM_NODES],
             hover: None,
@@ -99,6 +102,15 @@ impl MissionPlanner {
 
     pub fn hover_steps(&self) -> u32 {
         self.hover_steps
+    }
+
+    /// The same planner cruising at `cruise_mps` between nodes instead of V_eco. V_eco
+    /// minimises the energy per metre, but only to second order near it, while the steps a
+    /// faster transit saves can be spent hovering at P_hover (the cheapest flight there is):
+    /// this knob measures whether the V_eco frontier is the best a planner can do.
+    pub fn with_cruise_speed(mut self, cruise_mps: f64) -> Self {
+        self.cruise_mps = Some(cruise_mps);
+        self
     }
 
     /// The visiting order it flies (node order: CUs, then targets).
@@ -167,7 +179,7 @@ impl MissionPlanner {
         let k = &cfg.kinematics;
         let sc = env.scenario();
         let q = st.position_m;
-        let v_eco = env.derived().v_eco;
+        let v_cruise = self.cruise_mps.unwrap_or(env.derived().v_eco);
         let next = self.order.iter().copied().find(|&j| !st.served[j]);
         let (goal, speed): ([f64; 2], f64) = match (self.hover, next) {
             (Some((j, left)), _) => {
@@ -182,7 +194,7 @@ impl MissionPlanner {
         };
         // Brake so as to reach `speed` at the goal: v² = v_pass² + 2·a·r.
         let r = ((goal[0] - q[0]).powi(2) + (goal[1] - q[1]).powi(2)).sqrt();
-        let v_goal = (speed * speed + 2.0 * k.a_max_mps2 * r).sqrt().min(v_eco);
+        let v_goal = (speed * speed + 2.0 * k.a_max_mps2 * r).sqrt().min(v_cruise);
         let v_goal = v_goal.min(r / k.dt_s + speed);
         let (ux, uy) = unit([goal[0] - q[0], goal[1] - q[1]]);
         let h_min = cfg.area.altitude_min_m;
@@ -277,9 +289,25 @@ pub fn fly_planner(
     scenarios: u64,
     hover_steps: u32,
 ) -> Result<EvalSummary, ConfigError> {
+    fly_mission_planner(
+        world,
+        ablation,
+        set,
+        scenarios,
+        MissionPlanner::new(hover_steps),
+    )
+}
+
+/// [`fly_planner`] for a given planner (its hover and cruise settings).
+pub fn fly_mission_planner(
+    world: &WorldConfig,
+    ablation: Ablation,
+    set: ScenarioSet,
+    scenarios: u64,
+    mut planner: MissionPlanner,
+) -> Result<EvalSummary, ConfigError> {
     let mut env = UavIsacEnv::new(world.clone(), ablation)?;
     let task = Task::final_for(world);
-    let mut planner = MissionPlanner::new(hover_steps);
     let mut metrics = EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max);
     let mut reports = Vec::with_capacity(scenarios as usize);
     for i in 0..scenarios {

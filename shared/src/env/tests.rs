@@ -996,3 +996,36 @@ fn lean_radio_prices_the_approach_as_idle_and_sharpens_the_allocation() {
     assert!(best(b_lean) < 0.92, "{b_lean:?}");
     assert!(best(b_radio) > 0.999, "{b_radio:?}");
 }
+
+#[test]
+fn time_priced_charges_time_in_the_ee_term_and_nothing_for_speed() {
+    // `efficient_time_priced` against itself without the time price and with the speed
+    // term of `efficient_lean_sensing` put back: the same flight, at V_eco and at 35 m/s,
+    // differs by exactly λ_EE·μ / scale a step (the EE term) and λ_spd·(R_spd − 1).
+    let priced = Preset::EfficientTimePriced.world();
+    let lean = Preset::EfficientLeanSensing.world();
+    assert_eq!(priced.reward.lambda_spd, 0.0);
+    let mut unpriced = priced.clone();
+    unpriced.reward.ee_time_price_bps = 0.0;
+    unpriced.reward.lambda_spd = lean.reward.lambda_spd;
+    let mu = priced.reward.ee_time_price_bps;
+    assert!(mu > 0.0);
+    let task = Task::final_for(&priced);
+    for speed in [24.694, 35.0] {
+        let mut envs = side_by_side(priced.clone(), unpriced.clone(), hand_scenario(), task);
+        let s = speed / priced.kinematics.v_max_mps;
+        let a3 = envs[0].split_action_for_sensing_power(0.0);
+        for _ in 0..10 {
+            let steps = step_both(&mut envs, &[s, 0.0, 0.0, a3, 1.0, -1.0, -1.0]);
+            let (p, u) = (&steps[0], &steps[1]);
+            assert_eq!(p.position_m, u.position_m);
+            let want = -priced.reward.lambda_ee * mu / priced.reward.ee_bits_scale_bps
+                - lean.reward.lambda_spd * (u.reward.spd - unpriced.reward.spd_baseline);
+            let diff = p.reward.total - u.reward.total;
+            assert!((diff - want).abs() < 1e-9, "{speed} m/s: {diff} vs {want}");
+            if p.terminated {
+                break;
+            }
+        }
+    }
+}
