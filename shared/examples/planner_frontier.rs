@@ -1,6 +1,8 @@
 //! The mission planner's EE–steps frontier over its hover knob, pure world model (no
 //! processes): `cargo run --release -p shared --example planner_frontier [N] [HOVER...]`.
-//! `PF_CRUISE=28,30` flies it at those cruise speeds (m/s) as well as at V_eco.
+//! `PF_CRUISE=28,30` flies it at those cruise speeds (m/s) as well as at V_eco;
+//! `PF_PRESET=NAME` in that preset's world (default `paper`; `deploy/run.sh` flies the
+//! frontier in the run's preset, whose user allocation is sharper).
 //! The evaluation suite's figures come from `onboard fly --policy planner --hover K`,
 //! which flies the same planner through the daemon's loop and metrics.
 
@@ -24,7 +26,11 @@ fn main() {
                 .map(Some),
         )
         .collect();
-    let cfg = Preset::Paper.world();
+    let preset = match std::env::var("PF_PRESET") {
+        Ok(name) => Preset::parse(&name).unwrap_or_else(|e| panic!("PF_PRESET: {e}")),
+        Err(_) => Preset::Paper,
+    };
+    let cfg = preset.world();
     println!(
         "{:>7} {:>6} {:>11} {:>8} {:>12} {:>12} {:>9} {:>9}",
         "cruise", "hover", "completion", "steps", "EE completed", "EE all", "rate sat", "sens sat"
@@ -36,7 +42,7 @@ fn main() {
                 None => MissionPlanner::new(hover),
             };
             let s = fly_mission_planner(&cfg, Ablation::None, ScenarioSet::Test, n, planner)
-                .expect("the paper preset is valid");
+                .expect("every preset is valid");
             println!(
                 "{:>7} {:>6} {:>10.1}% {:>8.1} {:>12.3} {:>12.3} {:>8.1}% {:>8.1}%",
                 cruise.map_or("V_eco".to_string(), |v| format!("{v:.1}")),
