@@ -194,7 +194,9 @@ impl MissionPlanner {
         };
         // Brake so as to reach `speed` at the goal: v² = v_pass² + 2·a·r.
         let r = ((goal[0] - q[0]).powi(2) + (goal[1] - q[1]).powi(2)).sqrt();
-        let v_goal = (speed * speed + 2.0 * k.a_max_mps2 * r).sqrt().min(v_cruise);
+        let v_goal = (speed * speed + 2.0 * k.a_max_mps2 * r)
+            .sqrt()
+            .min(v_cruise);
         let v_goal = v_goal.min(r / k.dt_s + speed);
         let (ux, uy) = unit([goal[0] - q[0], goal[1] - q[1]]);
         let h_min = cfg.area.altitude_min_m;
