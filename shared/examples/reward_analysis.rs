@@ -4,8 +4,10 @@
 //! curriculum values, for the `paper` preset and the project's `finish` preset.
 //! The `guided` and `efficient` presets too; a second argument sets γ (the `default` profile
 //! learns with 0.95). The mission planner's rows (and its path with a worse power split or
-//! at 1.3 × the speed) show what each weighted term (discounted, right-hand columns) pays
-//! for the power split and for V_eco.
+//! at 1.3 × the speed, and the planner cruising at 31 m/s) show what each weighted term
+//! (discounted, right-hand columns) pays for the power split and for V_eco.
+//! `RA_EE_PRICE`, `RA_WINDOW` and `RA_EE` override η*, the service window and λ_EE of every
+//! preset; `RA_NAV` and `RA_TIME_PRICE` λ_nav and the time price of `efficient_time_priced`.
 //! `cargo run --release -p shared --example reward_analysis [N] [GAMMA]`
 
 use shared::planner::{MissionPlanner, greedy_nearest_action, loiter_action};
