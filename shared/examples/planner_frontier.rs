@@ -17,17 +17,29 @@ fn main() {
     } else {
         vec![0, 5, 10, 20, 30]
     };
+    let cruise_list = std::env::var("PF_CRUISE").unwrap_or_default();
     let cruises: Vec<Option<f64>> = std::iter::once(None)
         .chain(
-            std::env::var("PF_CRUISE")
-                .unwrap_or_default()
+            cruise_list
                 .split(',')
-                .filter_map(|s| s.trim().parse().ok())
-                .map(Some),
+                .map(str::trim)
+                .filter(|s| !s.is_empty())
+                .map(|s| match s.parse::<f64>() {
+                    Ok(v) if v.is_finite() && v > 0.0 => Some(v),
+                    _ => {
+                        eprintln!(
+                            "PF_CRUISE: `{s}` is not a speed > 0 in m/s (e.g. PF_CRUISE=29,31)"
+                        );
+                        std::process::exit(2)
+                    }
+                }),
         )
         .collect();
     let preset = match std::env::var("PF_PRESET") {
-        Ok(name) => Preset::parse(&name).unwrap_or_else(|e| panic!("PF_PRESET: {e}")),
+        Ok(name) => Preset::parse(&name).unwrap_or_else(|e| {
+            eprintln!("PF_PRESET: {e}");
+            std::process::exit(2)
+        }),
         Err(_) => Preset::Paper,
     };
     let cfg = preset.world();

@@ -108,7 +108,13 @@ impl MissionPlanner {
     /// minimises the energy per metre, but only to second order near it, while the steps a
     /// faster transit saves can be spent hovering at P_hover (the cheapest flight there is):
     /// this knob measures whether the V_eco frontier is the best a planner can do.
+    ///
+    /// Panics unless `cruise_mps` is a finite speed > 0 (a caller's bug, not input to recover from).
     pub fn with_cruise_speed(mut self, cruise_mps: f64) -> Self {
+        assert!(
+            cruise_mps.is_finite() && cruise_mps > 0.0,
+            "MissionPlanner::with_cruise_speed: the cruise speed must be a finite number > 0 m/s, got {cruise_mps}"
+        );
         self.cruise_mps = Some(cruise_mps);
         self
     }
@@ -447,5 +453,41 @@ mod tests {
         let ee = split.mean_ee_completed_mbit_per_j.unwrap();
         // Its 5 mW sensing floor costs under 1 %; its sharper allocation (κ_β = 10) gains.
         assert!(ee > 0.99 * e0 && ee < 1.05 * e0, "{e0} vs {ee}");
+    }
+
+    #[test]
+    fn a_faster_cruise_spends_the_saved_steps_hovering_above_the_v_eco_frontier() {
+        let world = Preset::EfficientLeanSensing.world();
+        let fly_at = |hover: u32, cruise: Option<f64>| {
+            let p = match cruise {
+                Some(v) => MissionPlanner::new(hover).with_cruise_speed(v),
+                None => MissionPlanner::new(hover),
+            };
+            let s = fly_mission_planner(&world, crate::Ablation::None, ScenarioSet::Test, 50, p)
+                .unwrap();
+            assert_eq!(s.completion_rate, 1.0, "{cruise:?} hover {hover}");
+            assert_eq!(s.sensing_satisfaction, Some(1.0));
+            (
+                s.mean_steps_completed.unwrap(),
+                s.mean_ee_completed_mbit_per_j.unwrap(),
+            )
+        };
+        // V_eco is the default: the same missions as `fly_planner`.
+        let v_eco = UavIsacEnv::new(world.clone(), crate::Ablation::None)
+            .unwrap()
+            .derived()
+            .v_eco;
+        assert_eq!(fly_at(10, None), fly_at(10, Some(v_eco)));
+        let (s5, e5) = fly_at(5, None);
+        let (s10, e10) = fly_at(10, None);
+        let (s, e) = fly_at(10, Some(31.0));
+        // Fewer steps than the V_eco planner with the same hover, more than with hover 5,
+        // and above the straight line between those two frontier points.
+        assert!(s < s10 && s > s5, "{s5} < {s} < {s10}");
+        let frontier = e5 + (e10 - e5) * (s - s5) / (s10 - s5);
+        assert!(
+            e > frontier + 0.01,
+            "{e} at {s} steps vs the frontier's {frontier}"
+        );
     }
 }
