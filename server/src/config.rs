@@ -279,6 +279,20 @@ pub struct LearnerConfig {
     /// Matrix products in bfloat16 with fp32 master weights (CPU AMX / GPU tensor cores);
     /// off by default: the reference mathematics is fp32.
     pub bf16_matmul: bool,
+    /// **[choice]**, not in the paper: the share of each mini-batch drawn from the
+    /// demonstrations (missions flown by the mission planner, the profile's
+    /// `[demonstrations]`), the rest from the replay; 0 (the paper): none. The critics learn
+    /// from both; the actor's behaviour-cloning term (`bc_weight`) sees the demonstration rows.
+    pub demo_fraction: f64,
+    /// **[choice]** SAC only: weight β of the behaviour-cloning term on the demonstration rows
+    /// of a batch, `β · mean|Q| · mean(m · ‖tanh μ(s) − a_demo‖² / 7)` added to `J_π` (Nair et
+    /// al., "Overcoming Exploration in RL with Demonstrations", 2018; the `mean|Q|` scale is
+    /// TD3+BC's, Fujimoto & Gu 2021, so that β does not depend on the reward's size). 0: none.
+    pub bc_weight: f64,
+    /// With `bc_weight`: clone a demonstration only where the critics rate its action above
+    /// the policy's, `m = [min_c Q_c(s, a_demo) > min_c Q_c(s, ã)]` (Nair et al.'s Q-filter),
+    /// so the actor can leave the planner where it has learned better; false: `m = 1`.
+    pub bc_q_filter: bool,
 }
 
 impl Default for LearnerConfig {
@@ -317,6 +331,9 @@ impl Default for LearnerConfig {
             threads: 2,
             seed: 1,
             bf16_matmul: false,
+            demo_fraction: 0.0,
+            bc_weight: 0.0,
+            bc_q_filter: true,
         }
     }
 }
@@ -488,6 +505,36 @@ impl LearnerConfig {
                 format!("must be at most 1024, got {}", self.threads),
             );
         }
+        if !(self.demo_fraction.is_finite() && (0.0..1.0).contains(&self.demo_fraction)) {
+            return bad(
+                "demo_fraction",
+                format!(
+                    "must be a share of the batch in [0, 1) (0: no demonstrations), got {}",
+                    self.demo_fraction
+                ),
+            );
+        }
+        if !(self.bc_weight.is_finite() && self.bc_weight >= 0.0) {
+            return bad(
+                "bc_weight",
+                format!("must be finite and >= 0 (0: off), got {}", self.bc_weight),
+            );
+        }
+        if self.bc_weight > 0.0 && self.algorithm != Algorithm::Sac {
+            return bad(
+                "bc_weight",
+                format!(
+                    "the behaviour-cloning term is a SAC option; algorithm `{}` takes only 0",
+                    self.algorithm.as_str()
+                ),
+            );
+        }
+        if self.bc_weight > 0.0 && self.demo_fraction == 0.0 {
+            return bad(
+                "bc_weight",
+                "clones demonstrations, but `demo_fraction` is 0: no batch holds any",
+            );
+        }
         Ok(())
     }
 }
@@ -571,6 +618,14 @@ mod tests {
             (
                 "algorithm = \"td3\"\nreward_head = \"shared\"",
                 "reward_head",
+            ),
+            ("demo_fraction = 1.0", "demo_fraction"),
+            ("demo_fraction = -0.1", "demo_fraction"),
+            ("bc_weight = -1.0", "bc_weight"),
+            ("bc_weight = 1.0", "bc_weight"),
+            (
+                "algorithm = \"td3\"\ndemo_fraction = 0.25\nbc_weight = 1.0",
+                "bc_weight",
             ),
         ] {
             let err = LearnerConfig::from_toml(text).unwrap_err().to_string();

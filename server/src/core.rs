@@ -72,6 +72,10 @@ pub struct LearnerCore {
     /// On-policy learners: transitions taken in but not learned from, because an earlier
     /// policy version (or another run) chose their actions, or the rollout was full.
     off_policy_discarded: u64,
+    /// Demonstrations (`demo_fraction` of every batch, see [`crate::demos`]); not
+    /// checkpointed: the training loop flies them again on a resume.
+    demos: Option<Replay>,
+    demo_buf: Vec<f32>,
 }
 
 impl LearnerCore {
@@ -91,6 +95,8 @@ impl LearnerCore {
             extra: serde_json::Value::Null,
             rollout: Vec::new(),
             off_policy_discarded: 0,
+            demos: None,
+            demo_buf: Vec::new(),
             device,
             learner,
             cfg,
@@ -256,6 +262,27 @@ impl LearnerCore {
         self.learner.rollout_size().is_none() && !self.limiter.can_insert(0)
     }
 
+    /// Replaces the demonstrations batches draw `demo_fraction` of their rows from.
+    pub fn set_demonstrations(&mut self, demos: Replay) {
+        self.demos = Some(demos);
+    }
+
+    /// The demonstrations held, if any.
+    pub fn demonstrations(&self) -> Option<&Replay> {
+        self.demos.as_ref()
+    }
+
+    /// Rows of a batch of `n` drawn from the demonstrations: `demo_fraction · n`, rounded,
+    /// at least one replay row; 0 without demonstrations.
+    fn demo_rows(&self, n: usize) -> usize {
+        match &self.demos {
+            Some(d) if !d.is_empty() && self.cfg.demo_fraction > 0.0 => {
+                ((self.cfg.demo_fraction * n as f64).round() as usize).min(n.saturating_sub(1))
+            }
+            _ => 0,
+        }
+    }
+
     /// One update if the limiter allows it (`None` otherwise).
     pub fn update(&mut self) -> Result<Option<UpdateStats>, CoreError> {
         if !self.can_update() {
@@ -267,9 +294,24 @@ impl LearnerCore {
             return Ok(Some(stats));
         }
         let n = self.cfg.batch_size;
-        let batch = self
-            .replay
-            .sample(&mut self.sample_rng, n, self.device, &mut self.batch_buf);
+        let n_demo = self.demo_rows(n);
+        let batch = match (&self.demos, n_demo) {
+            (Some(demos), k) if k > 0 => {
+                // The replay's rows first, the demonstrations' last (`Batch::demos`).
+                let versions =
+                    self.replay
+                        .sample_rows(&mut self.sample_rng, n - k, &mut self.batch_buf);
+                demos.sample_rows(&mut self.sample_rng, k, &mut self.demo_buf);
+                self.batch_buf.extend_from_slice(&self.demo_buf);
+                let mut b = crate::replay::Batch::from_rows(&self.batch_buf, self.device);
+                b.versions = versions;
+                b.demos = k as i64;
+                b
+            }
+            _ => self
+                .replay
+                .sample(&mut self.sample_rng, n, self.device, &mut self.batch_buf),
+        };
         self.limiter.on_sample(n as u64);
         Ok(Some(self.learner.update(&batch)?))
     }
@@ -506,6 +548,38 @@ mod tests {
         w.verify().unwrap();
         assert_eq!((w.version, w.learner_step), (1, 51));
         assert!(!core.weights_due());
+    }
+
+    #[test]
+    fn batches_draw_their_demonstration_share_and_the_actor_clones_from_it() {
+        let mut core = LearnerCore::build(LearnerConfig {
+            demo_fraction: 0.25,
+            bc_weight: 1.0,
+            ..cfg()
+        });
+        let mut rng = Rng::new(2);
+        for i in 0..40 {
+            core.insert(&transition(&mut rng, i)).unwrap();
+        }
+        // Without demonstrations the batch is the replay's, and nothing is cloned.
+        assert_eq!(core.demo_rows(8), 0);
+        let s = core.update().unwrap().unwrap();
+        assert_eq!(s.demo_accepted, None);
+        let mut demos = Replay::new(16);
+        for i in 0..16 {
+            demos.push_transition(&transition(&mut rng, i)).unwrap();
+        }
+        core.set_demonstrations(demos);
+        assert_eq!(core.demonstrations().map(Replay::len), Some(16));
+        // 0.25 · 8 = 2 rows; never the whole batch.
+        assert_eq!(core.demo_rows(8), 2);
+        assert_eq!(core.demo_rows(1), 0);
+        for i in 40..60 {
+            core.insert(&transition(&mut rng, i)).unwrap();
+        }
+        let s = core.update().unwrap().unwrap();
+        let accepted = s.demo_accepted.unwrap();
+        assert!((0.0..=1.0).contains(&accepted) && s.bc_loss >= 0.0, "{s:?}");
     }
 
     #[test]

@@ -19,6 +19,7 @@ pub mod cli;
 pub mod config;
 pub mod core;
 pub mod curves;
+pub mod demos;
 pub mod doctor;
 pub mod frontier;
 pub mod learner;

@@ -42,6 +42,9 @@ pub struct Batch {
     pub data: Tensor,
     /// Oldest and newest policy version in the batch (for lag statistics).
     pub versions: (u64, u64),
+    /// The last this many rows are demonstrations (the mission planner's), not the actors'
+    /// experience: what a behaviour-cloning term learns from. 0 in a plain replay batch.
+    pub demos: i64,
 }
 
 impl Batch {
@@ -53,6 +56,7 @@ impl Batch {
                 .view([b, ROW as i64])
                 .to_device(device),
             versions: (0, 0),
+            demos: 0,
         }
     }
     /// Batch size B.

@@ -49,12 +49,18 @@ pub struct UpdateStats {
     pub entropy: f64,
     /// Updates done, this one included.
     pub update: u64,
+    /// The behaviour-cloning term of `J_π` (0 without one).
+    pub bc_loss: f64,
+    /// Share of the batch's demonstration rows the Q-filter let the actor clone (`None`: no
+    /// behaviour cloning in this update).
+    pub demo_accepted: Option<f64>,
 }
 
 impl UpdateStats {
     /// `(name, value)` pairs: `losses/qf1`, `losses/qf2`, `losses/actor`, `losses/alpha`,
-    /// `losses/alpha_value`, `values/qf1`, `values/qf2`, `policy/entropy`.
-    pub fn named(&self) -> [(&'static str, f64); 8] {
+    /// `losses/alpha_value`, `values/qf1`, `values/qf2`, `policy/entropy`, `losses/bc`,
+    /// `policy/demo_accepted` (NaN: none).
+    pub fn named(&self) -> [(&'static str, f64); 10] {
         [
             ("losses/qf1", self.qf1_loss),
             ("losses/qf2", self.qf2_loss),
@@ -64,6 +70,11 @@ impl UpdateStats {
             ("values/qf1", self.qf1_mean),
             ("values/qf2", self.qf2_mean),
             ("policy/entropy", self.entropy),
+            ("losses/bc", self.bc_loss),
+            (
+                "policy/demo_accepted",
+                self.demo_accepted.unwrap_or(f64::NAN),
+            ),
         ]
     }
 }

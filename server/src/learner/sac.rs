@@ -29,7 +29,7 @@ use tch::{Device, Kind, Tensor};
 
 use super::{ActorParams, Learner, LearnerError, LearnerState, UpdateStats};
 use crate::config::{LearnerConfig, RewardHead};
-use crate::nets::{ACT_DIM, Actor, TwinCritic};
+use crate::nets::{ACT_DIM, Actor, TwinCritic, squash};
 use crate::optim::{Adam, ScalarAdam};
 use crate::replay::{Batch, ROW};
 use crate::rng::Rng;
@@ -80,6 +80,31 @@ pub fn actor_loss(log_prob: &Tensor, q: &[Tensor; 2], alpha: f64) -> Tensor {
     (log_prob * alpha - q[0].minimum(&q[1])).mean(Kind::Float)
 }
 
+/// The behaviour-cloning term on demonstration rows and the share of them it clones:
+/// `β · scale · mean(m · ‖tanh μ(s) − a_demo‖² / |A|)`, `m = [q_demo > q_pi]` with the Q-filter,
+/// else 1. `mean_action` (tanh μ, with autograd) and `demo_action` are `[D, 7]`, `q_demo` and
+/// `q_pi` (no autograd) `[D, 1]`; `scale` is `mean|Q|` of the batch (TD3+BC's normalisation).
+pub fn bc_loss(
+    mean_action: &Tensor,
+    demo_action: &Tensor,
+    q_demo: &Tensor,
+    q_pi: &Tensor,
+    q_filter: bool,
+    weight: f64,
+    scale: &Tensor,
+) -> (Tensor, Tensor) {
+    let per_row = (mean_action - demo_action)
+        .square()
+        .mean_dim(1, true, Kind::Float);
+    let m = if q_filter {
+        q_demo.gt_tensor(q_pi).to_kind(Kind::Float)
+    } else {
+        Tensor::ones_like(q_demo)
+    };
+    let loss = (per_row * &m).mean(Kind::Float) * scale * weight;
+    (loss, m.mean(Kind::Float))
+}
+
 /// `(J(α), ∂J/∂log α)` for `J(α) = −log α · (mean log π + H̄)`.
 pub fn alpha_loss_and_grad(log_alpha: f64, mean_log_prob: f64, target_entropy: f64) -> (f64, f64) {
     let g = -(mean_log_prob + target_entropy);
@@ -113,6 +138,8 @@ pub struct Sac {
     target_entropy: f64,
     use_floor: bool,
     reward_head: RewardHead,
+    bc_weight: f64,
+    bc_q_filter: bool,
     device: Device,
     actor: Actor,
     critic: TwinCritic,
@@ -151,6 +178,8 @@ impl Sac {
             target_entropy: cfg.target_entropy,
             use_floor: cfg.use_alpha_floor,
             reward_head: cfg.reward_head,
+            bc_weight: cfg.bc_weight,
+            bc_q_filter: cfg.bc_q_filter,
             device,
             actor_opt: Adam::new(&actor.p.flat, cfg.lr),
             critic_opt: Adam::new(&critic.p.flat, cfg.lr),
@@ -261,7 +290,8 @@ impl Learner for Sac {
         //    no parameter-gradient work for them (asking `run_backward` for the actor's
         //    gradients only is not enough: 107 → 120 updates/s at batch 512, BENCHMARKS.md).
         self.critic.p.set_trainable(false);
-        let pi = self.actor.sample(&obs, &noise.get(1));
+        let (pi_mean, pi_log_std) = self.actor.forward(&obs);
+        let pi = squash(&pi_mean, &pi_log_std, &noise.get(1));
         let out_pi = self.critic.forward(&Tensor::cat(&[&obs, &pi.action], 1));
         let q_pi = match self.reward_head {
             RewardHead::Off => out_pi,
@@ -279,7 +309,33 @@ impl Learner for Sac {
                 [0, 1].map(|c| out_pi[c].narrow(1, 0, 1) + out_f[c].narrow(1, 1, 1))
             }
         };
-        let pi_loss = actor_loss(&pi.log_prob, &q_pi, alpha);
+        let mut pi_loss = actor_loss(&pi.log_prob, &q_pi, alpha);
+        // 3b. Behaviour cloning on the batch's demonstration rows (the last `demos`).
+        let (bc, accepted) = if self.bc_weight > 0.0 && batch.demos > 0 {
+            let (at, k) = (n - batch.demos, batch.demos);
+            let rows = |x: &Tensor| x.narrow(0, at, k);
+            let (q_demo, q_pi_min, scale) = tch::no_grad(|| {
+                let q_pi_min = q_pi[0].minimum(&q_pi[1]);
+                (
+                    rows(&q[0].minimum(&q[1])).detach(),
+                    rows(&q_pi_min),
+                    q_pi_min.abs().mean(Kind::Float),
+                )
+            });
+            let (bc, accepted) = bc_loss(
+                &rows(&pi_mean).tanh(),
+                &rows(&batch.action()),
+                &q_demo,
+                &q_pi_min,
+                self.bc_q_filter,
+                self.bc_weight,
+                &scale,
+            );
+            pi_loss = pi_loss + &bc;
+            (Some(bc), Some(accepted))
+        } else {
+            (None, None)
+        };
         let grads = Tensor::f_run_backward(&[&pi_loss], &self.actor.p.params, false, false);
         self.critic.p.set_trainable(true);
         let g = self.actor.p.flat_grad(&grads?);
@@ -295,6 +351,14 @@ impl Learner for Sac {
                     pi.log_prob.mean(Kind::Float),
                     q[0].mean(Kind::Float),
                     q[1].mean(Kind::Float),
+                    bc.as_ref().map_or_else(
+                        || Tensor::zeros([], (Kind::Float, self.device)),
+                        |t| t.detach(),
+                    ),
+                    accepted.as_ref().map_or_else(
+                        || Tensor::zeros([], (Kind::Float, self.device)),
+                        |t| t.shallow_clone(),
+                    ),
                 ],
                 0,
             )
@@ -323,6 +387,8 @@ impl Learner for Sac {
             qf2_mean: s[5],
             entropy: -s[3],
             update: self.updates,
+            bc_loss: s[6],
+            demo_accepted: accepted.is_some().then_some(s[7]),
         };
         for (what, v) in [
             ("critic loss", s[0] + s[1]),
@@ -413,7 +479,7 @@ impl Learner for Sac {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::replay::Replay;
+    use crate::replay::{Batch, Replay};
 
     fn t(v: &[f32], shape: &[i64]) -> Tensor {
         Tensor::from_slice(v).view(shape)
@@ -680,6 +746,106 @@ mod tests {
                 "{reward_head:?}: mean {what} action {m} ({means:?})"
             );
         }
+    }
+
+    #[test]
+    fn bc_loss_by_hand() {
+        // Two demonstration rows, 7 dimensions: row 1 off by 1 in every dimension (mean
+        // squared error 1), row 2 exact. Q-filter: row 1's demo is better (3 > 1), row 2's
+        // worse; β = 2, scale 0.5.
+        let mean = t(&[[0.0f32; 7], [0.5; 7]].concat(), &[2, 7]);
+        let demo = t(&[[1.0f32; 7], [0.5; 7]].concat(), &[2, 7]);
+        let q_demo = t(&[3.0, 0.0], &[2, 1]);
+        let q_pi = t(&[1.0, 2.0], &[2, 1]);
+        let scale = Tensor::from(0.5f32);
+        let (l, m) = bc_loss(&mean, &demo, &q_demo, &q_pi, true, 2.0, &scale);
+        // mean(1·1, 0·0) · 0.5 · 2 = 0.5; one of two rows cloned.
+        assert!((l.double_value(&[]) - 0.5).abs() < 1e-6);
+        assert!((m.double_value(&[]) - 0.5).abs() < 1e-6);
+        // Without the filter, row 2 counts too (error 0): the same loss, both rows cloned.
+        let (l, m) = bc_loss(&mean, &demo, &q_demo, &q_pi, false, 2.0, &scale);
+        assert!((l.double_value(&[]) - 0.5).abs() < 1e-6);
+        assert!((m.double_value(&[]) - 1.0).abs() < 1e-6);
+        // The worse demo alone: filtered out entirely.
+        let (l, _) = bc_loss(
+            &mean,
+            &demo,
+            &t(&[0.0, 0.0], &[2, 1]),
+            &q_pi,
+            true,
+            2.0,
+            &scale,
+        );
+        assert_eq!(l.double_value(&[]), 0.0);
+    }
+
+    /// The one-step bandit `r = −Σ_i (a_i − 0.5)²` with a quarter of each batch from
+    /// demonstrations that all take `demo_action`; the mean action over fresh states.
+    fn bandit_with_demonstrations(demo_action: f32, bc_q_filter: bool) -> f64 {
+        tch::set_num_threads(1);
+        let reward = |a: &[f32; 7]| -a.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f32>();
+        let mut rng = Rng::new(12);
+        let mut r = Replay::new(4096);
+        let mut demos = Replay::new(1024);
+        for i in 0..5120 {
+            let mut o = [0.0f32; 22];
+            rng.fill_normal(&mut o);
+            let mut a = [demo_action; 7];
+            if i < 4096 {
+                rng.fill_uniform(&mut a, -1.0, 1.0);
+                r.push(&o, &a, reward(&a), &o, true, 0).unwrap();
+            } else {
+                demos.push(&o, &a, reward(&a), &o, true, 0).unwrap();
+            }
+        }
+        let cfg = LearnerConfig {
+            hidden: 64,
+            batch_size: 128,
+            lr: 1e-3,
+            demo_fraction: 0.25,
+            bc_weight: 5.0,
+            bc_q_filter,
+            ..small_cfg()
+        };
+        let mut sac = Sac::new(&cfg, Device::Cpu);
+        let (mut buf, mut demo_buf) = (Vec::new(), Vec::new());
+        let mut accepted = 0.0;
+        for _ in 0..1500 {
+            r.sample_rows(&mut rng, 96, &mut buf);
+            demos.sample_rows(&mut rng, 32, &mut demo_buf);
+            buf.extend_from_slice(&demo_buf);
+            let mut b = Batch::from_rows(&buf, Device::Cpu);
+            b.demos = 32;
+            let s = sac.update(&b).unwrap();
+            accepted = s.demo_accepted.unwrap();
+            assert!(s.bc_loss.is_finite() && s.bc_loss >= 0.0, "{s:?}");
+        }
+        if bc_q_filter && demo_action != 0.5 {
+            // By the end the critics know the demonstration is the worse action.
+            assert!(accepted < 0.2, "{accepted}");
+        }
+        let mut o = vec![0.0f32; 64 * 22];
+        rng.fill_normal(&mut o);
+        sac.actor()
+            .mean_action(&t(&o, &[64, 22]))
+            .mean(Kind::Float)
+            .double_value(&[])
+    }
+
+    #[test]
+    fn behaviour_cloning_pulls_the_actor_to_the_demonstrations_unless_the_q_filter_knows_better() {
+        // The Q-filter lets it learn the reward's optimum despite demonstrations of −0.5.
+        let filtered = bandit_with_demonstrations(-0.5, true);
+        // Unfiltered, the same BC term pulls the actor well towards the worse −0.5.
+        let cloned = bandit_with_demonstrations(-0.5, false);
+        assert!((filtered - 0.5).abs() < 0.2, "mean action {filtered}");
+        assert!(
+            cloned < filtered - 0.2,
+            "mean action {cloned} vs {filtered}"
+        );
+        // A demonstration of the optimum is cloned and learned.
+        let good = bandit_with_demonstrations(0.5, true);
+        assert!((good - 0.5).abs() < 0.15, "mean action {good}");
     }
 
     #[test]

@@ -256,6 +256,37 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             .progress_at(episode, core.progress().env_steps)
     };
     core.begin_episode(progress(episode, &core), &profile.curriculum);
+    // Demonstrations (`[demonstrations]`): flown now under the current curriculum values,
+    // and again as the curriculum moves (the rewards depend on its values).
+    let demo_cfg = &profile.demonstrations;
+    let mut demo_generation = 0u64;
+    let fly_demos = |core: &mut LearnerCore, c: f64, generation: u64| -> Result<(), TrainError> {
+        let task = profile.curriculum.task_at_progress(c, &profile.task);
+        let first = crate::demos::FIRST_SCENARIO + generation * demo_cfg.episodes;
+        let d = crate::demos::fly_demonstrations(&world, ablation, task, demo_cfg, first).map_err(
+            |e| TrainError::Profile {
+                path: "<demonstrations>".into(),
+                source: Box::new(e),
+            },
+        )?;
+        tracing::info!(
+            generation,
+            curriculum_progress = c,
+            missions = d.summary.episodes,
+            transitions = d.replay.len(),
+            completion = d.summary.completion_rate,
+            steps_completed = d.summary.mean_steps_completed,
+            ee_completed_mbit_per_j = d.summary.mean_ee_completed_mbit_per_j,
+            "demonstrations flown by the mission planner"
+        );
+        core.set_demonstrations(d.replay);
+        Ok(())
+    };
+    let mut demo_progress = f64::NAN;
+    if demo_cfg.episodes > 0 {
+        demo_progress = progress(episode, &core);
+        fly_demos(&mut core, demo_progress, demo_generation)?;
+    }
     link.publish_weights(core.publish_weights()?);
     let mut exploration = core.exploration();
     link.publish_task(task_config(
@@ -610,6 +641,14 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 core.save_checkpoint(&ckpt_dir)?;
             }
             let c = progress(episode, &core);
+            if demo_cfg.episodes > 0
+                && (c - demo_progress >= demo_cfg.refresh_progress
+                    || (c >= 1.0 && demo_progress < 1.0))
+            {
+                demo_generation += 1;
+                demo_progress = c;
+                fly_demos(&mut core, c, demo_generation)?;
+            }
             core.begin_episode(c, &profile.curriculum);
             lr = core.set_run_fraction(run_fraction(episode, &core));
             link.publish_task(task_config(profile, episode, c, exploration));

@@ -7,6 +7,7 @@ use std::path::Path;
 
 use super::TrainError;
 use crate::config::LearnerConfig;
+use crate::demos::DemonstrationConfig;
 
 /// Run-level settings of a training profile. A run ends at the first budget it reaches:
 /// `episodes` counts finished episodes, `env_steps` environment steps (transitions taken in),
@@ -86,7 +87,8 @@ impl Default for RunConfig {
     }
 }
 
-/// A training profile (`deploy/profiles/*.toml`): `[run]`, `[learner]`, `[curriculum]`, `[task]`.
+/// A training profile (`deploy/profiles/*.toml`): `[run]`, `[learner]`, `[curriculum]`,
+/// `[task]`, `[demonstrations]`.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainProfile {
@@ -94,6 +96,8 @@ pub struct TrainProfile {
     pub learner: LearnerConfig,
     pub curriculum: CurriculumConfig,
     pub task: TaskDefaults,
+    /// Planner missions a share of every batch comes from (none by default: the paper).
+    pub demonstrations: DemonstrationConfig,
 }
 
 impl TrainProfile {
@@ -156,6 +160,35 @@ impl TrainProfile {
         let mut world = self.run.preset.world();
         world.task = self.task.clone();
         world.validate().map_err(|e| bad("task", e.to_string()))?;
+        let demos = &self.demonstrations;
+        demos.validate().map_err(|(field, reason)| {
+            bad(
+                match field {
+                    "cruise_mps" => "demonstrations.cruise_mps",
+                    "refresh_progress" => "demonstrations.refresh_progress",
+                    _ => "demonstrations.episodes",
+                },
+                reason,
+            )
+        })?;
+        if self.learner.demo_fraction > 0.0 && demos.episodes == 0 {
+            return Err(bad(
+                "demonstrations.episodes",
+                format!(
+                    "is 0, but `learner.demo_fraction` asks {} of every batch from demonstrations",
+                    self.learner.demo_fraction
+                ),
+            ));
+        }
+        if demos.episodes > 0 && self.learner.demo_fraction == 0.0 {
+            return Err(bad(
+                "learner.demo_fraction",
+                format!(
+                    "is 0: the {} demonstration missions would be flown and never learned from",
+                    demos.episodes
+                ),
+            ));
+        }
         Ok(())
     }
 }
@@ -212,6 +245,38 @@ mod tests {
         );
         let e = TrainProfile::from_toml("[runn]\n").unwrap_err();
         assert!(format!("{:#}", anyhow::Error::from(e)).contains("runn"));
+    }
+
+    #[test]
+    fn demonstrations_and_their_batch_share_come_together() {
+        for (text, field) in [
+            (
+                "[learner]\ndemo_fraction = 0.25\n",
+                "demonstrations.episodes",
+            ),
+            ("[demonstrations]\nepisodes = 10\n", "learner.demo_fraction"),
+            (
+                "[learner]\ndemo_fraction = 0.25\n[demonstrations]\nepisodes = 10\ncruise_mps = -3.0\n",
+                "demonstrations.cruise_mps",
+            ),
+            (
+                "[learner]\ndemo_fraction = 0.25\n[demonstrations]\nepisodes = 10\nrefresh_progress = 2.0\n",
+                "demonstrations.refresh_progress",
+            ),
+            ("[demonstrations]\nepisode = 10\n", "episode"),
+        ] {
+            let e = TrainProfile::from_toml(text).unwrap_err();
+            let msg = format!("{:#}", anyhow::Error::from(e));
+            assert!(msg.contains(field), "{text}: {msg}");
+        }
+        let p = TrainProfile::from_toml(
+            "[learner]\ndemo_fraction = 0.25\nbc_weight = 1.0\n[demonstrations]\nepisodes = 10\ncruise_mps = 31.0\n",
+        )
+        .unwrap();
+        assert_eq!(
+            (p.demonstrations.episodes, p.demonstrations.hover_steps),
+            (10, 10)
+        );
     }
 }
 
