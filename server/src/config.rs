@@ -289,6 +289,11 @@ pub struct LearnerConfig {
     /// al., "Overcoming Exploration in RL with Demonstrations", 2018; the `mean|Q|` scale is
     /// TD3+BC's, Fujimoto & Gu 2021, so that β does not depend on the reward's size). 0: none.
     pub bc_weight: f64,
+    /// **[choice]** β on the radio dimensions (a3 … a6: the comm/sensing split and the user
+    /// allocation) instead of `bc_weight`, which then weighs the flight (a0 … a2) only. The
+    /// planner's radio is a function of where the UAV is, easy to clone; its flight follows a
+    /// tour and a hover count the observation does not hold (`clone_planner`). Unset: `bc_weight`.
+    pub bc_radio_weight: Option<f64>,
     /// With `bc_weight`: clone a demonstration only where the critics rate its action above
     /// the policy's, `m = [min_c Q_c(s, a_demo) > min_c Q_c(s, ã)]` (Nair et al.'s Q-filter),
     /// so the actor can leave the planner where it has learned better; false: `m = 1`.
@@ -333,6 +338,7 @@ impl Default for LearnerConfig {
             bf16_matmul: false,
             demo_fraction: 0.0,
             bc_weight: 0.0,
+            bc_radio_weight: None,
             bc_q_filter: true,
         }
     }
@@ -352,6 +358,11 @@ impl LearnerConfig {
         let cfg: Self = toml::from_str(text)?;
         cfg.validate()?;
         Ok(cfg)
+    }
+
+    /// Whether the actor has a behaviour-cloning term (`bc_weight` or `bc_radio_weight` > 0).
+    pub fn behaviour_cloning(&self) -> bool {
+        self.bc_weight > 0.0 || self.bc_radio_weight.is_some_and(|w| w > 0.0)
     }
 
     /// The actor's and critics' learning rate at run fraction `fraction` (0 at the start, 1
@@ -520,7 +531,15 @@ impl LearnerConfig {
                 format!("must be finite and >= 0 (0: off), got {}", self.bc_weight),
             );
         }
-        if self.bc_weight > 0.0 && self.algorithm != Algorithm::Sac {
+        if let Some(w) = self.bc_radio_weight
+            && !(w.is_finite() && w >= 0.0)
+        {
+            return bad(
+                "bc_radio_weight",
+                format!("must be finite and >= 0 (0: no cloning of the radio), got {w}"),
+            );
+        }
+        if self.behaviour_cloning() && self.algorithm != Algorithm::Sac {
             return bad(
                 "bc_weight",
                 format!(
@@ -529,7 +548,7 @@ impl LearnerConfig {
                 ),
             );
         }
-        if self.bc_weight > 0.0 && self.demo_fraction == 0.0 {
+        if self.behaviour_cloning() && self.demo_fraction == 0.0 {
             return bad(
                 "bc_weight",
                 "clones demonstrations, but `demo_fraction` is 0: no batch holds any",
@@ -623,6 +642,11 @@ mod tests {
             ("demo_fraction = -0.1", "demo_fraction"),
             ("bc_weight = -1.0", "bc_weight"),
             ("bc_weight = 1.0", "bc_weight"),
+            ("bc_radio_weight = 2.0", "bc_weight"),
+            (
+                "demo_fraction = 0.25\nbc_radio_weight = -2.0",
+                "bc_radio_weight",
+            ),
             (
                 "algorithm = \"td3\"\ndemo_fraction = 0.25\nbc_weight = 1.0",
                 "bc_weight",

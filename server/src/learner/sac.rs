@@ -81,27 +81,26 @@ pub fn actor_loss(log_prob: &Tensor, q: &[Tensor; 2], alpha: f64) -> Tensor {
 }
 
 /// The behaviour-cloning term on demonstration rows and the share of them it clones:
-/// `β · scale · mean(m · ‖tanh μ(s) − a_demo‖² / |A|)`, `m = [q_demo > q_pi]` with the Q-filter,
-/// else 1. `mean_action` (tanh μ, with autograd) and `demo_action` are `[D, 7]`, `q_demo` and
-/// `q_pi` (no autograd) `[D, 1]`; `scale` is `mean|Q|` of the batch (TD3+BC's normalisation).
+/// `scale · mean(m · Σ_i β_i (tanh μ_i(s) − a_demo,i)² / |A|)`, `m = [q_demo > q_pi]` with the
+/// Q-filter, else 1. `mean_action` (tanh μ, with autograd) and `demo_action` are `[D, 7]`,
+/// `weights` (β_i per action dimension) `[1, 7]`, `q_demo` and `q_pi` (no autograd) `[D, 1]`;
+/// `scale` is `mean|Q|` of the batch (TD3+BC's normalisation).
 pub fn bc_loss(
     mean_action: &Tensor,
     demo_action: &Tensor,
     q_demo: &Tensor,
     q_pi: &Tensor,
     q_filter: bool,
-    weight: f64,
+    weights: &Tensor,
     scale: &Tensor,
 ) -> (Tensor, Tensor) {
-    let per_row = (mean_action - demo_action)
-        .square()
-        .mean_dim(1, true, Kind::Float);
+    let per_row = ((mean_action - demo_action).square() * weights).mean_dim(1, true, Kind::Float);
     let m = if q_filter {
         q_demo.gt_tensor(q_pi).to_kind(Kind::Float)
     } else {
         Tensor::ones_like(q_demo)
     };
-    let loss = (per_row * &m).mean(Kind::Float) * scale * weight;
+    let loss = (per_row * &m).mean(Kind::Float) * scale;
     (loss, m.mean(Kind::Float))
 }
 
@@ -138,7 +137,11 @@ pub struct Sac {
     target_entropy: f64,
     use_floor: bool,
     reward_head: RewardHead,
-    bc_weight: f64,
+    /// Any β_i > 0.
+    bc_on: bool,
+    /// β_i per action dimension, `[1, 7]`: `bc_weight` on the flight, `bc_radio_weight` (or
+    /// `bc_weight`) on the radio.
+    bc_weights: Tensor,
     bc_q_filter: bool,
     device: Device,
     actor: Actor,
@@ -178,7 +181,14 @@ impl Sac {
             target_entropy: cfg.target_entropy,
             use_floor: cfg.use_alpha_floor,
             reward_head: cfg.reward_head,
-            bc_weight: cfg.bc_weight,
+            bc_on: cfg.behaviour_cloning(),
+            bc_weights: {
+                let radio = cfg.bc_radio_weight.unwrap_or(cfg.bc_weight);
+                let w: Vec<f32> = (0..ACT_DIM)
+                    .map(|d| if d < FLIGHT_DIMS { cfg.bc_weight } else { radio } as f32)
+                    .collect();
+                Tensor::from_slice(&w).view([1, ACT_DIM]).to_device(device)
+            },
             bc_q_filter: cfg.bc_q_filter,
             device,
             actor_opt: Adam::new(&actor.p.flat, cfg.lr),
@@ -311,7 +321,7 @@ impl Learner for Sac {
         };
         let mut pi_loss = actor_loss(&pi.log_prob, &q_pi, alpha);
         // 3b. Behaviour cloning on the batch's demonstration rows (the last `demos`).
-        let (bc, accepted) = if self.bc_weight > 0.0 && batch.demos > 0 {
+        let (bc, accepted) = if self.bc_on && batch.demos > 0 {
             let (at, k) = (n - batch.demos, batch.demos);
             let rows = |x: &Tensor| x.narrow(0, at, k);
             let (q_demo, q_pi_min, scale) = tch::no_grad(|| {
@@ -328,7 +338,7 @@ impl Learner for Sac {
                 &q_demo,
                 &q_pi_min,
                 self.bc_q_filter,
-                self.bc_weight,
+                &self.bc_weights,
                 &scale,
             );
             pi_loss = pi_loss + &bc;
@@ -758,12 +768,13 @@ mod tests {
         let q_demo = t(&[3.0, 0.0], &[2, 1]);
         let q_pi = t(&[1.0, 2.0], &[2, 1]);
         let scale = Tensor::from(0.5f32);
-        let (l, m) = bc_loss(&mean, &demo, &q_demo, &q_pi, true, 2.0, &scale);
+        let two = Tensor::from_slice(&[2.0f32; 7]).view([1, 7]);
+        let (l, m) = bc_loss(&mean, &demo, &q_demo, &q_pi, true, &two, &scale);
         // mean(1·1, 0·0) · 0.5 · 2 = 0.5; one of two rows cloned.
         assert!((l.double_value(&[]) - 0.5).abs() < 1e-6);
         assert!((m.double_value(&[]) - 0.5).abs() < 1e-6);
         // Without the filter, row 2 counts too (error 0): the same loss, both rows cloned.
-        let (l, m) = bc_loss(&mean, &demo, &q_demo, &q_pi, false, 2.0, &scale);
+        let (l, m) = bc_loss(&mean, &demo, &q_demo, &q_pi, false, &two, &scale);
         assert!((l.double_value(&[]) - 0.5).abs() < 1e-6);
         assert!((m.double_value(&[]) - 1.0).abs() < 1e-6);
         // The worse demo alone: filtered out entirely.
@@ -773,10 +784,15 @@ mod tests {
             &t(&[0.0, 0.0], &[2, 1]),
             &q_pi,
             true,
-            2.0,
+            &two,
             &scale,
         );
         assert_eq!(l.double_value(&[]), 0.0);
+        // Per-dimension weights: 7 on the flight (a0 … a2), none on the radio: row 1's
+        // error counts 3 · 7 / 7 = 3, so mean(3, 0) · 0.5 = 0.75.
+        let flight = Tensor::from_slice(&[7.0f32, 7.0, 7.0, 0.0, 0.0, 0.0, 0.0]).view([1, 7]);
+        let (l, _) = bc_loss(&mean, &demo, &q_demo, &q_pi, true, &flight, &scale);
+        assert!((l.double_value(&[]) - 0.75).abs() < 1e-6);
     }
 
     /// The one-step bandit `r = −Σ_i (a_i − 0.5)²` with a quarter of each batch from
