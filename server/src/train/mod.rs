@@ -1,7 +1,9 @@
 //! `server train`: CG-SAC (paper Algorithm 1) driven by live onboard daemons over the
-//! edge link. The server never steps the world: it owns the episode counter and the
+//! edge link. The server steps no training episode: it owns the episode counter and the
 //! curriculum, sends each episode's task, learns from the transitions that come back,
-//! publishes weights every K updates, and writes metrics and checkpoints.
+//! publishes weights every K updates, and writes metrics and checkpoints. (It flies the
+//! world model itself only for validations and for a profile's planner demonstrations,
+//! [`crate::demos`].)
 //!
 //! [`profile`] is the profile schema; [`metrics`] what a run measures as it goes; this file
 //! the loop.
