@@ -76,6 +76,9 @@ pub struct LearnerCore {
     /// checkpointed: the training loop flies them again on a resume.
     demos: Option<Replay>,
     demo_buf: Vec<f32>,
+    /// Radio labels on the actor's own path (`[demonstrations] radio_relabel_episodes`):
+    /// demonstration rows too, whose flight the actor does not clone; not checkpointed.
+    radio_labels: Option<Replay>,
 }
 
 impl LearnerCore {
@@ -97,6 +100,7 @@ impl LearnerCore {
             off_policy_discarded: 0,
             demos: None,
             demo_buf: Vec::new(),
+            radio_labels: None,
             device,
             learner,
             cfg,
@@ -272,14 +276,38 @@ impl LearnerCore {
         self.demos.as_ref()
     }
 
-    /// Rows of a batch of `n` drawn from the demonstrations: `demo_fraction · n`, rounded,
-    /// at least one replay row; 0 without demonstrations.
+    /// Replaces the radio labels on the actor's own path ([`crate::demos::fly_radio_relabelled`]).
+    pub fn set_radio_labels(&mut self, labels: Replay) {
+        self.radio_labels = Some(labels);
+    }
+
+    /// The radio labels held, if any.
+    pub fn radio_labels(&self) -> Option<&Replay> {
+        self.radio_labels.as_ref()
+    }
+
+    /// Rows of a batch of `n` drawn from the demonstrations and radio labels together:
+    /// `demo_fraction · n`, rounded, at least one replay row; 0 without either.
     fn demo_rows(&self, n: usize) -> usize {
-        match &self.demos {
-            Some(d) if !d.is_empty() && self.cfg.demo_fraction > 0.0 => {
-                ((self.cfg.demo_fraction * n as f64).round() as usize).min(n.saturating_sub(1))
-            }
-            _ => 0,
+        let held = |r: &Option<Replay>| r.as_ref().map_or(0, Replay::len);
+        if held(&self.demos) + held(&self.radio_labels) > 0 && self.cfg.demo_fraction > 0.0 {
+            ((self.cfg.demo_fraction * n as f64).round() as usize).min(n.saturating_sub(1))
+        } else {
+            0
+        }
+    }
+
+    /// Of `k` demonstration rows, how many come from the radio labels: their share of the
+    /// rows held by both sets, rounded.
+    fn radio_label_rows(&self, k: usize) -> usize {
+        let held = |r: &Option<Replay>| r.as_ref().map_or(0, Replay::len);
+        let (d, r) = (held(&self.demos), held(&self.radio_labels));
+        if r == 0 {
+            0
+        } else if d == 0 {
+            k
+        } else {
+            ((k * r) as f64 / (d + r) as f64).round() as usize
         }
     }
 
@@ -294,18 +322,25 @@ impl LearnerCore {
             return Ok(Some(stats));
         }
         let n = self.cfg.batch_size;
-        let n_demo = self.demo_rows(n);
-        let batch = match (&self.demos, n_demo) {
-            (Some(demos), k) if k > 0 => {
-                // The replay's rows first, the demonstrations' last (`Batch::demos`).
+        let k = self.demo_rows(n);
+        let batch = match k {
+            k if k > 0 => {
+                // The replay's rows first, then the planner's demonstrations, the radio
+                // labels last (`Batch::demos`, `Batch::radio_only`).
+                let r = self.radio_label_rows(k);
                 let versions =
                     self.replay
                         .sample_rows(&mut self.sample_rng, n - k, &mut self.batch_buf);
-                demos.sample_rows(&mut self.sample_rng, k, &mut self.demo_buf);
-                self.batch_buf.extend_from_slice(&self.demo_buf);
+                for (set, rows) in [(&self.demos, k - r), (&self.radio_labels, r)] {
+                    if let Some(set) = set.as_ref().filter(|_| rows > 0) {
+                        set.sample_rows(&mut self.sample_rng, rows, &mut self.demo_buf);
+                        self.batch_buf.extend_from_slice(&self.demo_buf);
+                    }
+                }
                 let mut b = crate::replay::Batch::from_rows(&self.batch_buf, self.device);
                 b.versions = versions;
                 b.demos = k as i64;
+                b.radio_only = r as i64;
                 b
             }
             _ => self
@@ -580,6 +615,31 @@ mod tests {
         let s = core.update().unwrap().unwrap();
         let accepted = s.demo_accepted.unwrap();
         assert!((0.0..=1.0).contains(&accepted) && s.bc_loss >= 0.0, "{s:?}");
+        // Radio labels share the demonstration rows by how many rows each set holds.
+        assert_eq!(core.radio_label_rows(64), 0);
+        let mut labels = Replay::new(48);
+        for i in 0..48 {
+            labels.push_transition(&transition(&mut rng, i)).unwrap();
+        }
+        core.set_radio_labels(labels);
+        assert_eq!(core.radio_labels().map(Replay::len), Some(48));
+        assert_eq!(core.demo_rows(8), 2);
+        assert_eq!(core.radio_label_rows(64), 48);
+        assert_eq!(core.radio_label_rows(2), 2);
+        let s = core.update().unwrap().unwrap();
+        assert!(s.demo_accepted.is_some() && s.bc_loss >= 0.0, "{s:?}");
+        // Radio labels alone are all of the demonstration rows.
+        let mut only = LearnerCore::build(LearnerConfig {
+            demo_fraction: 0.25,
+            bc_weight: 1.0,
+            ..cfg()
+        });
+        let mut labels = Replay::new(16);
+        for i in 0..16 {
+            labels.push_transition(&transition(&mut rng, i)).unwrap();
+        }
+        only.set_radio_labels(labels);
+        assert_eq!((only.demo_rows(8), only.radio_label_rows(2)), (2, 2));
     }
 
     #[test]

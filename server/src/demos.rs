@@ -14,9 +14,10 @@
 //! on the curriculum values, and on training scenarios the actors never get.
 
 use serde::{Deserialize, Serialize};
-use shared::planner::MissionPlanner;
+use shared::planner::{MissionPlanner, with_planner_radio};
 use shared::{
-    Ablation, EpisodeMetrics, EvalSummary, Scenario, ScenarioSet, Task, UavIsacEnv, WorldConfig,
+    Ablation, Action, EpisodeMetrics, EvalSummary, Scenario, ScenarioSet, Task, UavIsacEnv,
+    WorldConfig,
 };
 
 use crate::replay::{Replay, ReplayError};
@@ -36,6 +37,13 @@ pub struct DemonstrationConfig {
     /// this far since they were flown, and once when it reaches 1 (a fraction of the
     /// curriculum, in (0, 1]).
     pub refresh_progress: f64,
+    /// Missions flown by the current actor's motion with the mission planner's radio
+    /// decision (`with_planner_radio`), for the radio alone (counts episodes; 0: none).
+    /// DAgger's idea for the radio: the labels are on the actor's own path, where its radio
+    /// is judged, not only on the planner's; these rows clone a3 … a6, never the flight.
+    pub radio_relabel_episodes: u64,
+    /// Fly those again with the then-current actor every this many wall seconds (> 0).
+    pub radio_relabel_every_s: f64,
 }
 
 impl Default for DemonstrationConfig {
@@ -45,6 +53,8 @@ impl Default for DemonstrationConfig {
             hover_steps: 10,
             cruise_mps: 0.0,
             refresh_progress: 0.1,
+            radio_relabel_episodes: 0,
+            radio_relabel_every_s: 60.0,
         }
     }
 }
@@ -78,13 +88,24 @@ impl DemonstrationConfig {
                 format!("must be a fraction of the curriculum in (0, 1], got {r}"),
             ));
         }
-        if self.episodes > MAX_EPISODES {
+        for (field, n) in [
+            ("episodes", self.episodes),
+            ("radio_relabel_episodes", self.radio_relabel_episodes),
+        ] {
+            if n > MAX_EPISODES {
+                return Err((
+                    field,
+                    format!(
+                        "at most {MAX_EPISODES} missions (each up to N_max transitions in memory), got {n}"
+                    ),
+                ));
+            }
+        }
+        let e = self.radio_relabel_every_s;
+        if !(e.is_finite() && e > 0.0) {
             return Err((
-                "episodes",
-                format!(
-                    "at most {MAX_EPISODES} missions (each up to N_max transitions in memory), got {}",
-                    self.episodes
-                ),
+                "radio_relabel_every_s",
+                format!("must be a finite number of seconds > 0, got {e}"),
             ));
         }
         Ok(())
@@ -99,6 +120,10 @@ pub const MAX_EPISODES: u64 = 100_000;
 /// any run, so they are missions the actors are not also flying.
 pub const FIRST_SCENARIO: u64 = 1 << 40;
 
+/// The actor's relabelled missions take training-set scenarios from this index on (beyond
+/// the planner's demonstrations of any run).
+pub const FIRST_RELABEL_SCENARIO: u64 = 1 << 41;
+
 /// Why demonstrations could not be flown.
 #[derive(Debug, thiserror::Error)]
 pub enum DemoError {
@@ -108,6 +133,9 @@ pub enum DemoError {
     /// A transition the replay refuses (a non-finite value).
     #[error("demonstration transition")]
     Replay(#[from] ReplayError),
+    /// The actor's parameters do not form an actor.
+    #[error("actor for the radio relabelling")]
+    Actor(#[from] crate::validation::ValidationError),
 }
 
 /// What a set of demonstrations holds.
@@ -133,13 +161,6 @@ pub fn fly_demonstrations(
     let mut env = UavIsacEnv::new(world.clone(), ablation).map_err(|e| world_err(&e))?;
     let mut metrics = EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max);
     let mut planner = cfg.planner();
-    type Row = (
-        [f32; shared::OBS_DIM],
-        [f32; shared::ACT_DIM],
-        f32,
-        [f32; shared::OBS_DIM],
-        bool,
-    );
     let mut rows: Vec<Row> = Vec::new();
     let mut reports = Vec::with_capacity(cfg.episodes as usize);
     for i in 0..cfg.episodes {
@@ -169,12 +190,93 @@ pub fn fly_demonstrations(
         }
         reports.push(metrics.report());
     }
+    Ok(DemoSet {
+        replay: rows_to_replay(&rows)?,
+        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
+    })
+}
+
+/// One transition as the replay holds it: `s`, `a`, `r`, `s'`, terminated.
+type Row = (
+    [f32; shared::OBS_DIM],
+    [f32; shared::ACT_DIM],
+    f32,
+    [f32; shared::OBS_DIM],
+    bool,
+);
+
+fn rows_to_replay(rows: &[Row]) -> Result<Replay, DemoError> {
     let mut replay = Replay::new(rows.len().max(1));
-    for (o, a, r, o2, done) in &rows {
+    for (o, a, r, o2, done) in rows {
         replay.push(o, a, *r, o2, *done, 0)?;
     }
+    Ok(replay)
+}
+
+/// Flies `episodes` missions with the mean action of `actor` for the motion (a0 … a2) and
+/// the mission planner's radio decision for that motion command
+/// ([`shared::planner::with_planner_radio`]) in `world` under `task`, on the training
+/// scenarios from `first_scenario` on, all in lockstep (one batched forward a step), full
+/// episodes. The transitions are what was flown (the planner's radio included), so the
+/// critics learn from them as from any other; the actor clones only their radio. The
+/// summary is the spec §4 one of these missions (the actor's path with the planner's radio).
+pub fn fly_radio_relabelled(
+    world: &WorldConfig,
+    ablation: Ablation,
+    task: Task,
+    actor: &crate::learner::ActorParams,
+    episodes: u64,
+    first_scenario: u64,
+) -> Result<DemoSet, DemoError> {
+    let world_err = |e: &dyn std::fmt::Display| DemoError::World(e.to_string());
+    let actor = crate::validation::BatchedActor::new(actor)?;
+    let mut flying = Vec::with_capacity(episodes as usize);
+    for i in 0..episodes {
+        let mut env = UavIsacEnv::new(world.clone(), ablation).map_err(|e| world_err(&e))?;
+        let scenario = Scenario::from_set(
+            ScenarioSet::Train,
+            first_scenario + i,
+            &world.area,
+            &world.scenario,
+        );
+        let obs = env.reset_with(scenario, task).map_err(|e| world_err(&e))?;
+        let metrics = EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max);
+        flying.push((env, metrics, obs, Vec::<Row>::new()));
+    }
+    let mut active: Vec<usize> = (0..flying.len()).collect();
+    let mut flat = Vec::with_capacity(flying.len() * shared::OBS_DIM);
+    while !active.is_empty() {
+        flat.clear();
+        for &i in &active {
+            flat.extend_from_slice(&flying[i].2);
+        }
+        let mean = actor.mean_action(&flat, active.len());
+        let mut still = Vec::with_capacity(active.len());
+        for (k, &i) in active.iter().enumerate() {
+            let (env, metrics, obs, rows) = &mut flying[i];
+            let own: Action = std::array::from_fn(|d| f64::from(mean[k * shared::ACT_DIM + d]));
+            let v_cmd = env.decode_action(&own).v_cmd_mps;
+            let action = env.action_from_world(&with_planner_radio(env, v_cmd));
+            let step = env.step(&action).map_err(|e| world_err(&e))?;
+            metrics.observe(&step);
+            rows.push((
+                *obs,
+                action.map(|a| a.clamp(-1.0, 1.0) as f32),
+                step.reward.total as f32,
+                step.obs,
+                step.terminated,
+            ));
+            *obs = step.obs;
+            if !step.terminated {
+                still.push(i);
+            }
+        }
+        active = still;
+    }
+    let reports: Vec<_> = flying.iter().map(|f| f.1.report()).collect();
+    let rows: Vec<Row> = flying.into_iter().flat_map(|f| f.3).collect();
     Ok(DemoSet {
-        replay,
+        replay: rows_to_replay(&rows)?,
         summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
     })
 }
@@ -230,6 +332,74 @@ mod tests {
     }
 
     #[test]
+    fn radio_labels_fly_the_actors_motion_with_the_planners_radio() {
+        let world = Preset::EfficientTimePriced.world();
+        let task = Task::final_for(&world);
+        let params = crate::core::LearnerCore::build(crate::config::LearnerConfig {
+            hidden: 32,
+            device: crate::config::DeviceSpec::Cpu,
+            threads: 1,
+            ..Default::default()
+        })
+        .learner()
+        .actor_params()
+        .unwrap();
+        let first = FIRST_RELABEL_SCENARIO;
+        let d = fly_radio_relabelled(&world, Ablation::None, task, &params, 3, first).unwrap();
+        assert_eq!(d.summary.episodes, 3);
+        let st = d.replay.state();
+        let rows: Vec<&[f32]> = st.rows.chunks(crate::replay::ROW).collect();
+        let done = rows
+            .iter()
+            .filter(|r| r[crate::replay::COL_DONE] == 1.0)
+            .count();
+        assert_eq!(done, 3);
+        // Each mission's first row, replayed by hand: the actor's motion command with the
+        // planner's radio for it, in the preset's action frame.
+        let actor = crate::validation::BatchedActor::new(&params).unwrap();
+        let mut at = 0;
+        for i in 0..3 {
+            let mut env = UavIsacEnv::new(world.clone(), Ablation::None).unwrap();
+            let sc =
+                Scenario::from_set(ScenarioSet::Train, first + i, &world.area, &world.scenario);
+            let obs = env.reset_with(sc, task).unwrap();
+            let row = rows[at];
+            assert_eq!(&row[..shared::OBS_DIM], &obs[..]);
+            let mean = actor.mean_action(&obs, 1);
+            let own: Action = std::array::from_fn(|k| f64::from(mean[k]));
+            let want =
+                env.action_from_world(&with_planner_radio(&env, env.decode_action(&own).v_cmd_mps));
+            let got = &row[shared::OBS_DIM..shared::OBS_DIM + shared::ACT_DIM];
+            for k in 0..shared::ACT_DIM {
+                assert!(
+                    (f64::from(got[k]) - want[k].clamp(-1.0, 1.0)).abs() < 1e-5,
+                    "{k}: {got:?} vs {want:?}"
+                );
+            }
+            // The motion is the actor's own (up to the frame round trip)…
+            for k in 0..3 {
+                assert!((got[k] - mean[k]).abs() < 1e-4, "{k}: {got:?} vs {mean:?}");
+            }
+            // …the allocation the planner's: everything to one CU.
+            assert_eq!(
+                got[4..7].iter().filter(|&&a| a == 1.0).count(),
+                1,
+                "{got:?}"
+            );
+            // The next mission starts after this one's terminal row.
+            at += rows[at..]
+                .iter()
+                .position(|r| r[crate::replay::COL_DONE] == 1.0)
+                .unwrap()
+                + 1;
+        }
+        assert_eq!(at, rows.len());
+        // Deterministic for the same actor and scenarios.
+        let again = fly_radio_relabelled(&world, Ablation::None, task, &params, 3, first).unwrap();
+        assert_eq!(again.replay.state().rows, st.rows);
+    }
+
+    #[test]
     fn bad_settings_are_named() {
         for (cfg, field) in [
             (
@@ -252,6 +422,20 @@ mod tests {
                     ..Default::default()
                 },
                 "episodes",
+            ),
+            (
+                DemonstrationConfig {
+                    radio_relabel_episodes: MAX_EPISODES + 1,
+                    ..Default::default()
+                },
+                "radio_relabel_episodes",
+            ),
+            (
+                DemonstrationConfig {
+                    radio_relabel_every_s: 0.0,
+                    ..Default::default()
+                },
+                "radio_relabel_every_s",
             ),
         ] {
             assert_eq!(cfg.validate().unwrap_err().0, field);

@@ -45,6 +45,9 @@ pub struct Batch {
     /// The last this many rows are demonstrations (the mission planner's), not the actors'
     /// experience: what a behaviour-cloning term learns from. 0 in a plain replay batch.
     pub demos: i64,
+    /// Of those, the last this many are radio labels on the actor's own path: their flight
+    /// is the actor's, so only their radio (a3 … a6) is cloned.
+    pub radio_only: i64,
 }
 
 impl Batch {
@@ -57,6 +60,7 @@ impl Batch {
                 .to_device(device),
             versions: (0, 0),
             demos: 0,
+            radio_only: 0,
         }
     }
     /// Batch size B.

@@ -28,12 +28,12 @@ pub enum ValidationError {
 }
 
 /// The actor's layers as tensors: per layer the transposed weight `[in, out]` and bias.
-struct BatchedActor {
+pub(crate) struct BatchedActor {
     layers: Vec<(Tensor, Tensor)>,
 }
 
 impl BatchedActor {
-    fn new(p: &ActorParams) -> Result<Self, ValidationError> {
+    pub(crate) fn new(p: &ActorParams) -> Result<Self, ValidationError> {
         let sizes = &p.layer_sizes;
         let mut layers = Vec::new();
         let mut at = 0usize;
@@ -72,7 +72,7 @@ impl BatchedActor {
     }
 
     /// `tanh(μ(s))` for a batch of observations `[B, 22]` → `[B, 7]`.
-    fn mean_action(&self, obs: &[f32], batch: usize) -> Vec<f32> {
+    pub(crate) fn mean_action(&self, obs: &[f32], batch: usize) -> Vec<f32> {
         tch::no_grad(|| {
             let mut x = Tensor::from_slice(obs).view([batch as i64, shared::OBS_DIM as i64]);
             let last = self.layers.len() - 1;

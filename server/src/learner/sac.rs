@@ -83,7 +83,7 @@ pub fn actor_loss(log_prob: &Tensor, q: &[Tensor; 2], alpha: f64) -> Tensor {
 /// The behaviour-cloning term on demonstration rows and the share of them it clones:
 /// `scale · mean(m · Σ_i β_i (tanh μ_i(s) − a_demo,i)² / |A|)`, `m = [q_demo > q_pi]` with the
 /// Q-filter, else 1. `mean_action` (tanh μ, with autograd) and `demo_action` are `[D, 7]`,
-/// `weights` (β_i per action dimension) `[1, 7]`, `q_demo` and `q_pi` (no autograd) `[D, 1]`;
+/// `weights` (β_i per action dimension) `[1, 7]`, or per row `[D, 7]`, `q_demo` and `q_pi` (no autograd) `[D, 1]`;
 /// `scale` is `mean|Q|` of the batch (TD3+BC's normalisation).
 pub fn bc_loss(
     mean_action: &Tensor,
@@ -142,6 +142,8 @@ pub struct Sac {
     /// β_i per action dimension, `[1, 7]`: `bc_weight` on the flight, `bc_radio_weight` (or
     /// `bc_weight`) on the radio.
     bc_weights: Tensor,
+    /// `bc_weights` with the flight's β set to 0: radio-label rows (`Batch::radio_only`).
+    bc_radio_only_weights: Tensor,
     bc_q_filter: bool,
     device: Device,
     actor: Actor,
@@ -186,6 +188,13 @@ impl Sac {
                 let radio = cfg.bc_radio_weight.unwrap_or(cfg.bc_weight);
                 let w: Vec<f32> = (0..ACT_DIM)
                     .map(|d| if d < FLIGHT_DIMS { cfg.bc_weight } else { radio } as f32)
+                    .collect();
+                Tensor::from_slice(&w).view([1, ACT_DIM]).to_device(device)
+            },
+            bc_radio_only_weights: {
+                let radio = cfg.bc_radio_weight.unwrap_or(cfg.bc_weight);
+                let w: Vec<f32> = (0..ACT_DIM)
+                    .map(|d| if d < FLIGHT_DIMS { 0.0 } else { radio } as f32)
                     .collect();
                 Tensor::from_slice(&w).view([1, ACT_DIM]).to_device(device)
             },
@@ -332,13 +341,26 @@ impl Learner for Sac {
                     q_pi_min.abs().mean(Kind::Float),
                 )
             });
+            // Radio-label rows last: their flight is the actor's own, not cloned.
+            let r = batch.radio_only.clamp(0, k);
+            let weights = if r > 0 {
+                Tensor::cat(
+                    &[
+                        self.bc_weights.expand([k - r, ACT_DIM], false),
+                        self.bc_radio_only_weights.expand([r, ACT_DIM], false),
+                    ],
+                    0,
+                )
+            } else {
+                self.bc_weights.shallow_clone()
+            };
             let (bc, accepted) = bc_loss(
                 &rows(&pi_mean).tanh(),
                 &rows(&batch.action()),
                 &q_demo,
                 &q_pi_min,
                 self.bc_q_filter,
-                &self.bc_weights,
+                &weights,
                 &scale,
             );
             pi_loss = pi_loss + &bc;
@@ -796,8 +818,14 @@ mod tests {
     }
 
     /// The one-step bandit `r = −Σ_i (a_i − 0.5)²` with a quarter of each batch from
-    /// demonstrations that all take `demo_action`; the mean action over fresh states.
-    fn bandit_with_demonstrations(demo_action: f32, bc_q_filter: bool) -> f64 {
+    /// demonstrations that all take `demo_action` (radio labels, `Batch::radio_only`, with
+    /// `radio_only`); the mean action over fresh states, of the flight (a0 … a2) and of the
+    /// radio (a3 … a6).
+    fn bandit_with_demonstrations(
+        demo_action: f32,
+        bc_q_filter: bool,
+        radio_only: bool,
+    ) -> (f64, f64) {
         tch::set_num_threads(1);
         let reward = |a: &[f32; 7]| -a.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f32>();
         let mut rng = Rng::new(12);
@@ -832,6 +860,7 @@ mod tests {
             buf.extend_from_slice(&demo_buf);
             let mut b = Batch::from_rows(&buf, Device::Cpu);
             b.demos = 32;
+            b.radio_only = if radio_only { 32 } else { 0 };
             let s = sac.update(&b).unwrap();
             accepted = s.demo_accepted.unwrap();
             assert!(s.bc_loss.is_finite() && s.bc_loss >= 0.0, "{s:?}");
@@ -842,26 +871,53 @@ mod tests {
         }
         let mut o = vec![0.0f32; 64 * 22];
         rng.fill_normal(&mut o);
-        sac.actor()
-            .mean_action(&t(&o, &[64, 22]))
-            .mean(Kind::Float)
-            .double_value(&[])
+        let mean = sac.actor().mean_action(&t(&o, &[64, 22]));
+        let part = |from: i64, len: i64| {
+            mean.narrow(1, from, len)
+                .mean(Kind::Float)
+                .double_value(&[])
+        };
+        (
+            part(0, FLIGHT_DIMS),
+            part(FLIGHT_DIMS, ACT_DIM - FLIGHT_DIMS),
+        )
+    }
+
+    /// Both parts' mean action, weighted by their dimensions.
+    fn bandit_mean(demo_action: f32, bc_q_filter: bool) -> f64 {
+        let (f, r) = bandit_with_demonstrations(demo_action, bc_q_filter, false);
+        (f * FLIGHT_DIMS as f64 + r * (ACT_DIM - FLIGHT_DIMS) as f64) / ACT_DIM as f64
     }
 
     #[test]
     fn behaviour_cloning_pulls_the_actor_to_the_demonstrations_unless_the_q_filter_knows_better() {
         // The Q-filter lets it learn the reward's optimum despite demonstrations of −0.5.
-        let filtered = bandit_with_demonstrations(-0.5, true);
+        let filtered = bandit_mean(-0.5, true);
         // Unfiltered, the same BC term pulls the actor well towards the worse −0.5.
-        let cloned = bandit_with_demonstrations(-0.5, false);
+        let cloned = bandit_mean(-0.5, false);
         assert!((filtered - 0.5).abs() < 0.2, "mean action {filtered}");
         assert!(
             cloned < filtered - 0.2,
             "mean action {cloned} vs {filtered}"
         );
         // A demonstration of the optimum is cloned and learned.
-        let good = bandit_with_demonstrations(0.5, true);
+        let good = bandit_mean(0.5, true);
         assert!((good - 0.5).abs() < 0.15, "mean action {good}");
+    }
+
+    #[test]
+    fn radio_labels_clone_the_radio_and_leave_the_flight_to_the_critics() {
+        // Unfiltered demonstrations of −0.5 on every dimension, as radio labels: the radio
+        // is pulled towards −0.5 as plain demonstrations pull it, the flight learns the
+        // reward's optimum 0.5 as without any demonstrations.
+        let (flight, radio) = bandit_with_demonstrations(-0.5, false, true);
+        let (_, radio_plain) = bandit_with_demonstrations(-0.5, false, false);
+        assert!((flight - 0.5).abs() < 0.2, "flight {flight}");
+        assert!(radio < flight - 0.2, "radio {radio} vs flight {flight}");
+        assert!(
+            (radio - radio_plain).abs() < 0.15,
+            "{radio} vs {radio_plain}"
+        );
     }
 
     #[test]

@@ -289,6 +289,38 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         demo_progress = progress(episode, &core);
         fly_demos(&mut core, demo_progress, demo_generation)?;
     }
+    // Radio labels on the current actor's own path (`radio_relabel_episodes`): flown now and
+    // again every `radio_relabel_every_s`, each time with the then-current actor and task.
+    let mut relabel_generation = 0u64;
+    let relabel = |core: &mut LearnerCore, c: f64, generation: u64| -> Result<(), TrainError> {
+        let task = profile.curriculum.task_at_progress(c, &profile.task);
+        let n = demo_cfg.radio_relabel_episodes;
+        let first = crate::demos::FIRST_RELABEL_SCENARIO + generation * n;
+        let params = core.learner().actor_params().map_err(CoreError::from)?;
+        let d = crate::demos::fly_radio_relabelled(&world, ablation, task, &params, n, first)
+            .map_err(|e| TrainError::Profile {
+                path: "<demonstrations>".into(),
+                source: Box::new(e),
+            })?;
+        tracing::info!(
+            generation,
+            curriculum_progress = c,
+            missions = d.summary.episodes,
+            transitions = d.replay.len(),
+            completion = d.summary.completion_rate,
+            steps_completed = d.summary.mean_steps_completed,
+            ee_completed_mbit_per_j = d.summary.mean_ee_completed_mbit_per_j,
+            "radio labels flown: the actor's path with the mission planner's radio"
+        );
+        core.set_radio_labels(d.replay);
+        Ok(())
+    };
+    let relabel_every = std::time::Duration::from_secs_f64(demo_cfg.radio_relabel_every_s);
+    let mut relabelled_at = std::time::Instant::now();
+    if demo_cfg.radio_relabel_episodes > 0 {
+        let c = progress(episode, &core);
+        relabel(&mut core, c, relabel_generation)?;
+    }
     link.publish_weights(core.publish_weights()?);
     let mut exploration = core.exploration();
     link.publish_task(task_config(
@@ -650,6 +682,11 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 demo_generation += 1;
                 demo_progress = c;
                 fly_demos(&mut core, c, demo_generation)?;
+            }
+            if demo_cfg.radio_relabel_episodes > 0 && relabelled_at.elapsed() >= relabel_every {
+                relabel_generation += 1;
+                relabelled_at = std::time::Instant::now();
+                relabel(&mut core, c, relabel_generation)?;
             }
             core.begin_episode(c, &profile.curriculum);
             lr = core.set_run_fraction(run_fraction(episode, &core));

@@ -166,12 +166,14 @@ impl TrainProfile {
                 match field {
                     "cruise_mps" => "demonstrations.cruise_mps",
                     "refresh_progress" => "demonstrations.refresh_progress",
+                    "radio_relabel_episodes" => "demonstrations.radio_relabel_episodes",
+                    "radio_relabel_every_s" => "demonstrations.radio_relabel_every_s",
                     _ => "demonstrations.episodes",
                 },
                 reason,
             )
         })?;
-        if self.learner.demo_fraction > 0.0 && demos.episodes == 0 {
+        if self.learner.demo_fraction > 0.0 && demos.episodes + demos.radio_relabel_episodes == 0 {
             return Err(bad(
                 "demonstrations.episodes",
                 format!(
@@ -180,12 +182,25 @@ impl TrainProfile {
                 ),
             ));
         }
-        if demos.episodes > 0 && self.learner.demo_fraction == 0.0 {
+        let flown = demos.episodes + demos.radio_relabel_episodes;
+        if flown > 0 && self.learner.demo_fraction == 0.0 {
             return Err(bad(
                 "learner.demo_fraction",
                 format!(
-                    "is 0: the {} demonstration missions would be flown and never learned from",
-                    demos.episodes
+                    "is 0: the {flown} demonstration missions would be flown and never learned from"
+                ),
+            ));
+        }
+        let radio_beta = self
+            .learner
+            .bc_radio_weight
+            .unwrap_or(self.learner.bc_weight);
+        if demos.radio_relabel_episodes > 0 && radio_beta <= 0.0 {
+            return Err(bad(
+                "learner.bc_radio_weight",
+                format!(
+                    "is 0 (or unset with `bc_weight` 0): the {} radio-relabelled missions would never be cloned",
+                    demos.radio_relabel_episodes
                 ),
             ));
         }
@@ -264,6 +279,18 @@ mod tests {
                 "demonstrations.refresh_progress",
             ),
             ("[demonstrations]\nepisode = 10\n", "episode"),
+            (
+                "[demonstrations]\nradio_relabel_episodes = 10\n",
+                "learner.demo_fraction",
+            ),
+            (
+                "[learner]\ndemo_fraction = 0.25\n[demonstrations]\nradio_relabel_episodes = 10\n",
+                "learner.bc_radio_weight",
+            ),
+            (
+                "[learner]\ndemo_fraction = 0.25\nbc_weight = 1.0\n[demonstrations]\nradio_relabel_episodes = 10\nradio_relabel_every_s = -1.0\n",
+                "demonstrations.radio_relabel_every_s",
+            ),
         ] {
             let e = TrainProfile::from_toml(text).unwrap_err();
             let msg = format!("{:#}", anyhow::Error::from(e));
@@ -277,6 +304,12 @@ mod tests {
             (p.demonstrations.episodes, p.demonstrations.hover_steps),
             (10, 10)
         );
+        // Radio labels alone are demonstrations enough for the batch share.
+        let p = TrainProfile::from_toml(
+            "[learner]\ndemo_fraction = 0.25\nbc_radio_weight = 4.0\n[demonstrations]\nradio_relabel_episodes = 10\n",
+        )
+        .unwrap();
+        assert_eq!(p.demonstrations.radio_relabel_episodes, 10);
     }
 }
 
