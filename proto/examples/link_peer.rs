@@ -228,6 +228,22 @@ fn server(
             break;
         }
     }
+    // Transitions and summaries are separate services: the last transitions a daemon sent
+    // before its DONE summary may still be queued when DONE is read. Take them in before
+    // the final count (a busy machine showed 1824 of 2000 without this).
+    loop {
+        buf.clear();
+        match link.drain_transitions(&mut buf) {
+            Ok(0) => break,
+            Ok(_) => {}
+            Err(e) => {
+                rejects += 1;
+                if rejects <= 5 {
+                    say!("REJECT {e}");
+                }
+            }
+        }
+    }
     server_stats(&link, "FINAL", summaries, telemetry);
     Ok(())
 }
