@@ -265,21 +265,13 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let fly_demos = |core: &mut LearnerCore, c: f64, generation: u64| -> Result<(), TrainError> {
         let task = profile.curriculum.task_at_progress(c, &profile.task);
         let first = crate::demos::FIRST_SCENARIO + generation * demo_cfg.episodes;
-        let d = crate::demos::fly_demonstrations(&world, ablation, task, demo_cfg, first).map_err(
-            |e| TrainError::Profile {
-                path: "<demonstrations>".into(),
-                source: Box::new(e),
-            },
-        )?;
-        tracing::info!(
+        let d = crate::demos::fly_demonstrations(&world, ablation, task, demo_cfg, first)
+            .map_err(demo_error)?;
+        log_demo_set(
+            &d,
             generation,
-            curriculum_progress = c,
-            missions = d.summary.episodes,
-            transitions = d.replay.len(),
-            completion = d.summary.completion_rate,
-            steps_completed = d.summary.mean_steps_completed,
-            ee_completed_mbit_per_j = d.summary.mean_ee_completed_mbit_per_j,
-            "demonstrations flown by the mission planner"
+            c,
+            "demonstrations flown by the mission planner",
         );
         core.set_demonstrations(d.replay);
         Ok(())
@@ -298,20 +290,9 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         let first = crate::demos::FIRST_RELABEL_SCENARIO + generation * n;
         let params = core.learner().actor_params().map_err(CoreError::from)?;
         let d = crate::demos::fly_radio_relabelled(&world, ablation, task, &params, n, first)
-            .map_err(|e| TrainError::Profile {
-                path: "<demonstrations>".into(),
-                source: Box::new(e),
-            })?;
-        tracing::info!(
-            generation,
-            curriculum_progress = c,
-            missions = d.summary.episodes,
-            transitions = d.replay.len(),
-            completion = d.summary.completion_rate,
-            steps_completed = d.summary.mean_steps_completed,
-            ee_completed_mbit_per_j = d.summary.mean_ee_completed_mbit_per_j,
-            "radio labels flown: the actor's path with the mission planner's radio"
-        );
+            .map_err(demo_error)?;
+        let what = "radio labels flown: the actor's path with the mission planner's radio";
+        log_demo_set(&d, generation, c, what);
         core.set_radio_labels(d.replay);
         Ok(())
     };
@@ -755,6 +736,28 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         actor_path,
         checkpoint_dir: ckpt_dir,
     })
+}
+
+/// A demonstration set that could not be flown, as a training error.
+fn demo_error(e: crate::demos::DemoError) -> TrainError {
+    TrainError::Profile {
+        path: "<demonstrations>".into(),
+        source: Box::new(e),
+    }
+}
+
+/// Logs what a demonstration set holds (`what` says which set).
+fn log_demo_set(d: &crate::demos::DemoSet, generation: u64, c: f64, what: &str) {
+    tracing::info!(
+        generation,
+        curriculum_progress = c,
+        missions = d.summary.episodes,
+        transitions = d.replay.len(),
+        completion = d.summary.completion_rate,
+        steps_completed = d.summary.mean_steps_completed,
+        ee_completed_mbit_per_j = d.summary.mean_ee_completed_mbit_per_j,
+        "{what}"
+    );
 }
 
 #[cfg(test)]
