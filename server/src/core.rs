@@ -323,29 +323,27 @@ impl LearnerCore {
         }
         let n = self.cfg.batch_size;
         let k = self.demo_rows(n);
-        let batch = match k {
-            k if k > 0 => {
-                // The replay's rows first, then the planner's demonstrations, the radio
-                // labels last (`Batch::demos`, `Batch::radio_only`).
-                let r = self.radio_label_rows(k);
-                let versions =
-                    self.replay
-                        .sample_rows(&mut self.sample_rng, n - k, &mut self.batch_buf);
-                for (set, rows) in [(&self.demos, k - r), (&self.radio_labels, r)] {
-                    if let Some(set) = set.as_ref().filter(|_| rows > 0) {
-                        set.sample_rows(&mut self.sample_rng, rows, &mut self.demo_buf);
-                        self.batch_buf.extend_from_slice(&self.demo_buf);
-                    }
+        let batch = if k > 0 {
+            // The replay's rows first, then the planner's demonstrations, the radio labels
+            // last (`Batch::demos`, `Batch::radio_only`).
+            let r = self.radio_label_rows(k);
+            let versions =
+                self.replay
+                    .sample_rows(&mut self.sample_rng, n - k, &mut self.batch_buf);
+            for (set, rows) in [(&self.demos, k - r), (&self.radio_labels, r)] {
+                if let Some(set) = set.as_ref().filter(|_| rows > 0) {
+                    set.sample_rows(&mut self.sample_rng, rows, &mut self.demo_buf);
+                    self.batch_buf.extend_from_slice(&self.demo_buf);
                 }
-                let mut b = crate::replay::Batch::from_rows(&self.batch_buf, self.device);
-                b.versions = versions;
-                b.demos = k as i64;
-                b.radio_only = r as i64;
-                b
             }
-            _ => self
-                .replay
-                .sample(&mut self.sample_rng, n, self.device, &mut self.batch_buf),
+            let mut b = crate::replay::Batch::from_rows(&self.batch_buf, self.device);
+            b.versions = versions;
+            b.demos = k as i64;
+            b.radio_only = r as i64;
+            b
+        } else {
+            self.replay
+                .sample(&mut self.sample_rng, n, self.device, &mut self.batch_buf)
         };
         self.limiter.on_sample(n as u64);
         Ok(Some(self.learner.update(&batch)?))

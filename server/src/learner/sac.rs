@@ -83,8 +83,8 @@ pub fn actor_loss(log_prob: &Tensor, q: &[Tensor; 2], alpha: f64) -> Tensor {
 /// The behaviour-cloning term on demonstration rows and the share of them it clones:
 /// `scale · mean(m · Σ_i β_i (tanh μ_i(s) − a_demo,i)² / |A|)`, `m = [q_demo > q_pi]` with the
 /// Q-filter, else 1. `mean_action` (tanh μ, with autograd) and `demo_action` are `[D, 7]`,
-/// `weights` (β_i per action dimension) `[1, 7]`, or per row `[D, 7]`, `q_demo` and `q_pi` (no autograd) `[D, 1]`;
-/// `scale` is `mean|Q|` of the batch (TD3+BC's normalisation).
+/// `weights` (β_i per action dimension) `[1, 7]` or per row `[D, 7]`, `q_demo` and `q_pi`
+/// (no autograd) `[D, 1]`; `scale` is `mean|Q|` of the batch (TD3+BC's normalisation).
 pub fn bc_loss(
     mean_action: &Tensor,
     demo_action: &Tensor,
