@@ -254,14 +254,18 @@ fn server_killed_mid_stream_restarts_and_every_transition_is_accounted_for() {
         &["server", "--run-ms", "20000", "--print-batches"],
     );
     s1.wait_for("READY", T, |l| l.starts_with("READY"));
-    let count = 30_000u64;
+    // 8 s of sending at 10 kHz: the stream must outlast what the checks below allow for
+    // noticing the death and for the new server's weights (3 s each) after the kill at
+    // 8000, or on a busy machine server-2 comes up after the onboard has sent its last
+    // transition and sees no stream at all (seen once with 30 000).
+    let count = 80_000u64;
     let mut o = Peer::spawn(
         "onboard",
         &fleet,
         &[
             "onboard",
             "--count",
-            "30000",
+            "80000",
             "--rate-hz",
             "10000",
             "--linger-ms",
