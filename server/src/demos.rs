@@ -14,7 +14,7 @@
 //! on the curriculum values, and on training scenarios the actors never get.
 
 use serde::{Deserialize, Serialize};
-use shared::planner::{MissionPlanner, with_planner_radio};
+use shared::planner::{MissionPlanner, SENSING_MARGIN, with_planner_radio_margin};
 use shared::{
     Ablation, Action, EpisodeMetrics, EvalSummary, Scenario, ScenarioSet, Task, UavIsacEnv,
     WorldConfig,
@@ -44,6 +44,11 @@ pub struct DemonstrationConfig {
     pub radio_relabel_episodes: u64,
     /// Fly those again with the then-current actor every this many wall seconds (> 0).
     pub radio_relabel_every_s: f64,
+    /// The planner's factor on the sensing power that exactly meets Γ for a tracked target,
+    /// in the demonstrations and the radio labels (≥ 1; the evaluation suite's planner: 1.1).
+    /// A clone of "just enough" lands below Γ about as often as above (README "Making it
+    /// learn", step 16), a clone of a margin above it mostly above.
+    pub sensing_margin: f64,
 }
 
 impl Default for DemonstrationConfig {
@@ -55,6 +60,7 @@ impl Default for DemonstrationConfig {
             refresh_progress: 0.1,
             radio_relabel_episodes: 0,
             radio_relabel_every_s: 60.0,
+            sensing_margin: SENSING_MARGIN,
         }
     }
 }
@@ -62,7 +68,7 @@ impl Default for DemonstrationConfig {
 impl DemonstrationConfig {
     /// The planner these settings describe.
     pub fn planner(&self) -> MissionPlanner {
-        let p = MissionPlanner::new(self.hover_steps);
+        let p = MissionPlanner::new(self.hover_steps).with_sensing_margin(self.sensing_margin);
         if self.cruise_mps > 0.0 {
             p.with_cruise_speed(self.cruise_mps)
         } else {
@@ -101,6 +107,15 @@ impl DemonstrationConfig {
                 ));
             }
         }
+        let m = self.sensing_margin;
+        if !(m.is_finite() && (1.0..=MAX_SENSING_MARGIN).contains(&m)) {
+            return Err((
+                "sensing_margin",
+                format!(
+                    "must be a factor in [1, {MAX_SENSING_MARGIN}] on the power that just meets Γ, got {m}"
+                ),
+            ));
+        }
         let e = self.radio_relabel_every_s;
         if !(e.is_finite() && e > 0.0) {
             return Err((
@@ -115,6 +130,10 @@ impl DemonstrationConfig {
 /// Most demonstration missions a profile may ask for (≈ 100 transitions of 212 bytes each:
 /// 2 GB at this many).
 pub const MAX_EPISODES: u64 = 100_000;
+
+/// Largest sensing margin a profile may ask for (a bound that catches a percentage written
+/// for a factor; the labels are capped at P_max anyway).
+pub const MAX_SENSING_MARGIN: f64 = 100.0;
 
 /// Demonstrations take training-set scenarios from this index on, far beyond the episodes of
 /// any run, so they are missions the actors are not also flying.
@@ -214,8 +233,9 @@ fn rows_to_replay(rows: &[Row]) -> Result<Replay, DemoError> {
 }
 
 /// Flies `episodes` missions with the mean action of `actor` for the motion (a0 … a2) and
-/// the mission planner's radio decision for that motion command
-/// ([`shared::planner::with_planner_radio`]) in `world` under `task`, on the training
+/// the mission planner's radio decision for that motion command, with `sensing_margin` times
+/// the sensing power that meets Γ ([`shared::planner::with_planner_radio_margin`]) in
+/// `world` under `task`, on the training
 /// scenarios from `first_scenario` on, all in lockstep (one batched forward a step), full
 /// episodes. The transitions are what was flown (the planner's radio included), so the
 /// critics learn from them as from any other; the actor clones only their radio. The
@@ -227,6 +247,7 @@ pub fn fly_radio_relabelled(
     actor: &crate::learner::ActorParams,
     episodes: u64,
     first_scenario: u64,
+    sensing_margin: f64,
 ) -> Result<DemoSet, DemoError> {
     let world_err = |e: &dyn std::fmt::Display| DemoError::World(e.to_string());
     let actor = crate::validation::BatchedActor::new(actor)?;
@@ -256,7 +277,8 @@ pub fn fly_radio_relabelled(
             let (env, metrics, obs, rows) = &mut flying[i];
             let own: Action = std::array::from_fn(|d| f64::from(mean[k * shared::ACT_DIM + d]));
             let v_cmd = env.decode_action(&own).v_cmd_mps;
-            let action = env.action_from_world(&with_planner_radio(env, v_cmd));
+            let action =
+                env.action_from_world(&with_planner_radio_margin(env, v_cmd, sensing_margin));
             let step = env.step(&action).map_err(|e| world_err(&e))?;
             metrics.observe(&step);
             rows.push((
@@ -285,6 +307,7 @@ pub fn fly_radio_relabelled(
 mod tests {
     use super::*;
     use shared::Preset;
+    use shared::planner::with_planner_radio;
 
     #[test]
     fn demonstrations_are_the_planners_missions_as_transitions() {
@@ -313,6 +336,32 @@ mod tests {
         // Deterministic, and another first scenario flies other missions.
         let again = fly_demonstrations(&world, Ablation::None, task, &cfg, FIRST_SCENARIO).unwrap();
         assert_eq!(again.replay.state().rows, st.rows);
+        // A sensing margin moves the sensing share a3 near the targets (and the rewards with
+        // it) and nothing else: the same path, every target still sensed.
+        let margin = DemonstrationConfig {
+            sensing_margin: 2.0,
+            ..cfg.clone()
+        };
+        let m = fly_demonstrations(&world, Ablation::None, task, &margin, FIRST_SCENARIO).unwrap();
+        assert_eq!(m.summary.sensing_satisfaction, Some(1.0));
+        let (plain, more) = (st.rows.clone(), m.replay.state().rows);
+        assert_eq!(plain.len(), more.len());
+        let a3 = shared::OBS_DIM + 3;
+        let mut raised = 0;
+        for (p, q) in plain
+            .chunks(crate::replay::ROW)
+            .zip(more.chunks(crate::replay::ROW))
+        {
+            for k in 0..crate::replay::ROW {
+                if k != a3 && k != crate::replay::COL_REWARD {
+                    assert_eq!(p[k], q[k], "column {k}");
+                }
+            }
+            // A lower a3 is a larger sensing share.
+            assert!(q[a3] <= p[a3], "{} vs {}", q[a3], p[a3]);
+            raised += usize::from(q[a3] < p[a3]);
+        }
+        assert!(raised >= 3 * 4, "{raised} rows with more sensing power");
         let other =
             fly_demonstrations(&world, Ablation::None, task, &cfg, FIRST_SCENARIO + 4).unwrap();
         assert_ne!(other.replay.state().rows, st.rows);
@@ -345,7 +394,16 @@ mod tests {
         .actor_params()
         .unwrap();
         let first = FIRST_RELABEL_SCENARIO;
-        let d = fly_radio_relabelled(&world, Ablation::None, task, &params, 3, first).unwrap();
+        let d = fly_radio_relabelled(
+            &world,
+            Ablation::None,
+            task,
+            &params,
+            3,
+            first,
+            SENSING_MARGIN,
+        )
+        .unwrap();
         assert_eq!(d.summary.episodes, 3);
         let st = d.replay.state();
         let rows: Vec<&[f32]> = st.rows.chunks(crate::replay::ROW).collect();
@@ -395,7 +453,16 @@ mod tests {
         }
         assert_eq!(at, rows.len());
         // Deterministic for the same actor and scenarios.
-        let again = fly_radio_relabelled(&world, Ablation::None, task, &params, 3, first).unwrap();
+        let again = fly_radio_relabelled(
+            &world,
+            Ablation::None,
+            task,
+            &params,
+            3,
+            first,
+            SENSING_MARGIN,
+        )
+        .unwrap();
         assert_eq!(again.replay.state().rows, st.rows);
     }
 
@@ -429,6 +496,20 @@ mod tests {
                     ..Default::default()
                 },
                 "radio_relabel_episodes",
+            ),
+            (
+                DemonstrationConfig {
+                    sensing_margin: 0.9,
+                    ..Default::default()
+                },
+                "sensing_margin",
+            ),
+            (
+                DemonstrationConfig {
+                    sensing_margin: f64::NAN,
+                    ..Default::default()
+                },
+                "sensing_margin",
             ),
             (
                 DemonstrationConfig {

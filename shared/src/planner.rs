@@ -84,10 +84,13 @@ pub struct MissionPlanner {
     served_seen: [bool; NUM_NODES],
     /// (CU being hovered over, steps left).
     hover: Option<(usize, u32)>,
+    /// Factor on the sensing power that exactly meets Γ at the predicted distance.
+    sensing_margin: f64,
 }
 
-/// Margin on the sensing power over what exactly meets Γ at the predicted distance.
-const SENSING_MARGIN: f64 = 1.1;
+/// The planner's factor on the sensing power that exactly meets Γ at the predicted distance
+/// (the evaluation suite's planner).
+pub const SENSING_MARGIN: f64 = 1.1;
 
 impl MissionPlanner {
     pub fn new(hover_steps: u32) -> Self {
@@ -97,6 +100,7 @@ impl MissionPlanner {
             order: [0, 1, 2, 3, 4, 5],
             served_seen: [false; NUM_NODES],
             hover: None,
+            sensing_margin: SENSING_MARGIN,
         }
     }
 
@@ -117,6 +121,27 @@ impl MissionPlanner {
         );
         self.cruise_mps = Some(cruise_mps);
         self
+    }
+
+    /// The same planner giving a tracked target `sensing_margin` times the sensing power that
+    /// exactly meets Γ instead of [`SENSING_MARGIN`] times (capped at P_max). For
+    /// demonstrations a learner clones: a clone of "just enough" lands below Γ about as
+    /// often as above, a clone of twice that mostly above (README "Making it learn", step 17).
+    ///
+    /// Panics unless `sensing_margin` is finite and ≥ 1 (a caller's bug; profiles are
+    /// checked before they get here).
+    pub fn with_sensing_margin(mut self, sensing_margin: f64) -> Self {
+        assert!(
+            sensing_margin.is_finite() && sensing_margin >= 1.0,
+            "MissionPlanner::with_sensing_margin: the margin must be a finite factor >= 1, got {sensing_margin}"
+        );
+        self.sensing_margin = sensing_margin;
+        self
+    }
+
+    /// Its factor on the sensing power that exactly meets Γ.
+    pub fn sensing_margin(&self) -> f64 {
+        self.sensing_margin
     }
 
     /// The visiting order it flies (node order: CUs, then targets).
@@ -208,7 +233,7 @@ impl MissionPlanner {
         let h_min = cfg.area.altitude_min_m;
         let vz = ((h_min - q[2]) / k.dt_s).clamp(-k.v_z_max_mps, k.v_z_max_mps);
         let v_cmd = [ux * v_goal, uy * v_goal, vz];
-        let a = with_planner_radio(env, v_cmd);
+        let a = with_planner_radio_margin(env, v_cmd, self.sensing_margin);
         env.action_from_world(&a)
     }
 }
@@ -219,6 +244,16 @@ impl MissionPlanner {
 /// just meets Γ for the tracked target when that point is within d_th of it, none elsewhere.
 /// Shared by the planner and by diagnostics that fly another policy's path with this radio.
 pub fn with_planner_radio(env: &UavIsacEnv, v_cmd_mps: [f64; 3]) -> Action {
+    with_planner_radio_margin(env, v_cmd_mps, SENSING_MARGIN)
+}
+
+/// [`with_planner_radio`] with `sensing_margin` times the sensing power that exactly meets Γ
+/// (capped at P_max) instead of [`SENSING_MARGIN`] times.
+pub fn with_planner_radio_margin(
+    env: &UavIsacEnv,
+    v_cmd_mps: [f64; 3],
+    sensing_margin: f64,
+) -> Action {
     let st = env.state();
     let cfg = env.config();
     let k = &cfg.kinematics;
@@ -269,7 +304,7 @@ pub fn with_planner_radio(env: &UavIsacEnv, v_cmd_mps: [f64; 3]) -> Action {
         let d2 = dist * dist;
         let p_need = cfg.sensing.error_scale * d2 * d2
             / (task.sensing_scale * env.derived().radar_snr_coeff * task.gamma_sens);
-        let p_sens = (p_need * SENSING_MARGIN).min(cfg.power.p_max_w);
+        let p_sens = (p_need * sensing_margin).min(cfg.power.p_max_w);
         a[3] = env.split_action_for_sensing_power(p_sens);
     } else {
         a[3] = env.split_action_for_sensing_power(0.0);
@@ -421,6 +456,60 @@ mod tests {
         // and nearly all of the communication power to one CU.
         assert!(dec.p_sens_w < 0.01, "{dec:?}");
         assert!(dec.beta.iter().any(|&b| b > 0.99), "{dec:?}");
+    }
+
+    #[test]
+    fn a_sensing_margin_scales_the_power_near_a_target_and_nothing_else() {
+        let cfg = Preset::EfficientTimePriced.world();
+        let mut env = UavIsacEnv::new(cfg.clone(), crate::Ablation::None).unwrap();
+        let sc = Scenario::from_set(ScenarioSet::Test, 5, &cfg.area, &cfg.scenario);
+        env.reset_with(sc, Task::final_for(&cfg)).unwrap();
+        let mut planner = MissionPlanner::new(10);
+        let p_max = cfg.power.p_max_w;
+        let (mut near, mut far) = (0, 0);
+        loop {
+            let a = planner.act(&env);
+            let v_cmd = env.decode_action(&a).v_cmd_mps;
+            let plain = env.decode_action(&env.action_from_world(&with_planner_radio(&env, v_cmd)));
+            let twice = env.decode_action(
+                &env.action_from_world(&with_planner_radio_margin(&env, v_cmd, 2.0)),
+            );
+            // The same motion and allocation; only the sensing power moves.
+            assert_eq!(plain.v_cmd_mps, twice.v_cmd_mps);
+            assert_eq!(plain.beta, twice.beta);
+            if plain.p_sens_w > 0.01 {
+                near += 1;
+                let want = (plain.p_sens_w * 2.0 / SENSING_MARGIN).min(p_max);
+                assert!(
+                    (twice.p_sens_w - want).abs() < 1e-6 * p_max,
+                    "{} W at margin 2 against {} W at {SENSING_MARGIN}",
+                    twice.p_sens_w,
+                    plain.p_sens_w
+                );
+            } else {
+                far += 1;
+                assert_eq!(plain.p_sens_w, twice.p_sens_w);
+            }
+            if env.step(&a).unwrap().terminated {
+                break;
+            }
+        }
+        assert!(
+            near >= 3 && far > near,
+            "{near} steps near a target, {far} away"
+        );
+        // The planner with that margin completes as the plain one does, every target sensed.
+        let world = Preset::EfficientTimePriced.world();
+        let s = fly_mission_planner(
+            &world,
+            crate::Ablation::None,
+            ScenarioSet::Test,
+            20,
+            MissionPlanner::new(10).with_sensing_margin(2.0),
+        )
+        .unwrap();
+        assert_eq!(s.completion_rate, 1.0);
+        assert_eq!(s.sensing_satisfaction, Some(1.0));
     }
 
     #[test]
