@@ -539,9 +539,15 @@ impl LearnerConfig {
                 format!("must be finite and >= 0 (0: no cloning of the radio), got {w}"),
             );
         }
+        // Errors about the cloning term name the weight the profile set.
+        let bc_field = if self.bc_weight > 0.0 {
+            "bc_weight"
+        } else {
+            "bc_radio_weight"
+        };
         if self.behaviour_cloning() && self.algorithm != Algorithm::Sac {
             return bad(
-                "bc_weight",
+                bc_field,
                 format!(
                     "the behaviour-cloning term is a SAC option; algorithm `{}` takes only 0",
                     self.algorithm.as_str()
@@ -550,7 +556,7 @@ impl LearnerConfig {
         }
         if self.behaviour_cloning() && self.demo_fraction == 0.0 {
             return bad(
-                "bc_weight",
+                bc_field,
                 "clones demonstrations, but `demo_fraction` is 0: no batch holds any",
             );
         }
@@ -642,7 +648,11 @@ mod tests {
             ("demo_fraction = -0.1", "demo_fraction"),
             ("bc_weight = -1.0", "bc_weight"),
             ("bc_weight = 1.0", "bc_weight"),
-            ("bc_radio_weight = 2.0", "bc_weight"),
+            ("bc_radio_weight = 2.0", "bc_radio_weight"),
+            (
+                "algorithm = \"td3\"\ndemo_fraction = 0.25\nbc_radio_weight = 1.0",
+                "bc_radio_weight",
+            ),
             (
                 "demo_fraction = 0.25\nbc_radio_weight = -2.0",
                 "bc_radio_weight",

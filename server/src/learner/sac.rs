@@ -184,20 +184,8 @@ impl Sac {
             use_floor: cfg.use_alpha_floor,
             reward_head: cfg.reward_head,
             bc_on: cfg.behaviour_cloning(),
-            bc_weights: {
-                let radio = cfg.bc_radio_weight.unwrap_or(cfg.bc_weight);
-                let w: Vec<f32> = (0..ACT_DIM)
-                    .map(|d| if d < FLIGHT_DIMS { cfg.bc_weight } else { radio } as f32)
-                    .collect();
-                Tensor::from_slice(&w).view([1, ACT_DIM]).to_device(device)
-            },
-            bc_radio_only_weights: {
-                let radio = cfg.bc_radio_weight.unwrap_or(cfg.bc_weight);
-                let w: Vec<f32> = (0..ACT_DIM)
-                    .map(|d| if d < FLIGHT_DIMS { 0.0 } else { radio } as f32)
-                    .collect();
-                Tensor::from_slice(&w).view([1, ACT_DIM]).to_device(device)
-            },
+            bc_weights: bc_weight_row(cfg.bc_weight, cfg, device),
+            bc_radio_only_weights: bc_weight_row(0.0, cfg, device),
             bc_q_filter: cfg.bc_q_filter,
             device,
             actor_opt: Adam::new(&actor.p.flat, cfg.lr),
@@ -506,6 +494,16 @@ impl Learner for Sac {
         self.noise_rng = Rng::from_state(meta.noise_rng);
         Ok(())
     }
+}
+
+/// The behaviour-cloning weights β per action dimension, `[1, ACT_DIM]`: `flight` on a0 … a2,
+/// `bc_radio_weight` (else `bc_weight`) on the radio a3 … a6.
+fn bc_weight_row(flight: f64, cfg: &LearnerConfig, device: Device) -> Tensor {
+    let radio = cfg.bc_radio_weight.unwrap_or(cfg.bc_weight);
+    let w: Vec<f32> = (0..ACT_DIM)
+        .map(|d| if d < FLIGHT_DIMS { flight } else { radio } as f32)
+        .collect();
+    Tensor::from_slice(&w).view([1, ACT_DIM]).to_device(device)
 }
 
 #[cfg(test)]
