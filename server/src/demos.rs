@@ -234,10 +234,9 @@ fn rows_to_replay(rows: &[Row]) -> Result<Replay, DemoError> {
 
 /// Flies `episodes` missions with the mean action of `actor` for the motion (a0 … a2) and
 /// the mission planner's radio decision for that motion command, with `sensing_margin` times
-/// the sensing power that meets Γ ([`shared::planner::with_planner_radio_margin`]) in
-/// `world` under `task`, on the training
-/// scenarios from `first_scenario` on, all in lockstep (one batched forward a step), full
-/// episodes. The transitions are what was flown (the planner's radio included), so the
+/// the sensing power that meets Γ ([`shared::planner::with_planner_radio_margin`]), in
+/// `world` under `task`, on the training scenarios from `first_scenario` on, all in lockstep
+/// (one batched forward a step), full episodes. The transitions are what was flown (the planner's radio included), so the
 /// critics learn from them as from any other; the actor clones only their radio. The
 /// summary is the spec §4 one of these missions (the actor's path with the planner's radio).
 pub fn fly_radio_relabelled(
