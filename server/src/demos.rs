@@ -393,16 +393,19 @@ mod tests {
         .actor_params()
         .unwrap();
         let first = FIRST_RELABEL_SCENARIO;
-        let d = fly_radio_relabelled(
-            &world,
-            Ablation::None,
-            task,
-            &params,
-            3,
-            first,
-            SENSING_MARGIN,
-        )
-        .unwrap();
+        let fly = || {
+            fly_radio_relabelled(
+                &world,
+                Ablation::None,
+                task,
+                &params,
+                3,
+                first,
+                SENSING_MARGIN,
+            )
+            .unwrap()
+        };
+        let d = fly();
         assert_eq!(d.summary.episodes, 3);
         let st = d.replay.state();
         let rows: Vec<&[f32]> = st.rows.chunks(crate::replay::ROW).collect();
@@ -452,16 +455,7 @@ mod tests {
         }
         assert_eq!(at, rows.len());
         // Deterministic for the same actor and scenarios.
-        let again = fly_radio_relabelled(
-            &world,
-            Ablation::None,
-            task,
-            &params,
-            3,
-            first,
-            SENSING_MARGIN,
-        )
-        .unwrap();
+        let again = fly();
         assert_eq!(again.replay.state().rows, st.rows);
     }
 

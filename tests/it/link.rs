@@ -208,7 +208,6 @@ fn every_message_kind_crosses_between_processes() {
     let ol = o.lines();
     for want in [
         "TASK id=1",
-        "WEIGHTS v=1 params=75278",
         "CMD Start { actor: Some(4) }",
         "CMD Stop { actor: Some(4) }",
         "CMD Shutdown { actor: Some(4) }",
@@ -219,8 +218,19 @@ fn every_message_kind_crosses_between_processes() {
             o.dump()
         );
     }
+    // Weights keep a history of one: a daemon that joins after the first update starts from
+    // the current version, not v=1. It must get the current weights whole, then an update.
+    let versions: Vec<u64> = ol
+        .iter()
+        .filter(|l| l.starts_with("WEIGHTS "))
+        .map(|l| {
+            assert!(l.ends_with(" params=75278"), "{l}\n{}", o.dump());
+            num(l, "v")
+        })
+        .collect();
+    assert!(!versions.is_empty(), "no weights arrived\n{}", o.dump());
     assert!(
-        ol.iter().any(|l| l.starts_with("WEIGHTS v=2")),
+        versions.windows(2).any(|w| w[1] > w[0]),
         "weights updates did not arrive\n{}",
         o.dump()
     );
