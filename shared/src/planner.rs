@@ -139,11 +139,6 @@ impl MissionPlanner {
         self
     }
 
-    /// Its factor on the sensing power that exactly meets Γ.
-    pub fn sensing_margin(&self) -> f64 {
-        self.sensing_margin
-    }
-
     /// The visiting order it flies (node order: CUs, then targets).
     pub fn order(&self) -> [usize; NUM_NODES] {
         self.order
