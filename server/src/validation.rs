@@ -194,10 +194,16 @@ pub enum Ranking {
     /// validation scenarios, at the actor's own mean steps (issue 13's measure: EE can be
     /// bought with time, so EE alone rewards slower actors), then completion. The step limit
     /// comes after the completion floor: an actor that completes 99 % of the missions in 108
-    /// steps ranks above one that completes 5 % of them in 98.
+    /// steps ranks above one that completes 5 % of them in 98. The service bars
+    /// (`min_sensing`, `min_rate`: shares of the target and CU arrivals that meet Γ and
+    /// R_min; 0 for none) rank like the step limit: a validation under one ranks below every
+    /// one that meets them at the same completion floor, because issue 13 asks the margin of
+    /// an actor that also senses and serves, and a margin bought with sensing power is none.
     FrontierMargin {
         frontier: Vec<FrontierPoint>,
         min_completion: f64,
+        min_sensing: f64,
+        min_rate: f64,
     },
 }
 
@@ -262,13 +268,26 @@ pub fn score(s: &EvalSummary, max_steps: f64, ranking: &Ranking) -> [f64; 3] {
         Ranking::FrontierMargin {
             frontier,
             min_completion,
-        } => [
-            s.completion_rate.min(*min_completion),
-            // Finite (JSON): below any margin an EE in Mbit/J can have.
-            frontier_margin(s, frontier).unwrap_or(-1e9)
-                - if over { OVER_THE_STEP_LIMIT } else { 0.0 },
-            s.completion_rate,
-        ],
+            min_sensing,
+            min_rate,
+        } => {
+            // A bar of 0 holds also where nothing was measured (no arrival of that kind).
+            let meets =
+                |share: Option<f64>, bar: f64| bar <= 0.0 || share.is_some_and(|v| v >= bar);
+            let served = meets(s.sensing_satisfaction, *min_sensing)
+                && meets(s.rate_satisfaction, *min_rate);
+            [
+                s.completion_rate.min(*min_completion),
+                // Finite (JSON): below any margin an EE in Mbit/J can have.
+                frontier_margin(s, frontier).unwrap_or(-1e9)
+                    - if over || !served {
+                        OVER_THE_STEP_LIMIT
+                    } else {
+                        0.0
+                    },
+                s.completion_rate,
+            ]
+        }
     }
 }
 
@@ -377,6 +396,8 @@ mod tests {
         let ranking = Ranking::FrontierMargin {
             frontier: vec![point(0, 80.0, 0.5), point(10, 100.0, 0.7)],
             min_completion: 0.95,
+            min_sensing: 0.0,
+            min_rate: 0.0,
         };
         // 0.62 at 90 steps is 0.02 above the frontier (0.60 there); 0.68 at 100 is 0.02
         // under it (0.70): EE alone ranks them the other way round.
@@ -415,6 +436,68 @@ mod tests {
         none.mean_steps_completed = None;
         assert!(score(&none, 0.0, &ranking) < score(&slow, 0.0, &ranking));
         assert!(score(&none, 0.0, &ranking).iter().all(|x| x.is_finite()));
+    }
+
+    #[test]
+    fn a_validation_under_a_service_bar_ranks_below_every_one_that_meets_it() {
+        let frontier = vec![FrontierPoint {
+            hover_steps: 0,
+            point: PlanePoint {
+                steps: 100.0,
+                ee_mbit_per_j: 0.6,
+                completion: 1.0,
+            },
+        }];
+        let ranking = Ranking::FrontierMargin {
+            frontier: frontier.clone(),
+            min_completion: 0.95,
+            min_sensing: 0.95,
+            min_rate: 0.99,
+        };
+        let served = |sensing, rate| {
+            let mut s = summary(1.0, 0.60, 100.0);
+            s.sensing_satisfaction = sensing;
+            s.rate_satisfaction = rate;
+            s
+        };
+        // A better margin that senses 80 % of the targets loses to a worse one that senses
+        // 96 %; the same for the rate bar; without bars the margin decides.
+        let mut sloppy = served(Some(0.80), Some(1.0));
+        sloppy.mean_ee_completed_mbit_per_j = Some(0.65);
+        let careful = served(Some(0.96), Some(1.0));
+        assert!(score(&careful, 105.0, &ranking) > score(&sloppy, 105.0, &ranking));
+        let mut slow_rate = served(Some(1.0), Some(0.98));
+        slow_rate.mean_ee_completed_mbit_per_j = Some(0.65);
+        assert!(score(&careful, 105.0, &ranking) > score(&slow_rate, 105.0, &ranking));
+        let no_bars = Ranking::FrontierMargin {
+            frontier,
+            min_completion: 0.95,
+            min_sensing: 0.0,
+            min_rate: 0.0,
+        };
+        assert!(score(&sloppy, 105.0, &no_bars) > score(&careful, 105.0, &no_bars));
+        // Exactly at the bar meets it; nothing measured does not meet a bar above 0.
+        assert_eq!(
+            score(&served(Some(0.95), Some(0.99)), 105.0, &ranking),
+            score(&careful, 105.0, &ranking)
+        );
+        assert!(
+            score(&served(None, Some(1.0)), 105.0, &ranking) < score(&careful, 105.0, &ranking)
+        );
+        assert_eq!(
+            score(&served(None, None), 105.0, &no_bars),
+            score(&careful, 105.0, &no_bars)
+        );
+        // The bars rank within the completion floor: an actor that meets them but completes
+        // 60 % of the missions still loses.
+        let mut short = careful.clone();
+        short.completion_rate = 0.6;
+        assert!(score(&sloppy, 105.0, &ranking) > score(&short, 105.0, &ranking));
+        assert!(
+            score(&sloppy, 105.0, &ranking)
+                .iter()
+                .all(|x| x.is_finite())
+        );
     }
 
     #[test]

@@ -157,6 +157,12 @@ struct BestValidation {
     /// The margin over the validation frontier, where one was flown.
     #[serde(default)]
     margin_mbit_per_j: Option<f64>,
+    /// Sensing and rate satisfaction (what the service bars judge; checkpoints from before
+    /// they were kept: none, which meets no bar above 0).
+    #[serde(default)]
+    sensing_satisfaction: Option<f64>,
+    #[serde(default)]
+    rate_satisfaction: Option<f64>,
 }
 
 /// Train until a budget (episodes, environment steps, wall time) is reached, or `stop`.
@@ -406,6 +412,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         ValidationRank::FrontierMargin => crate::validation::Ranking::FrontierMargin {
             frontier: validation_frontier.clone(),
             min_completion: run.validation_min_completion,
+            min_sensing: run.validation_min_sensing,
+            min_rate: run.validation_min_rate,
         },
     };
     // A checkpoint's best taken under another ranking is scored again under this one from
@@ -419,6 +427,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         s.mean_ee_completed_mbit_per_j = b.ee_completed_mbit_per_j;
         s.mean_ee_mbit_per_j = b.ee_completed_mbit_per_j.unwrap_or(0.0);
         s.mean_steps_completed = b.steps_completed;
+        s.sensing_satisfaction = b.sensing_satisfaction;
+        s.rate_satisfaction = b.rate_satisfaction;
         b.score = crate::validation::score(&s, run.validation_max_steps, &ranking);
         b.rank = run.validation_rank;
     }
@@ -454,6 +464,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             "validation/steps_completed": s.mean_steps_completed,
             "validation/mean_speed_mps": s.mean_speed_mps,
             "validation/frontier_margin_mbit_per_j": margin,
+            "validation/rate_satisfaction": s.rate_satisfaction,
+            "validation/sensing_satisfaction": s.sensing_satisfaction,
             "validation/best": improved,
         });
         writeln!(log, "{line}").map_err(io(&validation_path))?;
@@ -476,6 +488,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 score,
                 rank: run.validation_rank,
                 margin_mbit_per_j: margin,
+                sensing_satisfaction: s.sensing_satisfaction,
+                rate_satisfaction: s.rate_satisfaction,
             };
             core.extra = serde_json::json!({ "best_validation": b });
             *best = Some(b);

@@ -53,6 +53,15 @@ pub struct RunConfig {
     /// With `validation_rank = "frontier_margin"`: the completion rate (a fraction) at which
     /// validations tie on completion and the margin decides (issue 13 asks ≥ 95 %).
     pub validation_min_completion: f64,
+    /// With `validation_rank = "frontier_margin"`: the sensing satisfaction (a fraction of
+    /// the target arrivals with ε ≤ Γ) a validation must reach on the validation scenarios to
+    /// rank by its margin; one under it ranks below every one that reaches it at the same
+    /// completion floor, as over the step limit (0: no bar). Issue 13 asks ≥ 90 % on the test
+    /// set, and a margin can be bought by sensing less.
+    pub validation_min_sensing: f64,
+    /// The same for the rate satisfaction (a fraction of the CU arrivals with R ≥ R_min; 0:
+    /// no bar).
+    pub validation_min_rate: f64,
 }
 
 /// How validations rank (which validated actor the run exports).
@@ -83,6 +92,8 @@ impl Default for RunConfig {
             validation_max_steps: 0.0,
             validation_rank: ValidationRank::Ee,
             validation_min_completion: 0.95,
+            validation_min_sensing: 0.0,
+            validation_min_rate: 0.0,
         }
     }
 }
@@ -157,6 +168,29 @@ impl TrainProfile {
                 format!("must be a completion rate in [0, 1], got {floor}"),
             ));
         }
+        for (field, bar) in [
+            (
+                "run.validation_min_sensing",
+                self.run.validation_min_sensing,
+            ),
+            ("run.validation_min_rate", self.run.validation_min_rate),
+        ] {
+            if !(bar.is_finite() && (0.0..=1.0).contains(&bar)) {
+                return Err(bad(
+                    field,
+                    format!("must be a share of arrivals in [0, 1] (0: no bar), got {bar}"),
+                ));
+            }
+            // The `ee` ranking has no place for a bar: refuse it rather than ignore it.
+            if bar > 0.0 && self.run.validation_rank != ValidationRank::FrontierMargin {
+                return Err(bad(
+                    field,
+                    format!(
+                        "a service bar ({bar}) ranks validations only with validation_rank = \"frontier_margin\""
+                    ),
+                ));
+            }
+        }
         let mut world = self.run.preset.world();
         world.task = self.task.clone();
         world.validate().map_err(|e| bad("task", e.to_string()))?;
@@ -222,7 +256,7 @@ mod tests {
     }
 
     #[test]
-    fn a_negative_step_limit_is_refused_by_name() {
+    fn bad_validation_limits_and_bars_are_refused_by_name() {
         for text in [
             "[run]\nvalidation_min_completion = 95.0\n",
             "[run]\nvalidation_min_completion = nan\n",
@@ -236,6 +270,26 @@ mod tests {
         assert!(msg.contains("validation_rank"), "{msg}");
         let p = TrainProfile::from_toml("[run]\nvalidation_rank = \"frontier_margin\"\n").unwrap();
         assert_eq!(p.run.validation_rank, ValidationRank::FrontierMargin);
+        for bad_bar in [
+            "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = 90.0\n",
+            "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = -0.1\n",
+            "[run]\nvalidation_min_sensing = 0.9\n",
+        ] {
+            let e = TrainProfile::from_toml(bad_bar).unwrap_err();
+            let msg = format!("{:#}", anyhow::Error::from(e));
+            assert!(msg.contains("run.validation_min_sensing"), "{msg}");
+        }
+        let e = TrainProfile::from_toml("[run]\nvalidation_min_rate = nan\n").unwrap_err();
+        let msg = format!("{:#}", anyhow::Error::from(e));
+        assert!(msg.contains("run.validation_min_rate"), "{msg}");
+        let p = TrainProfile::from_toml(
+            "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = 0.95\nvalidation_min_rate = 0.99\n",
+        )
+        .unwrap();
+        assert_eq!(
+            (p.run.validation_min_sensing, p.run.validation_min_rate),
+            (0.95, 0.99)
+        );
         let e = TrainProfile::from_toml("[run]\nvalidation_max_steps = -1.0\n").unwrap_err();
         let msg = format!("{:#}", anyhow::Error::from(e));
         assert!(msg.contains("run.validation_max_steps"), "{msg}");
