@@ -112,6 +112,14 @@ pub struct FlyArgs {
     /// With `--policy planner`: steps it hovers over each CU after serving it (0: none).
     #[arg(long)]
     pub hover: Option<u32>,
+    /// With `--policy planner`: cruise between nodes at this horizontal speed in m/s instead
+    /// of V_eco (the demonstrations' planner flies 31).
+    #[arg(long, value_name = "M/S")]
+    pub cruise_mps: Option<f64>,
+    /// With `--policy planner`: the factor on the sensing power that just meets Γ (default
+    /// 1.1, the evaluation suite's planner; the demonstrations of `reference` use 2).
+    #[arg(long, value_name = "FACTOR")]
+    pub sensing_margin: Option<f64>,
     /// Number of scenarios from the seeded test set (ignored with --scenario-file).
     #[arg(long, default_value_t = 100)]
     pub scenarios: usize,

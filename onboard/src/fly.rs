@@ -46,6 +46,12 @@ pub enum FlyError {
     Config(#[from] ConfigError),
     #[error("{0}")]
     Usage(&'static str),
+    #[error("{flag} {value}: {reason}")]
+    PlannerSetting {
+        flag: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
     #[error("--scenarios {asked}: the {set} set holds {size} scenarios")]
     SetTooSmall {
         set: &'static str,
@@ -78,8 +84,25 @@ pub struct TaskOverrides {
 pub enum FlyPolicy {
     /// An exported actor, with its mean action.
     Actor { weights: PathBuf },
-    /// [`shared::planner::MissionPlanner`] with `hover_steps` over each CU after serving it.
-    Planner { hover_steps: u32 },
+    /// [`shared::planner::MissionPlanner`] with `hover_steps` over each CU after serving it,
+    /// cruising at `cruise_mps` (`None`: V_eco) and giving a tracked target `sensing_margin`
+    /// times the sensing power that just meets Γ.
+    Planner {
+        hover_steps: u32,
+        cruise_mps: Option<f64>,
+        sensing_margin: f64,
+    },
+}
+
+impl FlyPolicy {
+    /// The evaluation suite's planner: V_eco cruise, [`shared::planner::SENSING_MARGIN`].
+    pub fn planner(hover_steps: u32) -> Self {
+        FlyPolicy::Planner {
+            hover_steps,
+            cruise_mps: None,
+            sensing_margin: shared::planner::SENSING_MARGIN,
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -104,19 +127,46 @@ impl FlyOptions {
     /// The options `onboard fly`'s flags describe; flags that do not go together are named.
     pub fn from_args(a: crate::cli::FlyArgs) -> Result<Self, FlyError> {
         use crate::cli::PolicyArg;
-        let policy = match (a.policy, a.weights, a.hover) {
-            (PolicyArg::Actor, Some(weights), None) => FlyPolicy::Actor { weights },
+        let planner_flags =
+            a.hover.is_some() || a.cruise_mps.is_some() || a.sensing_margin.is_some();
+        let policy = match (a.policy, a.weights, planner_flags) {
+            (PolicyArg::Actor, Some(weights), false) => FlyPolicy::Actor { weights },
             (PolicyArg::Actor, None, _) => {
                 return Err(FlyError::Usage(
                     "--weights FILE is required with --policy actor (the default)",
                 ));
             }
-            (PolicyArg::Actor, Some(_), Some(_)) => {
-                return Err(FlyError::Usage("--hover applies to --policy planner only"));
+            (PolicyArg::Actor, Some(_), true) => {
+                return Err(FlyError::Usage(
+                    "--hover, --cruise-mps and --sensing-margin apply to --policy planner only",
+                ));
             }
-            (PolicyArg::Planner, None, hover) => FlyPolicy::Planner {
-                hover_steps: hover.unwrap_or(0),
-            },
+            (PolicyArg::Planner, None, _) => {
+                if let Some(v) = a.cruise_mps
+                    && !(v.is_finite() && v > 0.0)
+                {
+                    return Err(FlyError::PlannerSetting {
+                        flag: "--cruise-mps",
+                        value: v,
+                        reason: "the cruise speed must be a finite number > 0 m/s",
+                    });
+                }
+                let sensing_margin = a.sensing_margin.unwrap_or(shared::planner::SENSING_MARGIN);
+                if !(sensing_margin.is_finite()
+                    && (1.0..=shared::planner::MAX_SENSING_MARGIN).contains(&sensing_margin))
+                {
+                    return Err(FlyError::PlannerSetting {
+                        flag: "--sensing-margin",
+                        value: sensing_margin,
+                        reason: "the margin must be a factor in [1, 100] on the sensing power that just meets Γ",
+                    });
+                }
+                FlyPolicy::Planner {
+                    hover_steps: a.hover.unwrap_or(0),
+                    cruise_mps: a.cruise_mps,
+                    sensing_margin,
+                }
+            }
             (PolicyArg::Planner, Some(_), _) => {
                 return Err(FlyError::Usage("--weights applies to --policy actor only"));
             }
@@ -251,6 +301,12 @@ pub struct FlySummary {
     /// The planner's hover knob (absent for an actor).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub hover_steps: Option<u32>,
+    /// The planner's cruise speed, m/s (absent for an actor and for V_eco).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cruise_mps: Option<f64>,
+    /// The planner's factor on the sensing power that just meets Γ (absent for an actor).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sensing_margin: Option<f64>,
     pub weights_version: u64,
     pub kernel: &'static str,
     pub forward_p50_us: f64,
@@ -339,11 +395,11 @@ pub fn fly_policy(
 
 /// Fly the mission planner over the planned scenarios.
 pub fn fly_planner(
-    hover_steps: u32,
+    planner: MissionPlanner,
     opts: &FlyOptions,
     out: impl Write,
 ) -> Result<FlyResult, FlyError> {
-    fly_with(Pilot::Planner(MissionPlanner::new(hover_steps)), opts, out)
+    fly_with(Pilot::Planner(planner), opts, out)
 }
 
 fn fly_with(
@@ -407,10 +463,16 @@ fn fly_with(
         Pilot::Actor(p) => ("actor", None, p.version(), p.kernel().as_str()),
         Pilot::Planner(p) => ("planner", Some(p.hover_steps()), 0, "planner"),
     };
+    let (cruise_mps, sensing_margin) = match &pilot {
+        Pilot::Actor(_) => (None, None),
+        Pilot::Planner(p) => (p.cruise_speed(), Some(p.sensing_margin())),
+    };
     let summary = FlySummary {
         eval,
         policy,
         hover_steps,
+        cruise_mps,
+        sensing_margin,
         weights_version,
         kernel,
         forward_p50_us: lat.p50_us,
@@ -434,7 +496,18 @@ fn fly_with(
 /// planner thinks in world axes, so it flies the same missions under every preset.
 pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
     let weights = match &opts.policy {
-        FlyPolicy::Planner { hover_steps } => return fly_planner(*hover_steps, opts, out),
+        FlyPolicy::Planner {
+            hover_steps,
+            cruise_mps,
+            sensing_margin,
+        } => {
+            let mut planner =
+                MissionPlanner::new(*hover_steps).with_sensing_margin(*sensing_margin);
+            if let Some(v) = cruise_mps {
+                planner = planner.with_cruise_speed(*v);
+            }
+            return fly_planner(planner, opts, out);
+        }
         FlyPolicy::Actor { weights } => weights,
     };
     let err = |source| FlyError::Weights {
@@ -467,10 +540,19 @@ fn opt(v: Option<f64>, scale: f64, digits: usize) -> String {
 /// The terminal table of a fly run.
 pub fn render_summary(s: &FlySummary) -> String {
     let e = &s.eval;
-    let policy = match s.hover_steps {
+    let mut policy = match s.hover_steps {
         Some(h) => format!("{} (hover {h} steps per CU)", s.policy),
         None => s.policy.to_string(),
     };
+    // Only what differs from the evaluation suite's planner, so its tables read as before.
+    if let Some(v) = s.cruise_mps {
+        policy.push_str(&format!(", cruise {v} m/s"));
+    }
+    if let Some(m) = s.sensing_margin
+        && m != shared::planner::SENSING_MARGIN
+    {
+        policy.push_str(&format!(", sensing margin {m}"));
+    }
     let rows = [
         ("policy", policy),
         ("episodes", e.episodes.to_string()),
@@ -714,7 +796,39 @@ mod tests {
         };
         let err = |args: &[&str]| parse(args).unwrap_err().to_string();
         assert!(err(&[]).contains("--weights FILE is required"));
-        assert!(err(&["--weights", "a", "--hover", "3"]).contains("--hover applies"));
+        assert!(err(&["--weights", "a", "--hover", "3"]).contains("--hover, --cruise-mps"));
+        assert!(err(&["--weights", "a", "--cruise-mps", "31"]).contains("--policy planner only"));
+        assert!(
+            err(&["--weights", "a", "--sensing-margin", "2"]).contains("--policy planner only")
+        );
+        for (flag, bad) in [
+            ("--cruise-mps", "0"),
+            ("--cruise-mps", "nan"),
+            ("--sensing-margin", "0.5"),
+            ("--sensing-margin", "110"),
+        ] {
+            let e = err(&["--policy", "planner", flag, bad]);
+            assert!(e.starts_with(flag), "{e}");
+        }
+        let o = parse(&[
+            "--policy",
+            "planner",
+            "--hover",
+            "10",
+            "--cruise-mps",
+            "31",
+            "--sensing-margin",
+            "2",
+        ])
+        .unwrap();
+        assert_eq!(
+            o.policy,
+            FlyPolicy::Planner {
+                hover_steps: 10,
+                cruise_mps: Some(31.0),
+                sensing_margin: 2.0
+            }
+        );
         assert!(err(&["--policy", "planner", "--weights", "a"]).contains("--weights applies"));
         // an unknown preset is refused by the parser, which lists the known ones
         let e = crate::cli::Cli::try_parse_from(["onboard", "fly", "--preset", "nope"])
@@ -739,7 +853,7 @@ mod tests {
             .contains("100")
         );
         let o = parse(&["--policy", "planner", "--hover", "5", "--scenarios", "7"]).unwrap();
-        assert_eq!(o.policy, FlyPolicy::Planner { hover_steps: 5 });
+        assert_eq!(o.policy, FlyPolicy::planner(5));
         let o = parse(&["--weights", "w.safetensors"]).unwrap();
         assert_eq!(
             o.policy,
@@ -759,7 +873,7 @@ mod tests {
             },
         );
         let mut lines = |hover: u32| {
-            o.policy = FlyPolicy::Planner { hover_steps: hover };
+            o.policy = FlyPolicy::planner(hover);
             let mut out = Vec::new();
             let res = fly(&o, &mut out).unwrap();
             let text = String::from_utf8(out).unwrap();
@@ -781,6 +895,62 @@ mod tests {
                 > none.summary.eval.mean_steps_completed.unwrap() + 20.0
         );
         assert!(render_summary(&hover.summary).contains("planner (hover 10 steps per CU)"));
+    }
+
+    #[test]
+    fn the_planners_cruise_and_sensing_margin_are_flown_and_reported() {
+        let mut o = opts(
+            PathBuf::from("unused"),
+            ScenarioSource::Set {
+                set: ScenarioSet::Test,
+                count: 4,
+            },
+        );
+        let mut fly_as = |policy: FlyPolicy| {
+            o.policy = policy;
+            let mut out = Vec::new();
+            let res = fly(&o, &mut out).unwrap();
+            let text = String::from_utf8(out).unwrap();
+            let last: serde_json::Value =
+                serde_json::from_str(text.lines().last().unwrap()).unwrap();
+            (res, last["summary"].clone())
+        };
+        let planner = |cruise_mps, sensing_margin| FlyPolicy::Planner {
+            hover_steps: 10,
+            cruise_mps,
+            sensing_margin,
+        };
+        let (v_eco, s_eco) = fly_as(FlyPolicy::planner(10));
+        let (fast, s_fast) = fly_as(planner(Some(31.0), shared::planner::SENSING_MARGIN));
+        let (careful, s_careful) = fly_as(planner(None, 2.0));
+        for r in [&v_eco, &fast, &careful].iter().flat_map(|f| &f.reports) {
+            assert_eq!(r.outcome, Outcome::Success);
+        }
+        let steps = |f: &FlyResult| f.summary.eval.mean_steps_completed.unwrap();
+        let ee = |f: &FlyResult| f.summary.eval.mean_ee_completed_mbit_per_j.unwrap();
+        // Faster than V_eco (24.7 m/s) between the nodes: shorter missions.
+        assert!(
+            steps(&fast) < steps(&v_eco) - 2.0,
+            "{} {}",
+            steps(&fast),
+            steps(&v_eco)
+        );
+        // More sensing power near the targets: the same path, less EE, every target sensed.
+        assert_eq!(steps(&careful), steps(&v_eco));
+        assert!(ee(&careful) < ee(&v_eco), "{} {}", ee(&careful), ee(&v_eco));
+        assert_eq!(careful.summary.eval.sensing_satisfaction, Some(1.0));
+        // The summary line says what flew; the default planner's line reads as before.
+        assert!(s_eco.get("cruise_mps").is_none());
+        assert_eq!(s_eco["sensing_margin"], shared::planner::SENSING_MARGIN);
+        assert_eq!(s_fast["cruise_mps"], 31.0);
+        assert_eq!(s_careful["sensing_margin"], 2.0);
+        let plain = render_summary(&v_eco.summary);
+        assert!(
+            !plain.contains("cruise") && !plain.contains("sensing margin"),
+            "{plain}"
+        );
+        assert!(render_summary(&fast.summary).contains("hover 10 steps per CU), cruise 31 m/s"));
+        assert!(render_summary(&careful.summary).contains("sensing margin 2"));
     }
 
     #[test]

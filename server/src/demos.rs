@@ -131,9 +131,8 @@ impl DemonstrationConfig {
 /// 2 GB at this many).
 pub const MAX_EPISODES: u64 = 100_000;
 
-/// Largest sensing margin a profile may ask for (a bound that catches a percentage written
-/// for a factor; the labels are capped at P_max anyway).
-pub const MAX_SENSING_MARGIN: f64 = 100.0;
+/// Largest sensing margin a profile may ask for.
+pub use shared::planner::MAX_SENSING_MARGIN;
 
 /// Demonstrations take training-set scenarios from this index on, far beyond the episodes of
 /// any run, so they are missions the actors are not also flying.

@@ -92,6 +92,10 @@ pub struct MissionPlanner {
 /// (the evaluation suite's planner).
 pub const SENSING_MARGIN: f64 = 1.1;
 
+/// Largest sensing margin a caller may ask for (a bound that catches a percentage written
+/// for a factor; the sensing power is capped at P_max anyway).
+pub const MAX_SENSING_MARGIN: f64 = 100.0;
+
 impl MissionPlanner {
     pub fn new(hover_steps: u32) -> Self {
         Self {
@@ -106,6 +110,16 @@ impl MissionPlanner {
 
     pub fn hover_steps(&self) -> u32 {
         self.hover_steps
+    }
+
+    /// The cruise speed between nodes, m/s; `None`: V_eco.
+    pub fn cruise_speed(&self) -> Option<f64> {
+        self.cruise_mps
+    }
+
+    /// The factor on the sensing power that exactly meets Γ.
+    pub fn sensing_margin(&self) -> f64 {
+        self.sensing_margin
     }
 
     /// The same planner cruising at `cruise_mps` between nodes instead of V_eco. V_eco
