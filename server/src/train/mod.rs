@@ -165,6 +165,33 @@ struct BestValidation {
     rate_satisfaction: Option<f64>,
 }
 
+impl BestValidation {
+    /// Scores this validation again under `rank` / `ranking` from what it kept. Under
+    /// `frontier_margin` the kept fields give the score exactly (the frontier is flown again
+    /// on the same scenarios), so it is always rescored: a resume may change the step limit
+    /// or the service bars. Under `ee` only a change of ranking rescores, because the kept
+    /// fields lack the all-episode EE a validation without a completed mission ranks by.
+    fn rescore(
+        &mut self,
+        rank: ValidationRank,
+        max_steps: f64,
+        ranking: &crate::validation::Ranking,
+    ) {
+        if self.rank == rank && rank == ValidationRank::Ee {
+            return;
+        }
+        let mut s = shared::EvalSummary::from_reports(&[], 1.0, 1.0);
+        s.completion_rate = self.completion;
+        s.mean_ee_completed_mbit_per_j = self.ee_completed_mbit_per_j;
+        s.mean_ee_mbit_per_j = self.ee_completed_mbit_per_j.unwrap_or(0.0);
+        s.mean_steps_completed = self.steps_completed;
+        s.sensing_satisfaction = self.sensing_satisfaction;
+        s.rate_satisfaction = self.rate_satisfaction;
+        self.score = crate::validation::score(&s, max_steps, ranking);
+        self.rank = rank;
+    }
+}
+
 /// Train until a budget (episodes, environment steps, wall time) is reached, or `stop`.
 pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, TrainError> {
     let started = Instant::now();
@@ -416,21 +443,11 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             min_rate: run.validation_min_rate,
         },
     };
-    // A checkpoint's best taken under another ranking is scored again under this one from
-    // what it kept (its summary), so that the first validation after a resume does not
-    // replace a better actor only because the scales differ.
-    if let Some(b) = best.as_mut()
-        && b.rank != run.validation_rank
-    {
-        let mut s = shared::EvalSummary::from_reports(&[], 1.0, 1.0);
-        s.completion_rate = b.completion;
-        s.mean_ee_completed_mbit_per_j = b.ee_completed_mbit_per_j;
-        s.mean_ee_mbit_per_j = b.ee_completed_mbit_per_j.unwrap_or(0.0);
-        s.mean_steps_completed = b.steps_completed;
-        s.sensing_satisfaction = b.sensing_satisfaction;
-        s.rate_satisfaction = b.rate_satisfaction;
-        b.score = crate::validation::score(&s, run.validation_max_steps, &ranking);
-        b.rank = run.validation_rank;
+    // A checkpoint's best is scored again under this run's ranking from what it kept (its
+    // summary), so that the first validation after a resume does not replace a better actor
+    // only because the scales differ, nor keep one that misses bars this run sets.
+    if let Some(b) = best.as_mut() {
+        b.rescore(run.validation_rank, run.validation_max_steps, &ranking);
     }
     let mut last_validation = Instant::now();
 
@@ -802,5 +819,69 @@ mod overwrite_guard {
             b"learned"
         );
         assert!(!dir.path().join("metrics.jsonl").exists());
+    }
+}
+
+#[cfg(test)]
+mod best_validation {
+    use super::*;
+    use crate::frontier::{FrontierPoint, PlanePoint};
+    use crate::validation::Ranking;
+
+    fn kept(sensing: Option<f64>) -> BestValidation {
+        BestValidation {
+            completion: 1.0,
+            ee_completed_mbit_per_j: Some(0.62),
+            steps_completed: Some(100.0),
+            wall_s: 600.0,
+            env_steps: 1,
+            updates: 1,
+            score: [0.95, 0.02, 1.0],
+            rank: ValidationRank::FrontierMargin,
+            margin_mbit_per_j: Some(0.02),
+            sensing_satisfaction: sensing,
+            rate_satisfaction: Some(1.0),
+        }
+    }
+
+    fn ranking(min_sensing: f64) -> Ranking {
+        Ranking::FrontierMargin {
+            frontier: vec![FrontierPoint {
+                hover_steps: 0,
+                point: PlanePoint {
+                    steps: 100.0,
+                    ee_mbit_per_j: 0.6,
+                    completion: 1.0,
+                },
+            }],
+            min_completion: 0.95,
+            min_sensing,
+            min_rate: 0.0,
+        }
+    }
+
+    /// A resumed run that sets a sensing bar judges the checkpoint's best by it: one kept
+    /// before the bar (or without a sensing figure) no longer outranks a validation that
+    /// meets it; without the bar its score is what it was.
+    #[test]
+    fn a_resume_judges_the_kept_best_by_this_runs_bars() {
+        let rank = ValidationRank::FrontierMargin;
+        let mut b = kept(Some(0.90));
+        b.rescore(rank, 105.0, &ranking(0.0));
+        assert!((b.score[1] - 0.02).abs() < 1e-12, "{:?}", b.score);
+        b.rescore(rank, 105.0, &ranking(0.95));
+        assert!(b.score[1] < -900.0, "{:?}", b.score);
+        let mut old = kept(None);
+        old.rescore(rank, 105.0, &ranking(0.95));
+        assert!(old.score[1] < -900.0, "{:?}", old.score);
+        let mut ok = kept(Some(0.97));
+        ok.rescore(rank, 105.0, &ranking(0.95));
+        assert!((ok.score[1] - 0.02).abs() < 1e-12, "{:?}", ok.score);
+        // Under `ee` a best kept under `ee` keeps its score.
+        let mut ee = kept(Some(0.90));
+        ee.rank = ValidationRank::Ee;
+        ee.score = [1.0, 0.5, -100.0];
+        ee.rescore(ValidationRank::Ee, 105.0, &Ranking::Ee);
+        assert_eq!(ee.score, [1.0, 0.5, -100.0]);
     }
 }
