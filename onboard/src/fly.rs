@@ -863,8 +863,9 @@ mod tests {
         );
     }
 
-    #[test]
-    fn planner_flies_the_same_loop_without_weights() {
+    /// `policy` (a planner) over the first four test scenarios with `--json`: the result and
+    /// its summary line.
+    fn fly_json_on_four(policy: FlyPolicy) -> (FlyResult, serde_json::Value) {
         let mut o = opts(
             PathBuf::from("unused"),
             ScenarioSource::Set {
@@ -872,17 +873,18 @@ mod tests {
                 count: 4,
             },
         );
-        let mut lines = |hover: u32| {
-            o.policy = FlyPolicy::planner(hover);
-            let mut out = Vec::new();
-            let res = fly(&o, &mut out).unwrap();
-            let text = String::from_utf8(out).unwrap();
-            let last: serde_json::Value =
-                serde_json::from_str(text.lines().last().unwrap()).unwrap();
-            (res, last["summary"].clone())
-        };
-        let (none, s0) = lines(0);
-        let (hover, s10) = lines(10);
+        o.policy = policy;
+        let mut out = Vec::new();
+        let res = fly(&o, &mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        let last: serde_json::Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+        (res, last["summary"].clone())
+    }
+
+    #[test]
+    fn planner_flies_the_same_loop_without_weights() {
+        let (none, s0) = fly_json_on_four(FlyPolicy::planner(0));
+        let (hover, s10) = fly_json_on_four(FlyPolicy::planner(10));
         assert_eq!(s0["policy"], "planner");
         assert_eq!(s0["hover_steps"], 0);
         assert_eq!(s10["hover_steps"], 10);
@@ -899,22 +901,7 @@ mod tests {
 
     #[test]
     fn the_planners_cruise_and_sensing_margin_are_flown_and_reported() {
-        let mut o = opts(
-            PathBuf::from("unused"),
-            ScenarioSource::Set {
-                set: ScenarioSet::Test,
-                count: 4,
-            },
-        );
-        let mut fly_as = |policy: FlyPolicy| {
-            o.policy = policy;
-            let mut out = Vec::new();
-            let res = fly(&o, &mut out).unwrap();
-            let text = String::from_utf8(out).unwrap();
-            let last: serde_json::Value =
-                serde_json::from_str(text.lines().last().unwrap()).unwrap();
-            (res, last["summary"].clone())
-        };
+        let fly_as = fly_json_on_four;
         let planner = |cruise_mps, sensing_margin| FlyPolicy::Planner {
             hover_steps: 10,
             cruise_mps,

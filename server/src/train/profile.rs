@@ -257,31 +257,49 @@ mod tests {
 
     #[test]
     fn bad_validation_limits_and_bars_are_refused_by_name() {
-        for text in [
-            "[run]\nvalidation_min_completion = 95.0\n",
-            "[run]\nvalidation_min_completion = nan\n",
+        let refused = |text: &str| {
+            format!(
+                "{:#}",
+                anyhow::Error::from(TrainProfile::from_toml(text).unwrap_err())
+            )
+        };
+        for (text, field) in [
+            (
+                "[run]\nvalidation_min_completion = 95.0\n",
+                "run.validation_min_completion",
+            ),
+            (
+                "[run]\nvalidation_min_completion = nan\n",
+                "run.validation_min_completion",
+            ),
+            ("[run]\nvalidation_rank = \"margin\"\n", "validation_rank"),
+            (
+                "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = 90.0\n",
+                "run.validation_min_sensing",
+            ),
+            (
+                "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = -0.1\n",
+                "run.validation_min_sensing",
+            ),
+            // A bar has no place in the `ee` ranking (the default).
+            (
+                "[run]\nvalidation_min_sensing = 0.9\n",
+                "run.validation_min_sensing",
+            ),
+            (
+                "[run]\nvalidation_min_rate = nan\n",
+                "run.validation_min_rate",
+            ),
+            (
+                "[run]\nvalidation_max_steps = -1.0\n",
+                "run.validation_max_steps",
+            ),
         ] {
-            let e = TrainProfile::from_toml(text).unwrap_err();
-            let msg = format!("{:#}", anyhow::Error::from(e));
-            assert!(msg.contains("run.validation_min_completion"), "{msg}");
+            let msg = refused(text);
+            assert!(msg.contains(field), "{text}: {msg}");
         }
-        let e = TrainProfile::from_toml("[run]\nvalidation_rank = \"margin\"\n").unwrap_err();
-        let msg = format!("{:#}", anyhow::Error::from(e));
-        assert!(msg.contains("validation_rank"), "{msg}");
         let p = TrainProfile::from_toml("[run]\nvalidation_rank = \"frontier_margin\"\n").unwrap();
         assert_eq!(p.run.validation_rank, ValidationRank::FrontierMargin);
-        for bad_bar in [
-            "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = 90.0\n",
-            "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = -0.1\n",
-            "[run]\nvalidation_min_sensing = 0.9\n",
-        ] {
-            let e = TrainProfile::from_toml(bad_bar).unwrap_err();
-            let msg = format!("{:#}", anyhow::Error::from(e));
-            assert!(msg.contains("run.validation_min_sensing"), "{msg}");
-        }
-        let e = TrainProfile::from_toml("[run]\nvalidation_min_rate = nan\n").unwrap_err();
-        let msg = format!("{:#}", anyhow::Error::from(e));
-        assert!(msg.contains("run.validation_min_rate"), "{msg}");
         let p = TrainProfile::from_toml(
             "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = 0.95\nvalidation_min_rate = 0.99\n",
         )
@@ -290,9 +308,6 @@ mod tests {
             (p.run.validation_min_sensing, p.run.validation_min_rate),
             (0.95, 0.99)
         );
-        let e = TrainProfile::from_toml("[run]\nvalidation_max_steps = -1.0\n").unwrap_err();
-        let msg = format!("{:#}", anyhow::Error::from(e));
-        assert!(msg.contains("run.validation_max_steps"), "{msg}");
     }
 
     #[test]
