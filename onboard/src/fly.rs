@@ -50,7 +50,7 @@ pub enum FlyError {
     PlannerSetting {
         flag: &'static str,
         value: f64,
-        reason: &'static str,
+        reason: String,
     },
     #[error("--scenarios {asked}: the {set} set holds {size} scenarios")]
     SetTooSmall {
@@ -148,7 +148,7 @@ impl FlyOptions {
                     return Err(FlyError::PlannerSetting {
                         flag: "--cruise-mps",
                         value: v,
-                        reason: "the cruise speed must be a finite number > 0 m/s",
+                        reason: "the cruise speed must be a finite number > 0 m/s".into(),
                     });
                 }
                 let sensing_margin = a.sensing_margin.unwrap_or(shared::planner::SENSING_MARGIN);
@@ -158,7 +158,10 @@ impl FlyOptions {
                     return Err(FlyError::PlannerSetting {
                         flag: "--sensing-margin",
                         value: sensing_margin,
-                        reason: "the margin must be a factor in [1, 100] on the sensing power that just meets Γ",
+                        reason: format!(
+                            "the margin must be a factor in [1, {}] on the sensing power that just meets Γ",
+                            shared::planner::MAX_SENSING_MARGIN
+                        ),
                     });
                 }
                 FlyPolicy::Planner {
