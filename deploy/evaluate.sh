@@ -16,9 +16,10 @@
 #   --test-scenarios N, --sweep-scenarios M   any other size (the integration test's tiny run)
 #   --out DIR  default results/eval-<time>[-quick]
 #
-# The mission planner is always flown too (hover 0, 5, 10, 20, 30 steps: the EE–steps
-# frontier). Does its own set-up (libtorch, release build); idempotent. With
-# UAV_ISAC_BIN_DIR set it uses the `onboard` and `server` binaries there and builds nothing.
+# The mission planner is always flown too (hover 0, 2, 4, …, 16, 20, 25, 30 steps: the
+# EE–steps frontier, the list of deploy/run.sh). Does its own set-up (libtorch, release
+# build); idempotent. With UAV_ISAC_BIN_DIR set it uses the `onboard` and `server` binaries
+# there and builds nothing.
 set -euo pipefail
 
 die() {
@@ -140,7 +141,7 @@ for p in "${policies[@]}"; do
   echo "== $label: $actor =="
   flights "$dir" --weights "$actor"
 done
-for hover in 0 5 10 20 30; do
+for hover in 0 2 4 6 8 10 12 14 16 20 25 30; do
   echo "== planner, hover $hover =="
   mkdir -p "$out/planner-hover$hover"
   "$fly" fly --policy planner --hover "$hover" --scenarios "$test_n" --json --step-speeds \

@@ -66,8 +66,9 @@ eval_n=${eval_n:-200}
 preset=$(sed -n 's/^preset *= *"\([a-z_]*\)".*/\1/p' "$profile_file" | head -n 1)
 preset=${preset:-paper}
 
-# The mission planner's hover settings whose points make the EE–steps frontier.
-planner_hovers="0 5 10 20 30"
+# The mission planner's hover settings whose points make the EE–steps frontier (the list
+# `server` validates against, frontier::PLANNER_HOVER_STEPS: dense where learners fly).
+planner_hovers="0 2 4 6 8 10 12 14 16 20 25 30"
 
 # One training run and its evaluation flights; prints the run folder last.
 one_run() {

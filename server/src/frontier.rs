@@ -17,8 +17,12 @@ use crate::curves::{CurvesError, draw_legend, read_jsonl, register_font};
 const PAPER_POINT: (f64, f64) = (107.6, 0.72);
 
 /// The planner's hover settings whose points make the frontier: `deploy/run.sh` flies them
-/// on the test set (`planner_hovers`), validation on the validation set.
-pub const PLANNER_HOVER_STEPS: [u32; 5] = [0, 5, 10, 20, 30];
+/// on the test set (`planner_hovers`), validation on the validation set. Every second hover
+/// step up to 16, where learners fly: the planner's EE–steps curve is concave, so the chord
+/// between sparser knots lies under it and flatters a learner between them (with knots
+/// 0, 5, 10, 20, 30 the planner itself stood 0.006 Mbit/J above the chord at hover 3 and
+/// 0.002 at hover 8, on the validation scenarios of `efficient_time_priced`).
+pub const PLANNER_HOVER_STEPS: [u32; 12] = [0, 2, 4, 6, 8, 10, 12, 14, 16, 20, 25, 30];
 
 /// One point of the plane: mean steps and mean EE over completed missions.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -198,15 +202,17 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
         .map_err(|e| err(e.to_string()))?
         .label("mission planner over its hover knob (the frontier)")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2)));
+    // Every point drawn, every tenth hover setting named: the dense knots' labels overlap.
     chart
         .draw_series(frontier.iter().map(|f| {
+            let label = if f.hover_steps % 10 == 0 {
+                format!("hover {}", f.hover_steps)
+            } else {
+                String::new()
+            };
             EmptyElement::at((f.point.steps, f.point.ee_mbit_per_j))
-                + Circle::new((0, 0), 4, BLACK.filled())
-                + Text::new(
-                    format!("hover {}", f.hover_steps),
-                    (6, 6),
-                    ("sans-serif", 13),
-                )
+                + Circle::new((0, 0), 3, BLACK.filled())
+                + Text::new(label, (6, 6), ("sans-serif", 13))
         }))
         .map_err(|e| err(e.to_string()))?;
     let red = RGBColor(214, 39, 40);
