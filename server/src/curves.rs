@@ -160,13 +160,16 @@ fn draw_panel(
 }
 
 /// The project's legend box (lower right, on a translucent white ground), for every plot.
-pub(crate) fn draw_legend<'a>(
+pub(crate) fn draw_legend<'a, 'b>(
     chart: &mut ChartContext<
         'a,
-        BitMapBackend<'a>,
+        BitMapBackend<'b>,
         Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
     >,
-) -> Result<(), String> {
+) -> Result<(), String>
+where
+    'b: 'a,
+{
     chart
         .configure_series_labels()
         .background_style(WHITE.mix(0.8))

@@ -174,9 +174,11 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
         .map(|p| p.ee_mbit_per_j)
         .fold(PAPER_POINT.1, f64::max)
         * 1.15;
-    let root = BitMapBackend::new(out, (1000, 700)).into_drawing_area();
+    let root = BitMapBackend::new(out, (1000, 1000)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
+    // The plane on top; below it the margins, which at the plane's scale are a few pixels.
+    let (upper, lower) = root.split_vertically(700);
+    let mut chart = ChartBuilder::on(&upper)
         .caption(
             "EE against steps, completed missions (test set, mean action)",
             ("sans-serif", 22),
@@ -243,8 +245,99 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
         .label("the paper's CG-SAC, 0.72 Mbit/J at 107.6 steps (quoted, not ours)")
         .legend(move |(x, y)| TriangleMarker::new((x + 9, y), 5, grey.filled()));
     draw_legend(&mut chart).map_err(err)?;
+    draw_margins(&lower, frontier, margins).map_err(err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+/// The margins themselves (EE minus the frontier's at the same steps) against steps, on a
+/// scale where hundredths of a Mbit/J show: the learners, the frontier as the zero line, and
+/// the paper's quoted point measured against the same frontier.
+fn draw_margins(
+    area: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    frontier: &[FrontierPoint],
+    margins: &[Margin],
+) -> Result<(), String> {
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    let paper = frontier_ee(frontier, PAPER_POINT.0).map(|f| PAPER_POINT.1 - f);
+    let learners: Vec<(usize, f64, f64)> = margins
+        .iter()
+        .enumerate()
+        .filter_map(|(i, m)| Some((i, m.learner?.steps, m.margin()?)))
+        .collect();
+    let steps = learners
+        .iter()
+        .map(|l| l.1)
+        .chain(paper.map(|_| PAPER_POINT.0));
+    let (x_lo, x_hi) = steps.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+        (lo.min(x), hi.max(x))
+    });
+    let (x_lo, x_hi) = if x_lo.is_finite() {
+        (x_lo - 3.0, x_hi + 3.0)
+    } else {
+        (80.0, 120.0)
+    };
+    let ys = learners.iter().map(|l| l.2).chain(paper).chain([0.0]);
+    let (y_lo, y_hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
+        (lo.min(y), hi.max(y))
+    });
+    let pad = ((y_hi - y_lo) * 0.2).max(0.005);
+    let mut chart = ChartBuilder::on(area)
+        .caption(
+            "margin over the frontier at the actor's own steps",
+            ("sans-serif", 18),
+        )
+        .margin(16)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(x_lo..x_hi, (y_lo - pad)..(y_hi + pad))
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("steps (mean over completed missions)")
+        .y_desc("margin (Mbit/J)")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|x| e(&x))?;
+    chart
+        .draw_series(LineSeries::new(
+            [(x_lo, 0.0), (x_hi, 0.0)],
+            BLACK.stroke_width(2),
+        ))
+        .map_err(|x| e(&x))?
+        .label("the planner frontier (margin 0)")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2)));
+    let red = RGBColor(214, 39, 40);
+    chart
+        .draw_series(learners.iter().map(|&(i, steps, m)| {
+            EmptyElement::at((steps, m))
+                + Cross::new((0, 0), 6, red.stroke_width(2))
+                + Text::new(
+                    format!("#{} {m:+.3}", i + 1),
+                    (8, -6 - 14 * (i as i32 % 3)),
+                    ("sans-serif", 12),
+                )
+        }))
+        .map_err(|x| e(&x))?
+        .label("trained actor of run #k and its margin")
+        .legend(move |(x, y)| Cross::new((x + 9, y), 5, red.stroke_width(2)));
+    if let Some(m) = paper {
+        let grey = RGBColor(120, 120, 120);
+        chart
+            .draw_series(std::iter::once(
+                EmptyElement::at((PAPER_POINT.0, m))
+                    + TriangleMarker::new((0, 0), 6, grey.filled())
+                    + Text::new(
+                        format!("paper (quoted) {m:+.3}"),
+                        (8, -6),
+                        ("sans-serif", 12),
+                    ),
+            ))
+            .map_err(|x| e(&x))?
+            .label("the paper's point against this frontier (quoted, not ours)")
+            .legend(move |(x, y)| TriangleMarker::new((x + 9, y), 5, grey.filled()));
+    }
+    draw_legend(&mut chart)
 }
 
 /// The terminal report: planner points, one row per run, `frontier:` key=value lines.
@@ -350,6 +443,10 @@ mod tests {
         assert_eq!(f.len(), 2);
         assert!((m[0].margin().unwrap() - (0.55 - 0.6)).abs() < 1e-12);
         assert!(std::fs::metadata(&out).unwrap().len() > 1000);
+        // The plane and, below it, the margin panel: a 1000 × 1000 PNG (IHDR width, height).
+        let png = std::fs::read(&out).unwrap();
+        let be = |i: usize| u32::from_be_bytes(png[i..i + 4].try_into().unwrap());
+        assert_eq!((be(16), be(20)), (1000, 1000));
         let text = render(&f, &m);
         assert!(text.contains("margin=-0.050"), "{text}");
         assert!(
