@@ -199,6 +199,25 @@ fn main() -> anyhow::Result<()> {
         ("planner, hover 0", Pilot::Planner(MissionPlanner::new(0))),
         // The frontier's point at about the learners' mission length (≈ 106 steps).
         ("planner, hover 10", Pilot::Planner(MissionPlanner::new(10))),
+        // The demonstrations' planner of `reference` (31 m/s, sensing margin 2), and the same
+        // with 5 steps of hover (README "Making it learn", step 19): what the reward pays
+        // for flights above the frontier.
+        (
+            "31 m/s, hover 10, margin 2",
+            Pilot::Planner(
+                MissionPlanner::new(10)
+                    .with_cruise_speed(31.0)
+                    .with_sensing_margin(2.0),
+            ),
+        ),
+        (
+            "31 m/s, hover 5, margin 2",
+            Pilot::Planner(
+                MissionPlanner::new(5)
+                    .with_cruise_speed(31.0)
+                    .with_sensing_margin(2.0),
+            ),
+        ),
     ] {
         let a = fly(&mut pilot, preset, set, n)?;
         println!(
