@@ -42,7 +42,7 @@ struct Acc {
     sensing_penalty: f64,
 }
 
-/// The default profile's discount, for the return column.
+/// The default profile's discount, for the return column (`EE_GAMMA` sets another).
 const GAMMA: f64 = 0.95;
 
 enum Pilot {
@@ -56,7 +56,13 @@ enum Pilot {
     Planner(MissionPlanner),
 }
 
-fn fly(pilot: &mut Pilot, preset: Preset, set: ScenarioSet, n: u64) -> anyhow::Result<Acc> {
+fn fly(
+    pilot: &mut Pilot,
+    preset: Preset,
+    set: ScenarioSet,
+    n: u64,
+    gamma: f64,
+) -> anyhow::Result<Acc> {
     let cfg = preset.world();
     let mut env = UavIsacEnv::new(cfg.clone(), Ablation::None)?;
     let task = Task::final_for(&cfg);
@@ -110,7 +116,7 @@ fn fly(pilot: &mut Pilot, preset: Preset, set: ScenarioSet, n: u64) -> anyhow::R
             }
             acc.discounted_return += discount * s.reward.total;
             acc.reward_sum += s.reward.total;
-            discount *= GAMMA;
+            discount *= gamma;
             acc.sensing_penalty += task.w_pen * s.reward.pen_sens;
             acc.speed_mps += s.speed_xy_mps;
             acc.altitude_m += q[2];
@@ -156,6 +162,13 @@ fn main() -> anyhow::Result<()> {
         Ok("validation") => (ScenarioSet::Validation, "validation"),
         Ok("test") | Err(_) => (ScenarioSet::Test, "test"),
         Ok(other) => anyhow::bail!("EE_SET must be `test` or `validation`, got `{other}`"),
+    };
+    let gamma = match std::env::var("EE_GAMMA") {
+        Ok(g) => match g.parse::<f64>() {
+            Ok(g) if (0.0..=1.0).contains(&g) => g,
+            _ => anyhow::bail!("EE_GAMMA must be a discount in [0, 1], got `{g}`"),
+        },
+        Err(_) => GAMMA,
     };
     let policy = ActorPolicy::from_file(file.clone(), None)?;
     let path_policy = ActorPolicy::from_file(file.clone(), None)?;
@@ -219,7 +232,7 @@ fn main() -> anyhow::Result<()> {
             ),
         ),
     ] {
-        let a = fly(&mut pilot, preset, set, n)?;
+        let a = fly(&mut pilot, preset, set, n, gamma)?;
         println!(
             "{:<26} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1} {:>8.1}% {:>8.1} {:>8.1} {:>7.1}% {:>8.1} {:>9.1} {:>9.1}",
             name,
@@ -242,7 +255,7 @@ fn main() -> anyhow::Result<()> {
         "P_sens far/near: mean sensing power away from / within d_th of the tracked target; near/ep: steps within d_th of it per episode; best CU: \
          mean share of the communication power given to the CU with the best channel; speed: mean \
          horizontal m/s; alt: mean altitude m; hover: steps below 3 m/s; return: the preset's \
-         training reward discounted at γ = 0.95 from the start, per episode (what the learner is paid); \
+         training reward discounted at γ (EE_GAMMA, default 0.95) from the start, per episode (what the learner is paid); \
          reward/ep: the same undiscounted; sens pen: w_pen · pen_sens summed per episode"
     );
     Ok(())
