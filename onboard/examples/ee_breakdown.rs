@@ -38,6 +38,14 @@ struct Acc {
     discounted_return: f64,
     /// Σ over steps of the training reward, undiscounted.
     reward_sum: f64,
+    /// The same sum split by term (weighted as in the total): progress, visit bonuses, the
+    /// rate and sensing penalties, the terminal settlement, and the rest (the EE term and
+    /// the speed term, which the parts do not carry weighted).
+    part_nav: f64,
+    part_visit: f64,
+    part_penalties: f64,
+    part_terminal: f64,
+    part_ee_speed: f64,
     /// Σ over steps of w_pen · pen_sens: what the sensing penalty charged.
     sensing_penalty: f64,
 }
@@ -116,6 +124,15 @@ fn fly(
             }
             acc.discounted_return += discount * s.reward.total;
             acc.reward_sum += s.reward.total;
+            let r = &s.reward;
+            let nav = cfg.reward.lambda_nav * r.nav;
+            let visit = cfg.reward.lambda_visit * r.visit;
+            let penalties = -task.w_pen * (r.pen_rate + r.pen_sens);
+            acc.part_nav += nav;
+            acc.part_visit += visit;
+            acc.part_penalties += penalties;
+            acc.part_terminal += r.term;
+            acc.part_ee_speed += r.total - nav - visit - penalties - r.term;
             discount *= gamma;
             acc.sensing_penalty += task.w_pen * s.reward.pen_sens;
             acc.speed_mps += s.speed_xy_mps;
@@ -195,6 +212,7 @@ fn main() -> anyhow::Result<()> {
         "reward/ep",
         "sens pen"
     );
+    let mut parts = Vec::new();
     for (name, mut pilot) in [
         ("actor", Pilot::Actor(Box::new(policy))),
         (
@@ -233,6 +251,18 @@ fn main() -> anyhow::Result<()> {
         ),
     ] {
         let a = fly(&mut pilot, preset, set, n, gamma)?;
+        parts.push((
+            name,
+            [
+                a.part_nav,
+                a.part_visit,
+                a.part_ee_speed,
+                a.part_penalties,
+                a.part_terminal,
+                a.reward_sum,
+            ]
+            .map(|v| v / a.episodes),
+        ));
         println!(
             "{:<26} {:>6.1}% {:>7.1} {:>9.3} {:>8.2} W {:>8.2} W {:>8.1} {:>8.1}% {:>8.1} {:>8.1} {:>7.1}% {:>8.1} {:>9.1} {:>9.1}",
             name,
@@ -258,5 +288,17 @@ fn main() -> anyhow::Result<()> {
          training reward discounted at γ (EE_GAMMA, default 0.95) from the start, per episode (what the learner is paid); \
          reward/ep: the same undiscounted; sens pen: w_pen · pen_sens summed per episode"
     );
+    // Which terms make a return: the undiscounted reward per episode, term by term.
+    println!();
+    println!(
+        "{:<26} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "reward per episode", "progress", "visits", "EE+speed", "penalties", "terminal", "total"
+    );
+    for (name, p) in &parts {
+        println!(
+            "{:<26} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1}",
+            name, p[0], p[1], p[2], p[3], p[4], p[5]
+        );
+    }
     Ok(())
 }
