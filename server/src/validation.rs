@@ -521,5 +521,11 @@ mod tests {
             run_sh.contains(&format!("planner_hovers=\"{list}\"")),
             "deploy/run.sh's planner_hovers is not {list}"
         );
+        // So does the evaluation suite (its report's frontier).
+        let evaluate_sh = include_str!("../../deploy/evaluate.sh");
+        assert!(
+            evaluate_sh.contains(&format!("for hover in {list}; do")),
+            "deploy/evaluate.sh does not fly the planner at {list}"
+        );
     }
 }
