@@ -285,8 +285,8 @@ fn main() -> anyhow::Result<()> {
         "P_sens far/near: mean sensing power away from / within d_th of the tracked target; near/ep: steps within d_th of it per episode; best CU: \
          mean share of the communication power given to the CU with the best channel; speed: mean \
          horizontal m/s; alt: mean altitude m; hover: steps below 3 m/s; return: the preset's \
-         training reward discounted at γ (EE_GAMMA, default 0.95) from the start, per episode (what the learner is paid); \
-         reward/ep: the same undiscounted; sens pen: w_pen · pen_sens summed per episode"
+         training reward discounted at γ (EE_GAMMA, default 0.95) from the start, per episode \
+         (what the learner is paid); reward/ep: the same undiscounted; sens pen: w_pen · pen_sens summed per episode"
     );
     // Which terms make a return: the undiscounted reward per episode, term by term.
     println!();
