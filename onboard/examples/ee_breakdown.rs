@@ -15,6 +15,7 @@
 use anyhow::Context;
 use onboard::policy::ActorPolicy;
 use proto::actor::read_safetensors_file;
+use shared::config::EeForm;
 use shared::planner::{MissionPlanner, best_index, with_planner_radio};
 use shared::{Ablation, NUM_NODES, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
 
@@ -48,6 +49,15 @@ struct Acc {
     part_ee_speed: f64,
     /// Σ over steps of w_pen · pen_sens: what the sensing penalty charged.
     sensing_penalty: f64,
+    /// The `bits_minus_energy` term split into what it pays and charges, weighted as in the
+    /// total (λ_EE / scale): every bit, the bits beyond the CUs' service windows (which it
+    /// does not pay and the metric counts), energy at η*, the idle-sensing price and the
+    /// time price. Zero where the preset's EE term is not `bits_minus_energy`.
+    ee_bits: f64,
+    ee_unpaid_bits: f64,
+    ee_energy: f64,
+    ee_idle_sensing: f64,
+    ee_time: f64,
 }
 
 /// The default profile's discount, for the return column (`EE_GAMMA` sets another).
@@ -133,6 +143,33 @@ fn fly(
             acc.part_penalties += penalties;
             acc.part_terminal += r.term;
             acc.part_ee_speed += r.total - nav - visit - penalties - r.term;
+            if cfg.reward.ee_form == EeForm::BitsMinusEnergy {
+                let rw = &cfg.reward;
+                let w = cfg.reward.lambda_ee / rw.ee_bits_scale_bps;
+                // k* within d_th + margin: the env's scope where sensing is not idle.
+                let near_service = s.tracked.is_some_and(|k| {
+                    let t = sc.targets[k as usize];
+                    let r2 = (q[0] - t[0]).powi(2) + (q[1] - t[1]).powi(2) + q[2] * q[2];
+                    r2.sqrt() <= task.d_th_m + rw.pen_sens_margin_m
+                });
+                acc.ee_bits += w * s.rates_bps.iter().sum::<f64>();
+                acc.ee_energy -= w * rw.ee_price_bit_per_j * s.p_total_w;
+                if !near_service {
+                    acc.ee_idle_sensing -= w * rw.idle_sensing_price_bit_per_j * dec.p_sens_w;
+                }
+                acc.ee_time -= w * rw.ee_time_price_bps;
+                if s.terminated && rw.cu_window_bit > 0.0 && rw.cu_window_caps_pay {
+                    // A window pays min(used, W) of the bits it counted, so what it left
+                    // unpaid over the episode is what its use ran past W.
+                    let unpaid: f64 = env
+                        .state()
+                        .window_bits
+                        .iter()
+                        .map(|&used| (used - rw.cu_window_bit).max(0.0))
+                        .sum();
+                    acc.ee_unpaid_bits -= w * unpaid / cfg.kinematics.dt_s;
+                }
+            }
             discount *= gamma;
             acc.sensing_penalty += task.w_pen * s.reward.pen_sens;
             acc.speed_mps += s.speed_xy_mps;
@@ -260,6 +297,13 @@ fn main() -> anyhow::Result<()> {
                 a.part_penalties,
                 a.part_terminal,
                 a.reward_sum,
+                a.ee_bits,
+                a.ee_unpaid_bits,
+                a.ee_energy,
+                a.ee_idle_sensing,
+                a.ee_time,
+                a.bits / 1e6,
+                a.energy_j / 1e3,
             ]
             .map(|v| v / a.episodes),
         ));
@@ -300,5 +344,43 @@ fn main() -> anyhow::Result<()> {
             name, p[0], p[1], p[2], p[3], p[4], p[5]
         );
     }
+    // What the EE term pays and charges (`bits_minus_energy` presets): its parts add up to
+    // the EE+speed column less the speed term.
+    println!();
+    println!(
+        "{:<26} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "EE term per episode",
+        "bits",
+        "unpaid",
+        "energy",
+        "idle sens",
+        "time",
+        "EE term",
+        "speed",
+        "Mbit/ep",
+        "kJ/ep"
+    );
+    for (name, p) in &parts {
+        let ee_term = p[6] + p[7] + p[8] + p[9] + p[10];
+        println!(
+            "{:<26} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.2}",
+            name,
+            p[6],
+            p[7],
+            p[8],
+            p[9],
+            p[10],
+            ee_term,
+            p[2] - ee_term,
+            p[11],
+            p[12]
+        );
+    }
+    println!(
+        "bits: every bit, weighted λ_EE / scale; unpaid: the bits beyond the CUs' service \
+         windows (counted by the metric, not paid); energy: η* · E; idle sens: the price on \
+         sensing power where no service can happen; time: μ per step; speed: EE+speed less \
+         the EE term (λ_spd · R_spd); Mbit/ep, kJ/ep: bits and energy per episode"
+    );
     Ok(())
 }

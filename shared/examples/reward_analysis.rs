@@ -7,7 +7,8 @@
 //! at 1.3 × the speed, and the planner cruising at 31 m/s) show what each weighted term
 //! (discounted, right-hand columns) pays for the power split and for V_eco.
 //! `RA_EE_PRICE`, `RA_WINDOW` and `RA_EE` override η*, the service window and λ_EE of every
-//! preset; `RA_NAV` and `RA_TIME_PRICE` λ_nav and the time price of `efficient_time_priced`.
+//! preset; `RA_NAV` and `RA_TIME_PRICE` λ_nav and the time price of `efficient_time_priced`
+//! and `efficient_margin_priced`.
 //! `cargo run --release -p shared --example reward_analysis [N] [GAMMA]`
 
 use shared::planner::{MissionPlanner, greedy_nearest_action, loiter_action};
@@ -126,6 +127,7 @@ fn main() {
         Preset::EfficientNearSensing,
         Preset::EfficientLeanSensing,
         Preset::EfficientTimePriced,
+        Preset::EfficientMarginPriced,
     ] {
         let mut cfg = preset.world();
         if let Ok(v) = std::env::var("RA_EE_PRICE") {
@@ -138,8 +140,12 @@ fn main() {
                 .parse()
                 .unwrap_or_else(|e| panic!("RA_WINDOW must be a number, got {v:?}: {e}"));
         }
-        // RA_NAV and RA_TIME_PRICE size `efficient_time_priced` (the only preset they touch).
-        let time_priced = preset == Preset::EfficientTimePriced;
+        // RA_NAV and RA_TIME_PRICE size `efficient_time_priced` and `efficient_margin_priced`
+        // (the only presets they touch).
+        let time_priced = matches!(
+            preset,
+            Preset::EfficientTimePriced | Preset::EfficientMarginPriced
+        );
         if let Some(v) = std::env::var("RA_NAV").ok().filter(|_| time_priced) {
             cfg.reward.lambda_nav = v
                 .parse()

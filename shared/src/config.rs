@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing, efficient_lean_radio, efficient_time_priced)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing, efficient_lean_radio, efficient_time_priced, efficient_margin_priced)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -184,10 +184,20 @@ pub enum Preset {
     /// are worth more as hover. Under `efficient_lean_sensing` λ_spd · |v − V_eco| / V_max
     /// charged 1.25 a step per m/s away from V_eco, which made V_eco the myopic optimum.
     EfficientTimePriced,
+    /// `efficient_time_priced` with every bit paid (the service windows guide, they no longer
+    /// cap the pay: reward.cu_window_caps_pay = false) and time priced at μ = 85 Mbit/s, what a hover step is worth over η* = 0.7
+    /// Mbit/J: then B − η*·E − μ·T is level along the planner frontier and its return
+    /// orders policies by their margin over it. On step 18's actors (`ee_breakdown`, 200
+    /// validation scenarios, 2026-12-23) `efficient_time_priced`'s EE term charged the
+    /// actor 177 an episode more than the V_eco planner at hover 10, both about on the
+    /// frontier: 189 of it the bits past the windows (0.99 Gbit unpaid against 0.52),
+    /// which the metric counts; and with every bit paid at μ = 60 Mbit/s a hover pays
+    /// without end (+24 Mbit a step), hence the windows.
+    EfficientMarginPriced,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 15] = [
+    pub const ALL: [Preset; 16] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -203,6 +213,7 @@ impl Preset {
         Preset::EfficientLeanSensing,
         Preset::EfficientLeanRadio,
         Preset::EfficientTimePriced,
+        Preset::EfficientMarginPriced,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -222,6 +233,7 @@ impl Preset {
             "efficient_lean_sensing" => Ok(Preset::EfficientLeanSensing),
             "efficient_lean_radio" => Ok(Preset::EfficientLeanRadio),
             "efficient_time_priced" => Ok(Preset::EfficientTimePriced),
+            "efficient_margin_priced" => Ok(Preset::EfficientMarginPriced),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -243,6 +255,7 @@ impl Preset {
             Preset::EfficientLeanSensing => "efficient_lean_sensing",
             Preset::EfficientLeanRadio => "efficient_lean_radio",
             Preset::EfficientTimePriced => "efficient_time_priced",
+            Preset::EfficientMarginPriced => "efficient_margin_priced",
         }
     }
 
@@ -264,6 +277,7 @@ impl Preset {
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -289,6 +303,7 @@ impl Preset {
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -306,6 +321,7 @@ impl Preset {
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -324,6 +340,7 @@ impl Preset {
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
@@ -338,6 +355,7 @@ impl Preset {
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
         ) {
             w.power.allocation_order = AllocationOrder::ChannelRank;
         }
@@ -358,6 +376,7 @@ impl Preset {
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
         ) {
             w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
             // ≈ 10 steps at the ≈ 145 Mbps of a hover over the CU, part of it spent on the
@@ -371,6 +390,7 @@ impl Preset {
                 | Preset::EfficientLeanSensing
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
         ) {
             w.reward.pen_sens_scope = PenSensScope::NearService;
             // `efficient_ranked_hover`'s 1.5 Gbit flew 111.7 steps with 30 minutes of
@@ -379,7 +399,10 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::EfficientLeanSensing | Preset::EfficientLeanRadio | Preset::EfficientTimePriced
+            Preset::EfficientLeanSensing
+                | Preset::EfficientLeanRadio
+                | Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
         ) {
             w.reward.sensing_visit = SensingVisit::Requirement;
             // 1 W where no service can happen costs λ_EE · 1e7 / 1e8 = 4 a step on top of the
@@ -390,7 +413,10 @@ impl Preset {
             w.reward.pen_sens_margin_m = 0.0;
             w.power.beta_softmax_sharpness = 30.0;
         }
-        if self == Preset::EfficientTimePriced {
+        if matches!(
+            self,
+            Preset::EfficientTimePriced | Preset::EfficientMarginPriced
+        ) {
             w.reward.ee_price_bit_per_j = 0.7e6;
             w.reward.ee_time_price_bps = 6.0e7;
             w.reward.lambda_spd = 0.0;
@@ -400,6 +426,17 @@ impl Preset {
             // ≈ 12 steps over a CU at ≈ 145 Mbps (sized with examples/reward_analysis.rs:
             // the planner at 31 m/s with 10 steps of hover then earns the most).
             w.reward.cu_window_bit = 1.8e9;
+        }
+        if self == Preset::EfficientMarginPriced {
+            // Every bit paid, as the metric counts it: the windows left 1.0 Gbit an episode
+            // unpaid on step 18's actors against the planner's 0.5 (`ee_breakdown`). The
+            // window stays as the guide it also is (tracked CU, observed use).
+            w.reward.cu_window_caps_pay = false;
+            // A hover step adds ≈ 148 Mbit and ≈ 92 J (the V_eco planner at hover 10 against
+            // hover 0, 200 validation scenarios): 148 − 0.7 · 92 ≈ 84 Mbit over η*, so at
+            // μ = 85 Mbit/s a hover pays nothing either way, without end or cap, and
+            // B − η*·E − μ·T is level along the frontier.
+            w.reward.ee_time_price_bps = 8.5e7;
         }
         w
     }
@@ -740,6 +777,11 @@ pub struct RewardConfig {
     /// window's use (the CU's served slot: 0.5 at service, 1 when used up). The metrics
     /// count every bit either way.
     pub cu_window_bit: f64,
+    /// Whether the service window caps what the EE term pays (true, the window's first use);
+    /// false keeps the window as a guide only (the tracked CU held and its use observed)
+    /// and pays every bit, as the metric counts them, for presets whose time price keeps a
+    /// hover from paying without end.
+    pub cu_window_caps_pay: bool,
     /// Where pen_sens is charged (spec: wherever a tracked target k* exists).
     pub pen_sens_scope: PenSensScope,
     /// With `pen_sens_scope = "near_service"`: how far beyond d_th of k* the sensing penalty
@@ -840,6 +882,7 @@ impl Default for RewardConfig {
             ee_bits_scale_bps: 1.0e8,
             spd_form: SpeedForm::Symmetric,
             cu_window_bit: 0.0,
+            cu_window_caps_pay: true,
             pen_sens_scope: PenSensScope::Everywhere,
             pen_sens_margin_m: 30.0,
             sensing_visit: SensingVisit::Margin,
@@ -1074,6 +1117,13 @@ impl WorldConfig {
                 "reward.ee_time_price_bps",
                 "prices time inside the `bits_minus_energy` EE term, so it needs \
                  reward.ee_form = \"bits_minus_energy\"",
+            ));
+        }
+        if !r.cu_window_caps_pay && r.cu_window_bit <= 0.0 {
+            return Err(invalid(
+                "reward.cu_window_caps_pay",
+                "`false` lifts a service window's cap on pay, so it needs a window \
+                 (reward.cu_window_bit > 0); without one every bit is paid already",
             ));
         }
         if self.tracked_order == TrackedOrder::TourHoldingWindows && r.cu_window_bit <= 0.0 {

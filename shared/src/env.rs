@@ -864,7 +864,8 @@ impl UavIsacEnv {
     /// The bit rate the `bits_minus_energy` term pays this step, each CU's service-window
     /// use after it, and whether the UAV is in an open window (one not used up before this
     /// step): a CU served in b_{t+1} with the UAV within d_th of it is paid only what
-    /// is left of its window (`reward.cu_window_bit`; 0 pays every bit).
+    /// is left of its window (`reward.cu_window_bit`; 0, or `cu_window_caps_pay = false`,
+    /// pays every bit).
     fn paid_rate(&self, radio: &Radio, service: &Service) -> (f64, [f64; NUM_CUS], bool) {
         let window = self.cfg.reward.cu_window_bit;
         let dt = self.cfg.kinematics.dt_s;
@@ -876,7 +877,11 @@ impl UavIsacEnv {
             if window > 0.0 && service.served[m] && radio.dist[m] <= self.task.d_th_m {
                 let left = (window - used[m]).max(0.0);
                 in_open_window |= left > 0.0;
-                paid += (r * dt).min(left) / dt;
+                paid += if self.cfg.reward.cu_window_caps_pay {
+                    (r * dt).min(left) / dt
+                } else {
+                    r
+                };
                 used[m] += r * dt;
             } else {
                 paid += r;

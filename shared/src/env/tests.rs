@@ -1029,3 +1029,62 @@ fn time_priced_charges_time_in_the_ee_term_and_nothing_for_speed() {
         }
     }
 }
+
+#[test]
+fn margin_priced_pays_the_bits_past_a_window_and_keeps_the_window_as_a_guide() {
+    // At rest over CU0 from its service on, `efficient_margin_priced` against itself with
+    // the window capping pay: inside the window the two pay alike; once the window is used
+    // up the capped one stops paying CU0's bits and the uncapped one goes on, by exactly
+    // λ_EE · R_0 / scale a step. The tracked CU, slot 14 and the window's observed use are
+    // the same in both.
+    let margin = Preset::EfficientMarginPriced.world();
+    assert!(!margin.reward.cu_window_caps_pay);
+    assert!(margin.reward.cu_window_bit > 0.0);
+    let mut capped = margin.clone();
+    capped.reward.cu_window_caps_pay = true;
+    let window = 3.0e8;
+    let (mut margin, mut capped) = (margin, capped);
+    margin.reward.cu_window_bit = window;
+    capped.reward.cu_window_bit = window;
+    let mut sc = hand_scenario();
+    sc.start = [510.0, 600.0, margin.area.altitude_min_m];
+    let task = Task::final_for(&margin);
+    let mut envs = side_by_side(margin.clone(), capped, sc, task);
+    let a3 = envs[0].split_action_for_sensing_power(0.0);
+    let rest = [0.0, 0.0, 0.0, a3, 1.0, -1.0, -1.0];
+    let w = margin.reward.lambda_ee / margin.reward.ee_bits_scale_bps;
+    let mut used = 0.0;
+    let mut past_window = 0;
+    for _ in 0..6 {
+        let steps = step_both(&mut envs, &rest);
+        let (m, c) = (&steps[0], &steps[1]);
+        assert!(m.served[0]);
+        assert_eq!(m.obs, c.obs, "the window guides both alike");
+        let r0 = m.rates_bps[0];
+        let left = (window - used).max(0.0);
+        let unpaid = r0 - r0.min(left);
+        used += r0;
+        let diff = m.reward.total - c.reward.total;
+        assert!((diff - w * unpaid).abs() < 1e-9, "{diff} vs {}", w * unpaid);
+        if left == 0.0 {
+            past_window += 1;
+        }
+    }
+    assert!(
+        past_window >= 3,
+        "≈ 145 Mbps uses the 300 Mbit window in 3 steps"
+    );
+}
+
+#[test]
+fn lifting_the_window_cap_without_a_window_is_a_config_error() {
+    let mut cfg = Preset::EfficientTimePriced.world();
+    cfg.tracked_order = TrackedOrder::Tour;
+    cfg.reward.cu_window_bit = 0.0;
+    cfg.reward.cu_window_caps_pay = false;
+    let err = UavIsacEnv::new(cfg, Ablation::None)
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("reward.cu_window_caps_pay"), "{err}");
+    assert!(err.contains("cu_window_bit"), "{err}");
+}
