@@ -282,6 +282,9 @@ fn draw_margins(
         (lo.min(y), hi.max(y))
     });
     let pad = ((y_hi - y_lo) * 0.2).max(0.005);
+    // Room under the lowest point for the legend box (lower right), which hid a run's
+    // cross where the points reached the panel's foot.
+    let pad_lo = ((y_hi - y_lo) * 0.8).max(0.01);
     let mut chart = ChartBuilder::on(area)
         .caption(
             "margin over the frontier at the actor's own steps",
@@ -290,7 +293,7 @@ fn draw_margins(
         .margin(16)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(x_lo..x_hi, (y_lo - pad)..(y_hi + pad))
+        .build_cartesian_2d(x_lo..x_hi, (y_lo - pad_lo)..(y_hi + pad))
         .map_err(|x| e(&x))?;
     chart
         .configure_mesh()
