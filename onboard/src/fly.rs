@@ -462,13 +462,16 @@ fn fly_with(
     }
     let eval = EvalSummary::from_reports(&reports, opts.rate_threshold_bps, opts.sensing_threshold);
     let lat = latency.summary();
-    let (policy, hover_steps, weights_version, kernel) = match &pilot {
-        Pilot::Actor(p) => ("actor", None, p.version(), p.kernel().as_str()),
-        Pilot::Planner(p) => ("planner", Some(p.hover_steps()), 0, "planner"),
-    };
-    let (cruise_mps, sensing_margin) = match &pilot {
-        Pilot::Actor(_) => (None, None),
-        Pilot::Planner(p) => (p.cruise_speed(), Some(p.sensing_margin())),
+    let (policy, hover_steps, cruise_mps, sensing_margin, weights_version, kernel) = match &pilot {
+        Pilot::Actor(p) => ("actor", None, None, None, p.version(), p.kernel().as_str()),
+        Pilot::Planner(p) => (
+            "planner",
+            Some(p.hover_steps()),
+            p.cruise_speed(),
+            Some(p.sensing_margin()),
+            0,
+            "planner",
+        ),
     };
     let summary = FlySummary {
         eval,
