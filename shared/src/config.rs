@@ -185,14 +185,15 @@ pub enum Preset {
     /// charged 1.25 a step per m/s away from V_eco, which made V_eco the myopic optimum.
     EfficientTimePriced,
     /// `efficient_time_priced` with every bit paid (the service windows guide, they no longer
-    /// cap the pay: reward.cu_window_caps_pay = false) and time priced at μ = 85 Mbit/s, what a hover step is worth over η* = 0.7
-    /// Mbit/J: then B − η*·E − μ·T is level along the planner frontier and its return
-    /// orders policies by their margin over it. On step 18's actors (`ee_breakdown`, 200
-    /// validation scenarios, 2026-12-23) `efficient_time_priced`'s EE term charged the
-    /// actor 177 an episode more than the V_eco planner at hover 10, both about on the
-    /// frontier: 189 of it the bits past the windows (0.99 Gbit unpaid against 0.52),
-    /// which the metric counts; and with every bit paid at μ = 60 Mbit/s a hover pays
-    /// without end (+24 Mbit a step), hence the windows.
+    /// cap the pay: reward.cu_window_caps_pay = false) and time priced at μ = 85 Mbit/s,
+    /// what a hover step is worth over η* = 0.7 Mbit/J: then B − η*·E − μ·T is level along
+    /// the planner frontier and the EE term orders flights by their margin over it (the
+    /// whole return not quite: progress pays the longer way through a CU's window). On step
+    /// 18's actors (`ee_breakdown`, 200 validation scenarios, 2026-12-23)
+    /// `efficient_time_priced`'s EE term charged the actor 177 an episode more than the
+    /// V_eco planner at hover 10, both about on the frontier: 189 of it the bits past the
+    /// windows (0.99 Gbit unpaid against 0.52), which the metric counts; and with every bit
+    /// paid at μ = 60 Mbit/s a hover pays without end (+24 Mbit a step), hence the windows.
     EfficientMarginPriced,
 }
 
