@@ -120,11 +120,12 @@ fn fly(
             let q = s.position_m;
             // Best channel at the new position (where the rates are computed).
             acc.best_cu_share += dec.beta[best_index(&env.channel_gains_at(q))];
-            let near = s.tracked.is_some_and(|k| {
+            // 3-D distance to the tracked target (∞ without one).
+            let target_m = s.tracked.map_or(f64::INFINITY, |k| {
                 let t = sc.targets[k as usize];
-                let r2 = (q[0] - t[0]).powi(2) + (q[1] - t[1]).powi(2) + q[2] * q[2];
-                r2.sqrt() <= task.d_th_m
+                ((q[0] - t[0]).powi(2) + (q[1] - t[1]).powi(2) + q[2] * q[2]).sqrt()
             });
+            let near = target_m <= task.d_th_m;
             if near {
                 acc.near_steps += 1.0;
                 acc.near_p_sens_w += dec.p_sens_w;
@@ -147,11 +148,7 @@ fn fly(
                 let rw = &cfg.reward;
                 let w = cfg.reward.lambda_ee / rw.ee_bits_scale_bps;
                 // k* within d_th + margin: the env's scope where sensing is not idle.
-                let near_service = s.tracked.is_some_and(|k| {
-                    let t = sc.targets[k as usize];
-                    let r2 = (q[0] - t[0]).powi(2) + (q[1] - t[1]).powi(2) + q[2] * q[2];
-                    r2.sqrt() <= task.d_th_m + rw.pen_sens_margin_m
-                });
+                let near_service = target_m <= task.d_th_m + rw.pen_sens_margin_m;
                 acc.ee_bits += w * s.rates_bps.iter().sum::<f64>();
                 acc.ee_energy -= w * rw.ee_price_bit_per_j * s.p_total_w;
                 if !near_service {
