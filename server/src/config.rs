@@ -223,6 +223,15 @@ pub struct LearnerConfig {
     /// The temperature keeps `lr`. Unset (the paper): constant. A resumed run's time budget
     /// starts again, and so does its schedule.
     pub lr_final: Option<f64>,
+    /// **[choice]** Polyak averaging of the actor (Polyak & Juditsky 1992): with a weight
+    /// τ_a, every update moves an exponential moving average of the actor's parameters
+    /// τ_a of the way to the actor, and the validations fly that average, the exported
+    /// `actor.safetensors` and `actor-last.safetensors` are that average and `server export`
+    /// writes it. The live actor still acts (the daemon's weights) and learns. Why: at lr =
+    /// 1e-3 validations 30 s apart differ by up to 0.05 Mbit/J, so the best of them is the
+    /// luckiest moment of a moving policy; 1 / τ_a updates is the window averaged. Unset
+    /// (the paper): the live actor everywhere.
+    pub actor_average_tau: Option<f64>,
     /// Discount γ (paper: 0.99).
     pub gamma: f64,
     /// Soft target-update coefficient τ (paper: 0.005).
@@ -317,6 +326,7 @@ impl Default for LearnerConfig {
             hidden: 256,
             lr: 3e-4,
             lr_final: None,
+            actor_average_tau: None,
             gamma: 0.99,
             tau: 0.005,
             reward_scale: 1.0,
@@ -403,6 +413,11 @@ impl LearnerConfig {
         if let Some(end) = self.lr_final {
             if !positive(end) {
                 return bad("lr_final", format!("must be finite and > 0, got {end}"));
+            }
+        }
+        if let Some(t) = self.actor_average_tau {
+            if !(t.is_finite() && t > 0.0 && t <= 1.0) {
+                return bad("actor_average_tau", format!("must be in (0, 1], got {t}"));
             }
         }
         if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
@@ -639,6 +654,9 @@ mod tests {
             ("lr = nan", "lr"),
             ("lr_final = 0.0", "lr_final"),
             ("lr_final = inf", "lr_final"),
+            ("actor_average_tau = 0.0", "actor_average_tau"),
+            ("actor_average_tau = 1.5", "actor_average_tau"),
+            ("actor_average_tau = nan", "actor_average_tau"),
             ("reward_head = \"q\"", "reward_head"),
             (
                 "algorithm = \"td3\"\nreward_head = \"shared\"",

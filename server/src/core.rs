@@ -79,7 +79,13 @@ pub struct LearnerCore {
     /// Radio labels on the actor's own path (`[demonstrations] radio_relabel_episodes`):
     /// demonstration rows too, whose flight the actor does not clone; not checkpointed.
     radio_labels: Option<Replay>,
+    /// The Polyak average of the actor's parameters (`actor_average_tau`), in
+    /// [`crate::learner::ActorParams::params`]'s layout; `None` until the first update.
+    actor_average: Option<Vec<f32>>,
 }
+
+/// The checkpoint tensor that holds [`LearnerCore`]'s actor average (beside the learner's).
+const ACTOR_AVERAGE_TENSOR: &str = "core.actor_average";
 
 impl LearnerCore {
     /// A core around any learner built for `cfg` on `device`.
@@ -101,6 +107,7 @@ impl LearnerCore {
             demos: None,
             demo_buf: Vec::new(),
             radio_labels: None,
+            actor_average: None,
             device,
             learner,
             cfg,
@@ -346,7 +353,38 @@ impl LearnerCore {
                 .sample(&mut self.sample_rng, n, self.device, &mut self.batch_buf)
         };
         self.limiter.on_sample(n as u64);
-        Ok(Some(self.learner.update(&batch)?))
+        let stats = self.learner.update(&batch)?;
+        self.average_actor()?;
+        Ok(Some(stats))
+    }
+
+    /// Moves the actor average `actor_average_tau` of the way to the actor just updated
+    /// (the first update starts it at the actor).
+    fn average_actor(&mut self) -> Result<(), CoreError> {
+        let Some(tau) = self.cfg.actor_average_tau else {
+            return Ok(());
+        };
+        let live = self.learner.actor_params()?.params;
+        match &mut self.actor_average {
+            Some(avg) if avg.len() == live.len() => {
+                let tau = tau as f32;
+                for (a, x) in avg.iter_mut().zip(&live) {
+                    *a += tau * (x - *a);
+                }
+            }
+            slot => *slot = Some(live),
+        }
+        Ok(())
+    }
+
+    /// The actor the validations fly and the exports write: the Polyak average of the actor
+    /// (`actor_average_tau`) once an update has run, else the live actor.
+    pub fn validated_actor_params(&self) -> Result<crate::learner::ActorParams, CoreError> {
+        let mut p = self.learner.actor_params()?;
+        if let Some(avg) = self.actor_average.as_ref().filter(|a| a.len() == p.params.len()) {
+            p.params.clone_from(avg);
+        }
+        Ok(p)
     }
 
     /// Whether `weights_publish_every` updates passed since the last publication.
@@ -410,7 +448,12 @@ impl LearnerCore {
 
     /// Writes a checkpoint into `dir` (atomically, see [`crate::checkpoint`]).
     pub fn save_checkpoint(&mut self, dir: &Path) -> Result<(), CoreError> {
-        let state = self.learner.state()?;
+        let mut state = self.learner.state()?;
+        if let Some(avg) = &self.actor_average {
+            state
+                .tensors
+                .insert(ACTOR_AVERAGE_TENSOR.to_owned(), tch::Tensor::from_slice(avg));
+        }
         let meta = CheckpointMeta {
             format: checkpoint::FORMAT.to_owned(),
             learner: self.learner.name().to_owned(),
@@ -442,7 +485,8 @@ impl LearnerCore {
         mut learner: Box<dyn Learner>,
         threads: usize,
     ) -> Result<Self, CoreError> {
-        let (meta, state, replay) = checkpoint::load(dir, true)?;
+        let (meta, mut state, replay) = checkpoint::load(dir, true)?;
+        let actor_average = take_actor_average(&mut state)?;
         let mismatch = |reason: String| CoreError::Mismatch {
             dir: dir.display().to_string(),
             reason,
@@ -478,11 +522,13 @@ impl LearnerCore {
             .run
             .map_or_else(proto::RunIdentity::fresh, |r| r.resumed());
         core.extra = meta.extra;
+        core.actor_average = actor_average;
         Ok(core)
     }
 
     fn resume_without_replay(dir: &Path) -> Result<Self, CoreError> {
-        let (mut meta, state, _) = checkpoint::load(dir, false)?;
+        let (mut meta, mut state, _) = checkpoint::load(dir, false)?;
+        let actor_average = take_actor_average(&mut state)?;
         meta.config.replay_capacity = meta.config.batch_size;
         meta.config.warmup_steps = 0;
         let device = tch::Device::Cpu;
@@ -490,6 +536,7 @@ impl LearnerCore {
         learner.load_state(&state)?;
         let mut core = Self::new(meta.config, device, learner);
         core.weights_version = meta.weights_version;
+        core.actor_average = actor_average;
         Ok(core)
     }
 
@@ -512,12 +559,24 @@ impl LearnerCore {
     }
 }
 
+/// Takes the actor average out of a checkpoint's tensors (the learner's own remain).
+fn take_actor_average(
+    state: &mut crate::learner::LearnerState,
+) -> Result<Option<Vec<f32>>, CoreError> {
+    state
+        .tensors
+        .remove(ACTOR_AVERAGE_TENSOR)
+        .map(|t| Vec::<f32>::try_from(t.flatten(0, -1)))
+        .transpose()
+        .map_err(|e| CoreError::from(crate::learner::LearnerError::Torch(e)))
+}
+
 /// `server export`: writes the actor of the checkpoint in `dir` to `out` as the onboard
-/// safetensors file; returns its `(version, learner_step)` metadata (version = the last
+/// safetensors file (the actor average where the run kept one, `actor_average_tau`); returns its `(version, learner_step)` metadata (version = the last
 /// published version + 1, so onboard treats it as newer than anything it flew).
 pub fn export_checkpoint_actor(dir: &Path, out: &Path) -> Result<(u64, u64), CoreError> {
     let core = LearnerCore::resume_without_replay(dir)?;
-    let p = core.learner.actor_params()?;
+    let p = core.validated_actor_params()?;
     let (version, step) = (core.weights_version + 1, core.learner.updates());
     crate::weights::export_safetensors(out, &p, version, step, None).map_err(|e| {
         CoreError::Mismatch {
@@ -681,6 +740,66 @@ mod tests {
         assert_eq!((wa.run, wb.run), (a.run(), b.run()));
         // Two fresh runs never share an identity.
         assert_ne!(LearnerCore::build(cfg()).run().id, a.run().id);
+    }
+
+    #[test]
+    fn validations_fly_the_polyak_average_of_the_actor_and_checkpoints_keep_it() {
+        let tau = 0.25f32;
+        let mut core = LearnerCore::build(LearnerConfig {
+            actor_average_tau: Some(f64::from(tau)),
+            ..cfg()
+        });
+        let mut rng = Rng::new(4);
+        for i in 0..20 {
+            core.insert(&transition(&mut rng, i)).unwrap();
+        }
+        // Before any update the live actor is what validations fly.
+        let live = core.learner().actor_params().unwrap();
+        assert_eq!(core.validated_actor_params().unwrap(), live);
+        // The same average computed here from the live actor after each update.
+        let mut expected: Option<Vec<f32>> = None;
+        let mut updates = 0;
+        for i in 20..60 {
+            core.insert(&transition(&mut rng, i)).unwrap();
+            while core.update().unwrap().is_some() {
+                updates += 1;
+                let x = core.learner().actor_params().unwrap().params;
+                expected = Some(match expected {
+                    None => x,
+                    Some(mut a) => {
+                        for (a, x) in a.iter_mut().zip(&x) {
+                            *a += tau * (x - *a);
+                        }
+                        a
+                    }
+                });
+            }
+        }
+        assert!(updates > 5, "{updates}");
+        let expected = expected.unwrap();
+        let avg = core.validated_actor_params().unwrap();
+        let live = core.learner().actor_params().unwrap();
+        assert_eq!((&avg.layer_sizes, avg.head), (&live.layer_sizes, live.head));
+        assert_eq!(avg.params, expected);
+        assert_ne!(avg.params, live.params, "the average lags the actor");
+        // The published weights (what the daemon acts with) stay the live actor's.
+        let w = core.publish_weights().unwrap();
+        assert_eq!(w.params, live.params);
+        // A checkpoint keeps the average; a resumed run and `server export` carry it on.
+        let dir = tempfile::tempdir().unwrap();
+        core.save_checkpoint(dir.path()).unwrap();
+        let resumed = LearnerCore::resume_from(dir.path(), 1).unwrap();
+        assert_eq!(resumed.validated_actor_params().unwrap(), avg);
+        let out = dir.path().join("actor.safetensors");
+        export_checkpoint_actor(dir.path(), &out).unwrap();
+        let exported = proto::actor::read_safetensors_file(&out).unwrap();
+        assert_eq!(exported.params, avg.params);
+        // Without the setting the live actor is flown.
+        let plain = LearnerCore::build(cfg());
+        assert_eq!(
+            plain.validated_actor_params().unwrap(),
+            plain.learner().actor_params().unwrap()
+        );
     }
 
     #[test]

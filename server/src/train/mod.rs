@@ -457,7 +457,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                     best: &mut Option<BestValidation>,
                     log: &mut std::io::BufWriter<std::fs::File>|
      -> Result<(), TrainError> {
-        let params = core.learner().actor_params().map_err(CoreError::from)?;
+        let params = core.validated_actor_params()?;
         let s = crate::validation::evaluate(&params, &world, ablation, run.validation_scenarios)
             .map_err(|e| TrainError::Profile {
                 path: "<validation>".into(),
@@ -484,6 +484,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             "validation/rate_satisfaction": s.rate_satisfaction,
             "validation/sensing_satisfaction": s.sensing_satisfaction,
             "validation/best": improved,
+            "validation/actor_average": core.config().actor_average_tau.is_some(),
         });
         writeln!(log, "{line}").map_err(io(&validation_path))?;
         log.flush().map_err(io(&validation_path))?;
@@ -728,7 +729,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         validate(&mut core, &mut best, &mut validation_log)?;
     }
     core.save_checkpoint(&ckpt_dir)?;
-    let params = core.learner().actor_params().map_err(CoreError::from)?;
+    let params = core.validated_actor_params()?;
     let version = core.weights_version() + 1;
     export_actor(
         &last_actor_path,
