@@ -156,6 +156,24 @@ pub fn compare(
     Ok((frontier, margins))
 }
 
+/// A learner's cross with its label `dy` pixels off (see `label_offsets`), and a thin line
+/// from the cross to a label that had to move away from it. (A macro: the composed
+/// element's type names the backend and every part.)
+macro_rules! labelled_cross {
+    ($at:expr, $label:expr, $dy:expr, $colour:expr) => {{
+        let dy: i32 = $dy;
+        let leader = if dy == -6 {
+            vec![]
+        } else {
+            vec![(0, 0), (9, dy + 6)]
+        };
+        EmptyElement::at($at)
+            + Cross::new((0, 0), 6, $colour.stroke_width(2))
+            + PathElement::new(leader, RGBColor(150, 150, 150).stroke_width(1))
+            + Text::new($label, (10, dy), ("sans-serif", 12))
+    }};
+}
+
 fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<(), CurvesError> {
     register_font()?;
     let err = |reason: String| CurvesError::Draw {
@@ -218,17 +236,23 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
         }))
         .map_err(|e| err(e.to_string()))?;
     let red = RGBColor(214, 39, 40);
+    let learners: Vec<(usize, PlanePoint)> = margins
+        .iter()
+        .enumerate()
+        .filter_map(|(i, m)| Some((i, m.learner?)))
+        .collect();
+    let pixels: Vec<(i32, i32)> = learners
+        .iter()
+        .map(|(_, l)| chart.backend_coord(&(l.steps, l.ee_mbit_per_j)))
+        .collect();
+    let offsets = label_offsets(&pixels, LABEL_GAP_PX);
     chart
-        .draw_series(margins.iter().enumerate().filter_map(|(i, m)| {
-            let l = m.learner?;
-            Some(
-                EmptyElement::at((l.steps, l.ee_mbit_per_j))
-                    + Cross::new((0, 0), 6, red.stroke_width(2))
-                    + Text::new(
-                        format!("#{} ({:.1} %)", i + 1, 100.0 * l.completion),
-                        (8, -6 - 14 * (i as i32 % 3)),
-                        ("sans-serif", 12),
-                    ),
+        .draw_series(learners.iter().zip(&offsets).map(|(&(i, l), &dy)| {
+            labelled_cross!(
+                (l.steps, l.ee_mbit_per_j),
+                format!("#{} ({:.1} %)", i + 1, 100.0 * l.completion),
+                dy,
+                red
             )
         }))
         .map_err(|e| err(e.to_string()))?
@@ -248,6 +272,27 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
     draw_margins(&lower, frontier, margins).map_err(err)?;
     root.present().map_err(|e| err(e.to_string()))?;
     Ok(())
+}
+
+/// Vertical distance between two labels of clustered points, in pixels (12 px text).
+const LABEL_GAP_PX: i32 = 14;
+
+/// Where each point's label goes, as a vertical pixel offset from the point (text top-left):
+/// level with the point (−6, the 12 px text centred) unless the label above it is nearer
+/// than `gap`, then just below that one. Top to bottom on the picture; points whose labels
+/// would collide are usually one cluster of seeds, whose crosses overlap too.
+fn label_offsets(pixels: &[(i32, i32)], gap: i32) -> Vec<i32> {
+    let mut order: Vec<usize> = (0..pixels.len()).collect();
+    order.sort_by_key(|&i| (pixels[i].1, pixels[i].0));
+    let mut offsets = vec![-6; pixels.len()];
+    let mut last: Option<i32> = None;
+    for i in order {
+        let want = pixels[i].1 - 6;
+        let top = last.map_or(want, |l| want.max(l + gap));
+        offsets[i] = top - pixels[i].1;
+        last = Some(top);
+    }
+    offsets
 }
 
 /// The margins themselves (EE minus the frontier's at the same steps) against steps, on a
@@ -311,15 +356,14 @@ fn draw_margins(
         .label("the planner frontier (margin 0)")
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2)));
     let red = RGBColor(214, 39, 40);
+    let pixels: Vec<(i32, i32)> = learners
+        .iter()
+        .map(|&(_, steps, m)| chart.backend_coord(&(steps, m)))
+        .collect();
+    let offsets = label_offsets(&pixels, LABEL_GAP_PX);
     chart
-        .draw_series(learners.iter().map(|&(i, steps, m)| {
-            EmptyElement::at((steps, m))
-                + Cross::new((0, 0), 6, red.stroke_width(2))
-                + Text::new(
-                    format!("#{} {m:+.3}", i + 1),
-                    (8, -6 - 14 * (i as i32 % 3)),
-                    ("sans-serif", 12),
-                )
+        .draw_series(learners.iter().zip(&offsets).map(|(&(i, steps, m), &dy)| {
+            labelled_cross!((steps, m), format!("#{} {m:+.3}", i + 1), dy, red)
         }))
         .map_err(|x| e(&x))?
         .label("trained actor of run #k and its margin")
@@ -410,6 +454,21 @@ mod tests {
                 completion: 1.0,
             },
         }
+    }
+
+    #[test]
+    fn labels_of_clustered_points_stack_apart_and_lone_ones_stay_level() {
+        // Three seeds within a few pixels of each other, one far away.
+        let px = [(500, 300), (503, 296), (498, 301), (200, 100)];
+        let off = label_offsets(&px, 14);
+        assert_eq!(off[3], -6, "a lone point's label is level with it");
+        let mut tops: Vec<i32> = (0..3).map(|i| px[i].1 + off[i]).collect();
+        tops.sort();
+        assert!(tops.windows(2).all(|w| w[1] - w[0] >= 14), "{tops:?}");
+        // The topmost of the cluster keeps its place; the others move down, not up.
+        assert_eq!(off[1], -6);
+        assert!((0..3).all(|i| px[i].1 + off[i] >= px[i].1 - 6), "{off:?}");
+        assert!(label_offsets(&[], 14).is_empty());
     }
 
     #[test]
