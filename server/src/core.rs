@@ -381,7 +381,11 @@ impl LearnerCore {
     /// (`actor_average_tau`) once an update has run, else the live actor.
     pub fn validated_actor_params(&self) -> Result<crate::learner::ActorParams, CoreError> {
         let mut p = self.learner.actor_params()?;
-        if let Some(avg) = self.actor_average.as_ref().filter(|a| a.len() == p.params.len()) {
+        if let Some(avg) = self
+            .actor_average
+            .as_ref()
+            .filter(|a| a.len() == p.params.len())
+        {
             p.params.clone_from(avg);
         }
         Ok(p)
@@ -450,9 +454,10 @@ impl LearnerCore {
     pub fn save_checkpoint(&mut self, dir: &Path) -> Result<(), CoreError> {
         let mut state = self.learner.state()?;
         if let Some(avg) = &self.actor_average {
-            state
-                .tensors
-                .insert(ACTOR_AVERAGE_TENSOR.to_owned(), tch::Tensor::from_slice(avg));
+            state.tensors.insert(
+                ACTOR_AVERAGE_TENSOR.to_owned(),
+                tch::Tensor::from_slice(avg),
+            );
         }
         let meta = CheckpointMeta {
             format: checkpoint::FORMAT.to_owned(),
@@ -522,8 +527,27 @@ impl LearnerCore {
             .run
             .map_or_else(proto::RunIdentity::fresh, |r| r.resumed());
         core.extra = meta.extra;
-        core.actor_average = actor_average;
+        core.set_actor_average(actor_average, dir)?;
         Ok(core)
+    }
+
+    /// Restores a checkpoint's actor average, refusing one that is not this actor's size.
+    fn set_actor_average(&mut self, avg: Option<Vec<f32>>, dir: &Path) -> Result<(), CoreError> {
+        if let Some(a) = &avg {
+            let n = self.learner.actor_params()?.params.len();
+            if a.len() != n {
+                return Err(CoreError::Mismatch {
+                    dir: dir.display().to_string(),
+                    reason: format!(
+                        "its actor average ({ACTOR_AVERAGE_TENSOR}) holds {} values, the \
+                         actor {n}",
+                        a.len()
+                    ),
+                });
+            }
+        }
+        self.actor_average = avg;
+        Ok(())
     }
 
     fn resume_without_replay(dir: &Path) -> Result<Self, CoreError> {
@@ -536,7 +560,7 @@ impl LearnerCore {
         learner.load_state(&state)?;
         let mut core = Self::new(meta.config, device, learner);
         core.weights_version = meta.weights_version;
-        core.actor_average = actor_average;
+        core.set_actor_average(actor_average, dir)?;
         Ok(core)
     }
 
@@ -572,8 +596,9 @@ fn take_actor_average(
 }
 
 /// `server export`: writes the actor of the checkpoint in `dir` to `out` as the onboard
-/// safetensors file (the actor average where the run kept one, `actor_average_tau`); returns its `(version, learner_step)` metadata (version = the last
-/// published version + 1, so onboard treats it as newer than anything it flew).
+/// safetensors file (the actor average where the run kept one, `actor_average_tau`);
+/// returns its `(version, learner_step)` metadata (version = the last published version + 1,
+/// so onboard treats it as newer than anything it flew).
 pub fn export_checkpoint_actor(dir: &Path, out: &Path) -> Result<(u64, u64), CoreError> {
     let core = LearnerCore::resume_without_replay(dir)?;
     let p = core.validated_actor_params()?;
@@ -794,6 +819,13 @@ mod tests {
         export_checkpoint_actor(dir.path(), &out).unwrap();
         let exported = proto::actor::read_safetensors_file(&out).unwrap();
         assert_eq!(exported.params, avg.params);
+        // A checkpoint whose average is not this actor's size is refused by name.
+        core.actor_average = Some(vec![0.0; 3]);
+        core.save_checkpoint(dir.path()).unwrap();
+        let e = LearnerCore::resume_from(dir.path(), 1)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("actor average") && e.contains("3 values"), "{e}");
         // Without the setting the live actor is flown.
         let plain = LearnerCore::build(cfg());
         assert_eq!(
