@@ -156,21 +156,21 @@ pub fn compare(
     Ok((frontier, margins))
 }
 
-/// A learner's cross with its label `dy` pixels off (see `label_offsets`), and a thin line
-/// from the cross to a label that had to move away from it. (A macro: the composed
+/// A learner's cross with its label `(dx, dy)` pixels off (see `label_offsets`), and a thin
+/// line from the cross to a label that had to move away from it. (A macro: the composed
 /// element's type names the backend and every part.)
 macro_rules! labelled_cross {
-    ($at:expr, $label:expr, $dy:expr, $colour:expr) => {{
-        let dy: i32 = $dy;
-        let leader = if dy == -6 {
+    ($at:expr, $label:expr, $offset:expr, $colour:expr) => {{
+        let (dx, dy): (i32, i32) = $offset;
+        let leader = if (dx, dy) == LABEL_LEVEL {
             vec![]
         } else {
-            vec![(0, 0), (9, dy + 6)]
+            vec![(0, 0), (9 + dx, dy + 6)]
         };
         EmptyElement::at($at)
             + Cross::new((0, 0), 6, $colour.stroke_width(2))
             + PathElement::new(leader, RGBColor(150, 150, 150).stroke_width(1))
-            + Text::new($label, (10, dy), ("sans-serif", 12))
+            + Text::new($label, (10 + dx, dy), ("sans-serif", 12))
     }};
 }
 
@@ -245,16 +245,22 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
         .iter()
         .map(|(_, l)| chart.backend_coord(&(l.steps, l.ee_mbit_per_j)))
         .collect();
-    let offsets = label_offsets(&pixels, LABEL_GAP_PX);
+    let labels: Vec<String> = learners
+        .iter()
+        .map(|(i, l)| format!("#{} ({:.1} %)", i + 1, 100.0 * l.completion))
+        .collect();
+    let offsets = label_offsets(
+        &pixels,
+        LABEL_GAP_PX,
+        label_width_px(&labels),
+        chart.plotting_area().get_pixel_range().1.end,
+    );
     chart
-        .draw_series(learners.iter().zip(&offsets).map(|(&(i, l), &dy)| {
-            labelled_cross!(
-                (l.steps, l.ee_mbit_per_j),
-                format!("#{} ({:.1} %)", i + 1, 100.0 * l.completion),
-                dy,
-                red
-            )
-        }))
+        .draw_series(learners.iter().zip(labels).zip(&offsets).map(
+            |((&(_, l), label), &offset)| {
+                labelled_cross!((l.steps, l.ee_mbit_per_j), label, offset, red)
+            },
+        ))
         .map_err(|e| err(e.to_string()))?
         .label("trained actor of run #k (its completion), see the table")
         .legend(move |(x, y)| Cross::new((x + 9, y), 5, red.stroke_width(2)));
@@ -277,20 +283,72 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
 /// Vertical distance between two labels of clustered points, in pixels (12 px text).
 const LABEL_GAP_PX: i32 = 14;
 
-/// Where each point's label goes, as a vertical pixel offset from the point (text top-left):
-/// level with the point (−6, the 12 px text centred) unless the label above it is nearer
-/// than `gap`, then just below that one. Top to bottom on the picture; points whose labels
-/// would collide are usually one cluster of seeds, whose crosses overlap too.
-fn label_offsets(pixels: &[(i32, i32)], gap: i32) -> Vec<i32> {
+/// Height of a label's text, in pixels.
+const LABEL_HEIGHT_PX: i32 = 12;
+
+/// A label level with its point: the text's top-left 6 px above it, the 12 px text centred.
+const LABEL_LEVEL: (i32, i32) = (0, -6);
+
+/// A generous width for the longest of `labels` in the 12 px sans-serif face (≈ 6.5 px a
+/// character), so that a second column of labels starts clear of the first.
+fn label_width_px(labels: &[String]) -> i32 {
+    labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as i32 * 7
+}
+
+/// Where each point's label goes, as a pixel offset `(dx, dy)` from the point to the text's
+/// top-left (the text sits 10 px right of the point, `dx` further): level with the point
+/// (`LABEL_LEVEL`) unless a label above it is nearer than `gap`, then just below that one.
+/// A stack that would run past `bottom` (the plotting area's lower edge; eighteen seeds of one
+/// cluster did) goes on in a new column right of the stack's labels, `width` pixels each.
+/// Top to bottom on the picture; points whose labels would collide are usually one cluster of
+/// seeds, whose crosses overlap too.
+fn label_offsets(pixels: &[(i32, i32)], gap: i32, width: i32, bottom: i32) -> Vec<(i32, i32)> {
+    /// One column of the current stack: where its labels' text starts (column 0: beside
+    /// each label's own point), the top of its last label, and its right edge.
+    struct Column {
+        left: Option<i32>,
+        last: i32,
+        right: i32,
+    }
     let mut order: Vec<usize> = (0..pixels.len()).collect();
     order.sort_by_key(|&i| (pixels[i].1, pixels[i].0));
-    let mut offsets = vec![-6; pixels.len()];
-    let mut last: Option<i32> = None;
+    let mut offsets = vec![LABEL_LEVEL; pixels.len()];
+    let mut stack: Vec<Column> = Vec::new();
     for i in order {
-        let want = pixels[i].1 - 6;
-        let top = last.map_or(want, |l| want.max(l + gap));
-        offsets[i] = top - pixels[i].1;
-        last = Some(top);
+        let (x, y) = pixels[i];
+        let want = y + LABEL_LEVEL.1;
+        let own_left = x + 10;
+        if stack.iter().all(|c| want >= c.last + gap) {
+            // Clear of every label above it: a new stack, level with its point.
+            stack = vec![Column {
+                left: None,
+                last: want,
+                right: own_left + width,
+            }];
+            continue;
+        }
+        // A column that ran past the bottom once stays full (its last label only moves
+        // down), so column 0's labels, which keep to their own x, never meet column 1's.
+        let slot = stack
+            .iter()
+            .position(|c| want.max(c.last + gap) + LABEL_HEIGHT_PX <= bottom);
+        let (c, top) = match slot {
+            Some(c) => (c, want.max(stack[c].last + gap)),
+            None => {
+                let left = stack.last().map_or(own_left, |c| c.right + 8);
+                stack.push(Column {
+                    left: Some(left),
+                    last: want,
+                    right: left + width,
+                });
+                (stack.len() - 1, want.min(bottom - LABEL_HEIGHT_PX))
+            }
+        };
+        let column = &mut stack[c];
+        let left = column.left.unwrap_or(own_left);
+        column.last = top;
+        column.right = column.right.max(left + width);
+        offsets[i] = (left - own_left, top - y);
     }
     offsets
 }
@@ -360,11 +418,20 @@ fn draw_margins(
         .iter()
         .map(|&(_, steps, m)| chart.backend_coord(&(steps, m)))
         .collect();
-    let offsets = label_offsets(&pixels, LABEL_GAP_PX);
+    let labels: Vec<String> = learners
+        .iter()
+        .map(|&(i, _, m)| format!("#{} {m:+.3}", i + 1))
+        .collect();
+    let offsets = label_offsets(
+        &pixels,
+        LABEL_GAP_PX,
+        label_width_px(&labels),
+        chart.plotting_area().get_pixel_range().1.end,
+    );
     chart
-        .draw_series(learners.iter().zip(&offsets).map(|(&(i, steps, m), &dy)| {
-            labelled_cross!((steps, m), format!("#{} {m:+.3}", i + 1), dy, red)
-        }))
+        .draw_series(learners.iter().zip(labels).zip(&offsets).map(
+            |((&(_, steps, m), label), &offset)| labelled_cross!((steps, m), label, offset, red),
+        ))
         .map_err(|x| e(&x))?
         .label("trained actor of run #k and its margin")
         .legend(move |(x, y)| Cross::new((x + 9, y), 5, red.stroke_width(2)));
@@ -460,15 +527,51 @@ mod tests {
     fn labels_of_clustered_points_stack_apart_and_lone_ones_stay_level() {
         // Three seeds within a few pixels of each other, one far away.
         let px = [(500, 300), (503, 296), (498, 301), (200, 100)];
-        let off = label_offsets(&px, 14);
-        assert_eq!(off[3], -6, "a lone point's label is level with it");
-        let mut tops: Vec<i32> = (0..3).map(|i| px[i].1 + off[i]).collect();
+        let off = label_offsets(&px, 14, 80, 1000);
+        assert_eq!(off[3], LABEL_LEVEL, "a lone point's label is level with it");
+        let mut tops: Vec<i32> = (0..3).map(|i| px[i].1 + off[i].1).collect();
         tops.sort();
         assert!(tops.windows(2).all(|w| w[1] - w[0] >= 14), "{tops:?}");
-        // The topmost of the cluster keeps its place; the others move down, not up.
-        assert_eq!(off[1], -6);
-        assert!((0..3).all(|i| px[i].1 + off[i] >= px[i].1 - 6), "{off:?}");
-        assert!(label_offsets(&[], 14).is_empty());
+        // The topmost of the cluster keeps its place; the others move down, not up, and
+        // with room below stay in one column.
+        assert_eq!(off[1], LABEL_LEVEL);
+        assert!((0..3).all(|i| off[i].1 >= -6 && off[i].0 == 0), "{off:?}");
+        assert!(label_offsets(&[], 14, 80, 1000).is_empty());
+    }
+
+    #[test]
+    fn a_stack_that_would_run_past_the_bottom_goes_on_in_columns_that_do_not_overlap() {
+        // Eighteen seeds within 40 px of each other, 80 px above the plotting area's foot
+        // (the margin panel of step 22's eighteen `reference` runs), and one lone point.
+        let mut px: Vec<(i32, i32)> = (0..18).map(|k| (400 + 7 * k, 850 + (k * 5) % 11)).collect();
+        px.push((100, 300));
+        let (gap, width, bottom) = (14, 80, 930);
+        let off = label_offsets(&px, gap, width, bottom);
+        assert_eq!(off[18], LABEL_LEVEL);
+        let rects: Vec<(i32, i32)> = px
+            .iter()
+            .zip(&off)
+            .map(|(&(x, y), &(dx, dy))| (x + 10 + dx, y + dy))
+            .collect();
+        for (i, &(left, top)) in rects.iter().enumerate() {
+            assert!(
+                top + LABEL_HEIGHT_PX <= bottom,
+                "label {i} runs past the foot: {top}"
+            );
+            for (j, &(l2, t2)) in rects.iter().enumerate().skip(i + 1) {
+                let apart =
+                    (top - t2).abs() >= LABEL_HEIGHT_PX || left + width <= l2 || l2 + width <= left;
+                assert!(
+                    apart,
+                    "labels {i} at {:?} and {j} at {:?} overlap",
+                    rects[i], rects[j]
+                );
+            }
+        }
+        assert!(
+            off[..18].iter().any(|&(dx, _)| dx > 0),
+            "one column of 18 does not fit in 80 px, a second was needed: {off:?}"
+        );
     }
 
     #[test]
