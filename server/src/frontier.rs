@@ -249,10 +249,9 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
         .iter()
         .map(|(i, l)| format!("#{} ({:.1} %)", i + 1, 100.0 * l.completion))
         .collect();
-    let offsets = label_offsets(
+    let offsets = place_labels(
         &pixels,
-        LABEL_GAP_PX,
-        label_width_px(&labels),
+        &labels,
         chart.plotting_area().get_pixel_range().1.end,
     );
     chart
@@ -293,6 +292,11 @@ const LABEL_LEVEL: (i32, i32) = (0, -6);
 /// character), so that a second column of labels starts clear of the first.
 fn label_width_px(labels: &[String]) -> i32 {
     labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as i32 * 7
+}
+
+/// `label_offsets` for these labels at the plots' gap, above the plotting area's foot `bottom`.
+fn place_labels(pixels: &[(i32, i32)], labels: &[String], bottom: i32) -> Vec<(i32, i32)> {
+    label_offsets(pixels, LABEL_GAP_PX, label_width_px(labels), bottom)
 }
 
 /// Where each point's label goes, as a pixel offset `(dx, dy)` from the point to the text's
@@ -422,10 +426,9 @@ fn draw_margins(
         .iter()
         .map(|&(i, _, m)| format!("#{} {m:+.3}", i + 1))
         .collect();
-    let offsets = label_offsets(
+    let offsets = place_labels(
         &pixels,
-        LABEL_GAP_PX,
-        label_width_px(&labels),
+        &labels,
         chart.plotting_area().get_pixel_range().1.end,
     );
     chart
