@@ -120,6 +120,14 @@ pub struct FlyArgs {
     /// 1.1, the evaluation suite's planner; the demonstrations of `reference` use 2).
     #[arg(long, value_name = "FACTOR")]
     pub sensing_margin: Option<f64>,
+    /// With `--policy planner`: price its transit speed at this EE, Mbit/J (slow where the
+    /// channel is good, fast where it is poor, the cruise speed as the cap; `[demonstrations]
+    /// ee_price_mbit_per_j`). Default: none, a constant cruise.
+    #[arg(long, value_name = "MBIT/J")]
+    pub ee_price: Option<f64>,
+    /// With `--ee-price`: the slowest it flies between nodes, m/s (default 4).
+    #[arg(long, value_name = "M/S", requires = "ee_price")]
+    pub ee_floor: Option<f64>,
     /// Number of scenarios from the seeded test set (ignored with --scenario-file).
     #[arg(long, default_value_t = 100)]
     pub scenarios: usize,

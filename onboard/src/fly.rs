@@ -10,7 +10,7 @@ use crate::trace::{ScenarioSpec, TraceError, scenario_spec};
 use proto::ExplorationMode;
 use proto::actor::ActorError;
 use serde::{Deserialize, Serialize};
-use shared::planner::MissionPlanner;
+use shared::planner::{EeSpeedLaw, MissionPlanner};
 use shared::{
     Ablation, Arrival, ConfigError, EpisodeReport, EvalSummary, Interference, Outcome, Preset,
     Scenario, ScenarioSet, Task,
@@ -79,6 +79,10 @@ pub struct TaskOverrides {
     pub sensing_scale: Option<f64>,
 }
 
+/// The slowest the EE-priced planner flies between nodes unless `--ee-floor` says otherwise
+/// (m/s; `[demonstrations] ee_floor_mps` has the same default).
+pub const DEFAULT_EE_FLOOR_MPS: f64 = 4.0;
+
 /// Who flies.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FlyPolicy {
@@ -91,6 +95,8 @@ pub enum FlyPolicy {
         hover_steps: u32,
         cruise_mps: Option<f64>,
         sensing_margin: f64,
+        /// The EE-priced transit speed (`None`: a constant cruise).
+        ee_speed_law: Option<EeSpeedLaw>,
     },
 }
 
@@ -101,6 +107,7 @@ impl FlyPolicy {
             hover_steps,
             cruise_mps: None,
             sensing_margin: shared::planner::SENSING_MARGIN,
+            ee_speed_law: None,
         }
     }
 }
@@ -127,8 +134,10 @@ impl FlyOptions {
     /// The options `onboard fly`'s flags describe; flags that do not go together are named.
     pub fn from_args(a: crate::cli::FlyArgs) -> Result<Self, FlyError> {
         use crate::cli::PolicyArg;
-        let planner_flags =
-            a.hover.is_some() || a.cruise_mps.is_some() || a.sensing_margin.is_some();
+        let planner_flags = a.hover.is_some()
+            || a.cruise_mps.is_some()
+            || a.sensing_margin.is_some()
+            || a.ee_price.is_some();
         let policy = match (a.policy, a.weights, planner_flags) {
             (PolicyArg::Actor, Some(weights), false) => FlyPolicy::Actor { weights },
             (PolicyArg::Actor, None, _) => {
@@ -138,7 +147,7 @@ impl FlyOptions {
             }
             (PolicyArg::Actor, Some(_), true) => {
                 return Err(FlyError::Usage(
-                    "--hover, --cruise-mps and --sensing-margin apply to --policy planner only",
+                    "--hover, --cruise-mps, --sensing-margin and --ee-price apply to --policy planner only",
                 ));
             }
             (PolicyArg::Planner, None, _) => {
@@ -164,10 +173,42 @@ impl FlyOptions {
                         ),
                     });
                 }
+                let ee_speed_law = match a.ee_price {
+                    None => None,
+                    Some(eta)
+                        if !(eta.is_finite()
+                            && eta > 0.0
+                            && eta <= shared::planner::MAX_EE_PRICE_MBIT_PER_J) =>
+                    {
+                        return Err(FlyError::PlannerSetting {
+                            flag: "--ee-price",
+                            value: eta,
+                            reason: format!(
+                                "the EE price must be a number in (0, {}] Mbit/J",
+                                shared::planner::MAX_EE_PRICE_MBIT_PER_J
+                            ),
+                        });
+                    }
+                    Some(eta) => {
+                        let floor = a.ee_floor.unwrap_or(DEFAULT_EE_FLOOR_MPS);
+                        if !(floor.is_finite() && floor > 0.0) {
+                            return Err(FlyError::PlannerSetting {
+                                flag: "--ee-floor",
+                                value: floor,
+                                reason: "the floor speed must be a finite number > 0 m/s".into(),
+                            });
+                        }
+                        Some(EeSpeedLaw {
+                            ee_price_bit_per_j: eta * 1e6,
+                            floor_mps: floor,
+                        })
+                    }
+                };
                 FlyPolicy::Planner {
                     hover_steps: a.hover.unwrap_or(0),
                     cruise_mps: a.cruise_mps,
                     sensing_margin,
+                    ee_speed_law,
                 }
             }
             (PolicyArg::Planner, Some(_), _) => {
@@ -310,6 +351,13 @@ pub struct FlySummary {
     /// The planner's factor on the sensing power that just meets Γ (absent for an actor).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sensing_margin: Option<f64>,
+    /// The planner's EE price for its transit speed, Mbit/J (absent for an actor and for a
+    /// constant cruise).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ee_price_mbit_per_j: Option<f64>,
+    /// The slowest that law flies between nodes, m/s (absent with it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ee_floor_mps: Option<f64>,
     pub weights_version: u64,
     pub kernel: &'static str,
     pub forward_p50_us: f64,
@@ -473,12 +521,18 @@ fn fly_with(
             "planner",
         ),
     };
+    let ee_speed_law = match &pilot {
+        Pilot::Planner(p) => p.ee_speed_law(),
+        Pilot::Actor(_) => None,
+    };
     let summary = FlySummary {
         eval,
         policy,
         hover_steps,
         cruise_mps,
         sensing_margin,
+        ee_price_mbit_per_j: ee_speed_law.map(|l| l.ee_price_bit_per_j / 1e6),
+        ee_floor_mps: ee_speed_law.map(|l| l.floor_mps),
         weights_version,
         kernel,
         forward_p50_us: lat.p50_us,
@@ -506,11 +560,15 @@ pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
             hover_steps,
             cruise_mps,
             sensing_margin,
+            ee_speed_law,
         } => {
             let mut planner =
                 MissionPlanner::new(*hover_steps).with_sensing_margin(*sensing_margin);
             if let Some(v) = cruise_mps {
                 planner = planner.with_cruise_speed(*v);
+            }
+            if let Some(law) = ee_speed_law {
+                planner = planner.with_ee_speed_law(law.ee_price_bit_per_j, law.floor_mps);
             }
             return fly_planner(planner, opts, out);
         }
@@ -558,6 +616,11 @@ pub fn render_summary(s: &FlySummary) -> String {
         && m != shared::planner::SENSING_MARGIN
     {
         policy.push_str(&format!(", sensing margin {m}"));
+    }
+    if let (Some(eta), Some(floor)) = (s.ee_price_mbit_per_j, s.ee_floor_mps) {
+        policy.push_str(&format!(
+            ", EE-priced speed at {eta} Mbit/J (floor {floor} m/s)"
+        ));
     }
     let rows = [
         ("policy", policy),
@@ -812,10 +875,34 @@ mod tests {
             ("--cruise-mps", "nan"),
             ("--sensing-margin", "0.5"),
             ("--sensing-margin", "110"),
+            ("--ee-price", "0"),
+            ("--ee-price", "700000"),
         ] {
             let e = err(&["--policy", "planner", flag, bad]);
             assert!(e.starts_with(flag), "{e}");
         }
+        let e = err(&[
+            "--policy",
+            "planner",
+            "--ee-price",
+            "0.7",
+            "--ee-floor",
+            "0",
+        ]);
+        assert!(e.starts_with("--ee-floor"), "{e}");
+        assert!(err(&["--weights", "a", "--ee-price", "0.7"]).contains("--policy planner only"));
+        // --ee-floor means nothing without a price: the parser says so.
+        let e = crate::cli::Cli::try_parse_from([
+            "onboard",
+            "fly",
+            "--policy",
+            "planner",
+            "--ee-floor",
+            "3",
+        ])
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("--ee-price"), "{e}");
         let o = parse(&[
             "--policy",
             "planner",
@@ -832,8 +919,20 @@ mod tests {
             FlyPolicy::Planner {
                 hover_steps: 10,
                 cruise_mps: Some(31.0),
-                sensing_margin: 2.0
+                sensing_margin: 2.0,
+                ee_speed_law: None,
             }
+        );
+        let o = parse(&["--policy", "planner", "--ee-price", "0.7"]).unwrap();
+        let FlyPolicy::Planner { ee_speed_law, .. } = o.policy else {
+            panic!("a planner")
+        };
+        assert_eq!(
+            ee_speed_law,
+            Some(EeSpeedLaw {
+                ee_price_bit_per_j: 0.7e6,
+                floor_mps: DEFAULT_EE_FLOOR_MPS
+            })
         );
         assert!(err(&["--policy", "planner", "--weights", "a"]).contains("--weights applies"));
         // an unknown preset is refused by the parser, which lists the known ones
@@ -912,6 +1011,7 @@ mod tests {
             hover_steps: 10,
             cruise_mps,
             sensing_margin,
+            ee_speed_law: None,
         };
         let (v_eco, s_eco) = fly_as(FlyPolicy::planner(10));
         let (fast, s_fast) = fly_as(planner(Some(31.0), shared::planner::SENSING_MARGIN));
@@ -944,6 +1044,22 @@ mod tests {
         );
         assert!(render_summary(&fast.summary).contains("hover 10 steps per CU), cruise 31 m/s"));
         assert!(render_summary(&careful.summary).contains("sensing margin 2"));
+        // The EE-priced speed: a higher EE than the 31 m/s cruise with the same hover,
+        // and the summary says so.
+        let (priced, s_priced) = fly_as(FlyPolicy::Planner {
+            hover_steps: 10,
+            cruise_mps: Some(31.0),
+            sensing_margin: shared::planner::SENSING_MARGIN,
+            ee_speed_law: Some(EeSpeedLaw {
+                ee_price_bit_per_j: 0.7e6,
+                floor_mps: 4.0,
+            }),
+        });
+        assert!(ee(&priced) > ee(&fast), "{} {}", ee(&priced), ee(&fast));
+        assert_eq!(s_priced["ee_price_mbit_per_j"], 0.7);
+        assert_eq!(s_priced["ee_floor_mps"], 4.0);
+        assert!(s_fast.get("ee_price_mbit_per_j").is_none());
+        assert!(render_summary(&priced.summary).contains("EE-priced speed at 0.7 Mbit/J"));
     }
 
     #[test]

@@ -49,6 +49,12 @@ pub struct DemonstrationConfig {
     /// A clone of "just enough" lands below Γ about as often as above (README "Making it
     /// learn", step 16), a clone of a margin above it mostly above.
     pub sensing_margin: f64,
+    /// **[choice]** The planner's EE price η for its transit speed, Mbit/J
+    /// (`MissionPlanner::with_ee_speed_law`: slow where the channel is good, fast where it is
+    /// poor; the cruise speed stays the cap); 0: it cruises at `cruise_mps` between nodes.
+    pub ee_price_mbit_per_j: f64,
+    /// The slowest that law flies between nodes, m/s (> 0; it leaves a CU at this speed).
+    pub ee_floor_mps: f64,
 }
 
 impl Default for DemonstrationConfig {
@@ -61,6 +67,8 @@ impl Default for DemonstrationConfig {
             radio_relabel_episodes: 0,
             radio_relabel_every_s: 60.0,
             sensing_margin: SENSING_MARGIN,
+            ee_price_mbit_per_j: 0.0,
+            ee_floor_mps: 4.0,
         }
     }
 }
@@ -68,12 +76,14 @@ impl Default for DemonstrationConfig {
 impl DemonstrationConfig {
     /// The planner these settings describe.
     pub fn planner(&self) -> MissionPlanner {
-        let p = MissionPlanner::new(self.hover_steps).with_sensing_margin(self.sensing_margin);
+        let mut p = MissionPlanner::new(self.hover_steps).with_sensing_margin(self.sensing_margin);
         if self.cruise_mps > 0.0 {
-            p.with_cruise_speed(self.cruise_mps)
-        } else {
-            p
+            p = p.with_cruise_speed(self.cruise_mps);
         }
+        if self.ee_price_mbit_per_j > 0.0 {
+            p = p.with_ee_speed_law(self.ee_price_mbit_per_j * 1e6, self.ee_floor_mps);
+        }
+        p
     }
 
     /// Checks every field; the error names the first bad one (without its section).
@@ -116,6 +126,22 @@ impl DemonstrationConfig {
                 ),
             ));
         }
+        let eta = self.ee_price_mbit_per_j;
+        if !(eta.is_finite() && (0.0..=MAX_EE_PRICE_MBIT_PER_J).contains(&eta)) {
+            return Err((
+                "ee_price_mbit_per_j",
+                format!(
+                    "must be an EE in [0, {MAX_EE_PRICE_MBIT_PER_J}] Mbit/J (0: cruise at `cruise_mps`), got {eta}"
+                ),
+            ));
+        }
+        let f = self.ee_floor_mps;
+        if !(f.is_finite() && f > 0.0) {
+            return Err((
+                "ee_floor_mps",
+                format!("must be a finite speed > 0 m/s, got {f}"),
+            ));
+        }
         let e = self.radio_relabel_every_s;
         if !(e.is_finite() && e > 0.0) {
             return Err((
@@ -133,6 +159,9 @@ pub const MAX_EPISODES: u64 = 100_000;
 
 /// Largest sensing margin a profile may ask for.
 pub use shared::planner::MAX_SENSING_MARGIN;
+
+/// Largest EE price a profile may ask for.
+pub use shared::planner::MAX_EE_PRICE_MBIT_PER_J;
 
 /// Demonstrations take training-set scenarios from this index on, far beyond the episodes of
 /// any run, so they are missions the actors are not also flying.
@@ -376,6 +405,27 @@ mod tests {
             mean_steps(&slow),
             mean_steps(&d)
         );
+        // The EE-priced speed law is what was flown: a higher EE than the constant cruise
+        // with the same hover.
+        let priced = DemonstrationConfig {
+            ee_price_mbit_per_j: 0.7,
+            ..cfg.clone()
+        };
+        assert_eq!(
+            priced
+                .planner()
+                .ee_speed_law()
+                .map(|l| l.ee_price_bit_per_j),
+            Some(0.7e6)
+        );
+        let p = fly_demonstrations(&world, Ablation::None, task, &priced, FIRST_SCENARIO).unwrap();
+        assert_eq!(p.summary.completion_rate, 1.0);
+        assert!(
+            p.summary.mean_ee_completed_mbit_per_j > d.summary.mean_ee_completed_mbit_per_j,
+            "{:?} vs {:?}",
+            p.summary.mean_ee_completed_mbit_per_j,
+            d.summary.mean_ee_completed_mbit_per_j
+        );
     }
 
     #[test]
@@ -509,6 +559,27 @@ mod tests {
                     ..Default::default()
                 },
                 "radio_relabel_every_s",
+            ),
+            (
+                DemonstrationConfig {
+                    ee_price_mbit_per_j: -0.7,
+                    ..Default::default()
+                },
+                "ee_price_mbit_per_j",
+            ),
+            (
+                DemonstrationConfig {
+                    ee_price_mbit_per_j: 7e5,
+                    ..Default::default()
+                },
+                "ee_price_mbit_per_j",
+            ),
+            (
+                DemonstrationConfig {
+                    ee_floor_mps: 0.0,
+                    ..Default::default()
+                },
+                "ee_floor_mps",
             ),
         ] {
             assert_eq!(cfg.validate().unwrap_err().0, field);

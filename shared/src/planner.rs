@@ -86,7 +86,23 @@ pub struct MissionPlanner {
     hover: Option<(usize, u32)>,
     /// Factor on the sensing power that exactly meets Γ at the predicted distance.
     sensing_margin: f64,
+    /// EE-priced transit speed; `None`: the cruise speed wherever it does not brake.
+    ee_speed_law: Option<EeSpeedLaw>,
 }
+
+/// The settings of [`MissionPlanner::with_ee_speed_law`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EeSpeedLaw {
+    /// η, the EE at which the law prices time (bit/J).
+    pub ee_price_bit_per_j: f64,
+    /// The slowest it flies between nodes (m/s), so that it leaves a CU at all: the law's
+    /// speed is 0 straight over one.
+    pub floor_mps: f64,
+}
+
+/// Largest EE price a caller may ask for, Mbit/J (a bound that catches bit/J written for
+/// Mbit/J: the hover EE of the paper preset is about 1.5).
+pub const MAX_EE_PRICE_MBIT_PER_J: f64 = 100.0;
 
 /// The planner's factor on the sensing power that exactly meets Γ at the predicted distance
 /// (the evaluation suite's planner).
@@ -105,7 +121,40 @@ impl MissionPlanner {
             served_seen: [false; NUM_NODES],
             hover: None,
             sensing_margin: SENSING_MARGIN,
+            ee_speed_law: None,
         }
+    }
+
+    /// The same planner pricing its transit speed by EE: wherever it flies (not hovering) it
+    /// goes no faster than v = ((R_hover − R(q)) / (2 η κ))^(1/3) and no slower than
+    /// `floor_mps`, where R(q) is the best CU's rate at full communication power at q and
+    /// R_hover that rate straight over a CU at H_min. Why: per metre flown at speed v, bits −
+    /// η·energy − μ·time is (R − η(P_hover + P_max + P_elec) − μ)/v − ηκv², largest at that v
+    /// when μ = R_hover − η·(P_hover + P_max + P_elec), the time price at which a step of hover
+    /// over a CU is worth exactly its energy at EE η. So it crawls where the channel is nearly
+    /// as good as over a CU and races where it is poor; the cruise speed stays the cap.
+    /// Measured on the validation scenarios: README "Making it learn", step 23.
+    ///
+    /// Panics unless `ee_price_bit_per_j` and `floor_mps` are finite and > 0 (a caller's bug;
+    /// flags and profiles are checked before they get here).
+    pub fn with_ee_speed_law(mut self, ee_price_bit_per_j: f64, floor_mps: f64) -> Self {
+        assert!(
+            ee_price_bit_per_j.is_finite()
+                && ee_price_bit_per_j > 0.0
+                && floor_mps.is_finite()
+                && floor_mps > 0.0,
+            "MissionPlanner::with_ee_speed_law: the EE price and the floor speed must be finite and > 0, got {ee_price_bit_per_j} bit/J, {floor_mps} m/s"
+        );
+        self.ee_speed_law = Some(EeSpeedLaw {
+            ee_price_bit_per_j,
+            floor_mps,
+        });
+        self
+    }
+
+    /// The EE-priced transit speed law, if it flies one.
+    pub fn ee_speed_law(&self) -> Option<EeSpeedLaw> {
+        self.ee_speed_law
     }
 
     pub fn hover_steps(&self) -> u32 {
@@ -238,6 +287,12 @@ impl MissionPlanner {
             .sqrt()
             .min(v_cruise);
         let v_goal = v_goal.min(r / k.dt_s + speed);
+        let v_goal = match self.ee_speed_law {
+            Some(law) => {
+                v_goal.min(ee_priced_speed(env, q, law.ee_price_bit_per_j).max(law.floor_mps))
+            }
+            None => v_goal,
+        };
         let (ux, uy) = unit([goal[0] - q[0], goal[1] - q[1]]);
         let h_min = cfg.area.altitude_min_m;
         let vz = ((h_min - q[2]) / k.dt_s).clamp(-k.v_z_max_mps, k.v_z_max_mps);
@@ -319,6 +374,20 @@ pub fn with_planner_radio_margin(
         a[3] = env.split_action_for_sensing_power(0.0);
     }
     a
+}
+
+/// The EE-priced transit speed at `q` (see [`MissionPlanner::with_ee_speed_law`]).
+pub fn ee_priced_speed(env: &UavIsacEnv, q: [f64; 3], ee_price_bit_per_j: f64) -> f64 {
+    let cfg = env.config();
+    let h_min = cfg.area.altitude_min_m;
+    let full =
+        |g: f64| crate::physics::shannon_rate(cfg, cfg.power.p_max_w * g / cfg.channel.noise_w);
+    let here = env.channel_gains_at(q).into_iter().fold(0.0, f64::max);
+    // Straight over a CU at H_min the gain is the same for every CU: take the first.
+    let n0 = env.scenario().node_xy(0);
+    let over = env.channel_gains_at([n0[0], n0[1], h_min])[0];
+    let gap = (full(over) - full(here)).max(0.0);
+    (gap / (2.0 * ee_price_bit_per_j * env.derived().kappa)).cbrt()
 }
 
 /// Index of the largest value (the first of equals).
@@ -586,6 +655,84 @@ mod tests {
         assert!(
             e > frontier + 0.01,
             "{e} at {s} steps vs the frontier's {frontier}"
+        );
+    }
+
+    #[test]
+    fn the_ee_speed_law_crawls_over_a_cu_and_races_where_the_channel_is_poor() {
+        let mut env = UavIsacEnv::new(Preset::Paper.world(), crate::Ablation::None).unwrap();
+        env.reset_with(
+            crate::Scenario::from_set(
+                ScenarioSet::Test,
+                0,
+                &env.config().area.clone(),
+                &env.config().scenario.clone(),
+            ),
+            Task::final_for(env.config()),
+        )
+        .unwrap();
+        let h = env.config().area.altitude_min_m;
+        let cu = env.scenario().node_xy(0);
+        let eta = 0.7e6;
+        // Straight over a CU the law would stop (the floor is what lets it leave).
+        assert!(ee_priced_speed(&env, [cu[0], cu[1], h], eta) < 1e-6);
+        // It speeds up monotonically away from the CU (along a line that stays nearest it).
+        let far = (0..NUM_CUS)
+            .map(|m| env.scenario().node_xy(m))
+            .collect::<Vec<_>>();
+        let mut last = 0.0;
+        for r in [10.0, 30.0, 60.0] {
+            let q = [cu[0] + r / 2f64.sqrt(), cu[1] + r / 2f64.sqrt(), h];
+            let nearest = far.iter().enumerate().min_by(|a, b| {
+                let d = |p: &[f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+                d(a.1).total_cmp(&d(b.1))
+            });
+            assert_eq!(nearest.unwrap().0, 0, "CU 0 stays the nearest at {r} m");
+            let v = ee_priced_speed(&env, q, eta);
+            assert!(v > last, "{v} m/s at {r} m after {last}");
+            last = v;
+        }
+        // A higher price on time (a lower η) races harder everywhere.
+        let q = [cu[0] + 40.0, cu[1], h];
+        assert!(ee_priced_speed(&env, q, 0.5e6) > ee_priced_speed(&env, q, 0.9e6));
+    }
+
+    #[test]
+    fn the_ee_speed_law_lies_above_the_constant_cruise_planners() {
+        let world = Preset::EfficientLeanSensing.world();
+        let fly_with = |p: MissionPlanner| {
+            let s = fly_mission_planner(&world, crate::Ablation::None, ScenarioSet::Test, 50, p)
+                .unwrap();
+            assert_eq!(s.completion_rate, 1.0);
+            assert_eq!(s.sensing_satisfaction, Some(1.0));
+            (
+                s.mean_steps_completed.unwrap(),
+                s.mean_ee_completed_mbit_per_j.unwrap(),
+            )
+        };
+        let law = MissionPlanner::new(9)
+            .with_cruise_speed(34.0)
+            .with_ee_speed_law(0.7e6, 4.0);
+        assert_eq!(
+            law.ee_speed_law(),
+            Some(EeSpeedLaw {
+                ee_price_bit_per_j: 0.7e6,
+                floor_mps: 4.0
+            })
+        );
+        let (s, e) = fly_with(law);
+        // The V_eco frontier around it, and the 31 m/s cruise planner (+0.01 over it).
+        let (s5, e5) = fly_with(MissionPlanner::new(5));
+        let (s10, e10) = fly_with(MissionPlanner::new(10));
+        assert!(s > s5 && s < s10, "{s5} < {s} < {s10}");
+        let frontier = e5 + (e10 - e5) * (s - s5) / (s10 - s5);
+        let (c10, e10c) = fly_with(MissionPlanner::new(10).with_cruise_speed(31.0));
+        let (c14, e14c) = fly_with(MissionPlanner::new(14).with_cruise_speed(31.0));
+        assert!(s > c10 && s < c14, "{c10} < {s} < {c14}");
+        let cruise = e10c + (e14c - e10c) * (s - c10) / (c14 - c10);
+        assert!(
+            e > frontier + 0.015 && e > cruise + 0.005,
+            "{e} at {s} steps vs the V_eco frontier's {frontier} and the 31 m/s planner's {cruise}"
         );
     }
 }
