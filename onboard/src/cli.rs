@@ -128,6 +128,11 @@ pub struct FlyArgs {
     /// With `--ee-price`: the slowest it flies between nodes, m/s (default 4).
     #[arg(long, value_name = "M/S", requires = "ee_price")]
     pub ee_floor: Option<f64>,
+    /// With `--policy planner`: aim for a point of each target's service disc this share of
+    /// its radius from the target, nearest the way on, instead of the target itself (in
+    /// (0, 1); `[demonstrations] target_radius_share`).
+    #[arg(long, value_name = "SHARE")]
+    pub target_radius_share: Option<f64>,
     /// Number of scenarios from the seeded test set (ignored with --scenario-file).
     #[arg(long, default_value_t = 100)]
     pub scenarios: usize,

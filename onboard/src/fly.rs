@@ -97,6 +97,8 @@ pub enum FlyPolicy {
         sensing_margin: f64,
         /// The EE-priced transit speed (`None`: a constant cruise).
         ee_speed_law: Option<EeSpeedLaw>,
+        /// Aim for this share of a target's service radius (`None`: the target itself).
+        target_radius_share: Option<f64>,
     },
 }
 
@@ -108,6 +110,7 @@ impl FlyPolicy {
             cruise_mps: None,
             sensing_margin: shared::planner::SENSING_MARGIN,
             ee_speed_law: None,
+            target_radius_share: None,
         }
     }
 }
@@ -137,7 +140,8 @@ impl FlyOptions {
         let planner_flags = a.hover.is_some()
             || a.cruise_mps.is_some()
             || a.sensing_margin.is_some()
-            || a.ee_price.is_some();
+            || a.ee_price.is_some()
+            || a.target_radius_share.is_some();
         let policy = match (a.policy, a.weights, planner_flags) {
             (PolicyArg::Actor, Some(weights), false) => FlyPolicy::Actor { weights },
             (PolicyArg::Actor, None, _) => {
@@ -147,7 +151,7 @@ impl FlyOptions {
             }
             (PolicyArg::Actor, Some(_), true) => {
                 return Err(FlyError::Usage(
-                    "--hover, --cruise-mps, --sensing-margin and --ee-price apply to --policy planner only",
+                    "--hover, --cruise-mps, --sensing-margin, --ee-price and --target-radius-share apply to --policy planner only",
                 ));
             }
             (PolicyArg::Planner, None, _) => {
@@ -204,11 +208,21 @@ impl FlyOptions {
                         })
                     }
                 };
+                if let Some(t) = a.target_radius_share
+                    && !(t > 0.0 && t < 1.0)
+                {
+                    return Err(FlyError::PlannerSetting {
+                        flag: "--target-radius-share",
+                        value: t,
+                        reason: "the share of a target's service radius must lie in (0, 1)".into(),
+                    });
+                }
                 FlyPolicy::Planner {
                     hover_steps: a.hover.unwrap_or(0),
                     cruise_mps: a.cruise_mps,
                     sensing_margin,
                     ee_speed_law,
+                    target_radius_share: a.target_radius_share,
                 }
             }
             (PolicyArg::Planner, Some(_), _) => {
@@ -358,6 +372,10 @@ pub struct FlySummary {
     /// The slowest that law flies between nodes, m/s (absent with it).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub ee_floor_mps: Option<f64>,
+    /// The planner's share of a target's service radius it aims at (absent for an actor and
+    /// for a planner that aims at the targets).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_radius_share: Option<f64>,
     pub weights_version: u64,
     pub kernel: &'static str,
     pub forward_p50_us: f64,
@@ -521,9 +539,9 @@ fn fly_with(
             "planner",
         ),
     };
-    let ee_speed_law = match &pilot {
-        Pilot::Planner(p) => p.ee_speed_law(),
-        Pilot::Actor(_) => None,
+    let (ee_speed_law, target_radius_share) = match &pilot {
+        Pilot::Planner(p) => (p.ee_speed_law(), p.target_radius_share()),
+        Pilot::Actor(_) => (None, None),
     };
     let summary = FlySummary {
         eval,
@@ -533,6 +551,7 @@ fn fly_with(
         sensing_margin,
         ee_price_mbit_per_j: ee_speed_law.map(|l| l.ee_price_bit_per_j / 1e6),
         ee_floor_mps: ee_speed_law.map(|l| l.floor_mps),
+        target_radius_share,
         weights_version,
         kernel,
         forward_p50_us: lat.p50_us,
@@ -561,6 +580,7 @@ pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
             cruise_mps,
             sensing_margin,
             ee_speed_law,
+            target_radius_share,
         } => {
             let mut planner =
                 MissionPlanner::new(*hover_steps).with_sensing_margin(*sensing_margin);
@@ -569,6 +589,9 @@ pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
             }
             if let Some(law) = ee_speed_law {
                 planner = planner.with_ee_speed_law(law.ee_price_bit_per_j, law.floor_mps);
+            }
+            if let Some(share) = target_radius_share {
+                planner = planner.with_target_waypoints(*share);
             }
             return fly_planner(planner, opts, out);
         }
@@ -621,6 +644,9 @@ pub fn render_summary(s: &FlySummary) -> String {
         policy.push_str(&format!(
             ", EE-priced speed at {eta} Mbit/J (floor {floor} m/s)"
         ));
+    }
+    if let Some(t) = s.target_radius_share {
+        policy.push_str(&format!(", target waypoints at {t} of the service radius"));
     }
     let rows = [
         ("policy", policy),
@@ -877,6 +903,8 @@ mod tests {
             ("--sensing-margin", "110"),
             ("--ee-price", "0"),
             ("--ee-price", "700000"),
+            ("--target-radius-share", "1"),
+            ("--target-radius-share", "0"),
         ] {
             let e = err(&["--policy", "planner", flag, bad]);
             assert!(e.starts_with(flag), "{e}");
@@ -921,6 +949,7 @@ mod tests {
                 cruise_mps: Some(31.0),
                 sensing_margin: 2.0,
                 ee_speed_law: None,
+                target_radius_share: None,
             }
         );
         let o = parse(&["--policy", "planner", "--ee-price", "0.7"]).unwrap();
@@ -1012,6 +1041,7 @@ mod tests {
             cruise_mps,
             sensing_margin,
             ee_speed_law: None,
+            target_radius_share: None,
         };
         let (v_eco, s_eco) = fly_as(FlyPolicy::planner(10));
         let (fast, s_fast) = fly_as(planner(Some(31.0), shared::planner::SENSING_MARGIN));
@@ -1054,12 +1084,29 @@ mod tests {
                 ee_price_bit_per_j: 0.7e6,
                 floor_mps: 4.0,
             }),
+            target_radius_share: None,
         });
         assert!(ee(&priced) > ee(&fast), "{} {}", ee(&priced), ee(&fast));
         assert_eq!(s_priced["ee_price_mbit_per_j"], 0.7);
         assert_eq!(s_priced["ee_floor_mps"], 4.0);
         assert!(s_fast.get("ee_price_mbit_per_j").is_none());
         assert!(render_summary(&priced.summary).contains("EE-priced speed at 0.7 Mbit/J"));
+        // Target waypoints on top: higher again, every target still sensed.
+        let (cut, s_cut) = fly_as(FlyPolicy::Planner {
+            hover_steps: 10,
+            cruise_mps: Some(31.0),
+            sensing_margin: shared::planner::SENSING_MARGIN,
+            ee_speed_law: Some(EeSpeedLaw {
+                ee_price_bit_per_j: 0.7e6,
+                floor_mps: 4.0,
+            }),
+            target_radius_share: Some(0.9),
+        });
+        assert!(ee(&cut) > ee(&priced), "{} {}", ee(&cut), ee(&priced));
+        assert_eq!(cut.summary.eval.sensing_satisfaction, Some(1.0));
+        assert_eq!(s_cut["target_radius_share"], 0.9);
+        assert!(s_priced.get("target_radius_share").is_none());
+        assert!(render_summary(&cut.summary).contains("target waypoints at 0.9"));
     }
 
     #[test]

@@ -55,6 +55,10 @@ pub struct DemonstrationConfig {
     pub ee_price_mbit_per_j: f64,
     /// The slowest that law flies between nodes, m/s (> 0; it leaves a CU at this speed).
     pub ee_floor_mps: f64,
+    /// **[choice]** Aim for a point of a target's service disc this share of its radius
+    /// from the target, nearest the way on (`MissionPlanner::with_target_waypoints`), in
+    /// [0, 1); 0: the target itself.
+    pub target_radius_share: f64,
 }
 
 impl Default for DemonstrationConfig {
@@ -69,6 +73,7 @@ impl Default for DemonstrationConfig {
             sensing_margin: SENSING_MARGIN,
             ee_price_mbit_per_j: 0.0,
             ee_floor_mps: 4.0,
+            target_radius_share: 0.0,
         }
     }
 }
@@ -82,6 +87,9 @@ impl DemonstrationConfig {
         }
         if self.ee_price_mbit_per_j > 0.0 {
             p = p.with_ee_speed_law(self.ee_price_mbit_per_j * 1e6, self.ee_floor_mps);
+        }
+        if self.target_radius_share > 0.0 {
+            p = p.with_target_waypoints(self.target_radius_share);
         }
         p
     }
@@ -140,6 +148,15 @@ impl DemonstrationConfig {
             return Err((
                 "ee_floor_mps",
                 format!("must be a finite speed > 0 m/s, got {f}"),
+            ));
+        }
+        let t = self.target_radius_share;
+        if !(0.0..1.0).contains(&t) {
+            return Err((
+                "target_radius_share",
+                format!(
+                    "must be a share of the target's service radius in [0, 1) (0: the target itself), got {t}"
+                ),
             ));
         }
         let e = self.radio_relabel_every_s;
@@ -426,6 +443,22 @@ mod tests {
             p.summary.mean_ee_completed_mbit_per_j,
             d.summary.mean_ee_completed_mbit_per_j
         );
+        // And the target waypoints: shorter missions' worth of energy saved, a higher EE.
+        let waypoints = DemonstrationConfig {
+            target_radius_share: 0.9,
+            ..priced.clone()
+        };
+        assert_eq!(waypoints.planner().target_radius_share(), Some(0.9));
+        let w =
+            fly_demonstrations(&world, Ablation::None, task, &waypoints, FIRST_SCENARIO).unwrap();
+        assert_eq!(w.summary.completion_rate, 1.0);
+        assert_eq!(w.summary.sensing_satisfaction, Some(1.0));
+        assert!(
+            w.summary.mean_ee_completed_mbit_per_j > p.summary.mean_ee_completed_mbit_per_j,
+            "{:?} vs {:?}",
+            w.summary.mean_ee_completed_mbit_per_j,
+            p.summary.mean_ee_completed_mbit_per_j
+        );
     }
 
     #[test]
@@ -580,6 +613,20 @@ mod tests {
                     ..Default::default()
                 },
                 "ee_floor_mps",
+            ),
+            (
+                DemonstrationConfig {
+                    target_radius_share: 1.0,
+                    ..Default::default()
+                },
+                "target_radius_share",
+            ),
+            (
+                DemonstrationConfig {
+                    target_radius_share: f64::NAN,
+                    ..Default::default()
+                },
+                "target_radius_share",
             ),
         ] {
             assert_eq!(cfg.validate().unwrap_err().0, field);

@@ -88,6 +88,9 @@ pub struct MissionPlanner {
     sensing_margin: f64,
     /// EE-priced transit speed; `None`: the cruise speed wherever it does not brake.
     ee_speed_law: Option<EeSpeedLaw>,
+    /// Aim for a point of a target's service disc, this share of its radius from the
+    /// target, instead of the target itself; `None`: the target.
+    target_radius_share: Option<f64>,
 }
 
 /// The settings of [`MissionPlanner::with_ee_speed_law`].
@@ -122,6 +125,7 @@ impl MissionPlanner {
             hover: None,
             sensing_margin: SENSING_MARGIN,
             ee_speed_law: None,
+            target_radius_share: None,
         }
     }
 
@@ -150,6 +154,30 @@ impl MissionPlanner {
             floor_mps,
         });
         self
+    }
+
+    /// The same planner flying to a target's service disc rather than to the target: a
+    /// target is served anywhere within d_th of it (3-D), a horizontal radius of
+    /// √(d_th² − z²) (33 m at 50 m with d_th = 60), so it aims for the point of the disc of
+    /// `radius_share` times that radius nearest its way on to the next node (the point of
+    /// the straight way from here to that node nearest the target when the way crosses the
+    /// disc), and brakes there as it would at the target. The share < 1 keeps the step's end
+    /// inside the disc. The sensing power it then needs is larger (ε ∝ d⁴), the path shorter.
+    /// Measured: README "Making it learn", step 23.
+    ///
+    /// Panics unless 0 < `radius_share` < 1 (a caller's bug; flags and profiles are checked).
+    pub fn with_target_waypoints(mut self, radius_share: f64) -> Self {
+        assert!(
+            radius_share > 0.0 && radius_share < 1.0,
+            "MissionPlanner::with_target_waypoints: the share of the service radius must lie in (0, 1), got {radius_share}"
+        );
+        self.target_radius_share = Some(radius_share);
+        self
+    }
+
+    /// The share of a target's service radius it aims at, if it aims for the disc.
+    pub fn target_radius_share(&self) -> Option<f64> {
+        self.target_radius_share
     }
 
     /// The EE-priced transit speed law, if it flies one.
@@ -278,7 +306,18 @@ impl MissionPlanner {
             // Brake into every node: on the test set this beat passing through at 3, 6,
             // 12, 18 or 24.7 m/s (83.2 steps against 83.3–85.0 without hover), since a
             // turn at speed costs more time than braking does.
-            (None, Some(j)) => (sc.node_xy(j), 0.0),
+            (None, Some(j)) => match self.target_radius_share {
+                Some(share) if j >= NUM_CUS => {
+                    let after = self
+                        .order
+                        .iter()
+                        .copied()
+                        .find(|&n| !st.served[n] && n != j);
+                    let h = q[2].max(cfg.area.altitude_min_m);
+                    (target_waypoint(env, q, j, after, h, share), 0.0)
+                }
+                _ => (sc.node_xy(j), 0.0),
+            },
             (None, None) => ([q[0], q[1]], 0.0),
         };
         // Brake so as to reach `speed` at the goal: v² = v_pass² + 2·a·r.
@@ -374,6 +413,44 @@ pub fn with_planner_radio_margin(
         a[3] = env.split_action_for_sensing_power(0.0);
     }
     a
+}
+
+/// The point of target `j`'s service disc (radius `share` · √(d_th² − h²) around it) that
+/// [`MissionPlanner::with_target_waypoints`] aims for from `q` on the way to node `after`
+/// (`None`: `j` is the last node, so the nearest point of the disc).
+fn target_waypoint(
+    env: &UavIsacEnv,
+    q: [f64; 3],
+    j: usize,
+    after: Option<usize>,
+    h: f64,
+    share: f64,
+) -> [f64; 2] {
+    let d_th = env.task().d_th_m;
+    let r_in = (d_th * d_th - h * h).max(0.0).sqrt() * share;
+    let t = env.scenario().node_xy(j);
+    // The point of the straight way q → next node nearest the target.
+    let aim = match after {
+        Some(n) => {
+            let b = env.scenario().node_xy(n);
+            let (sx, sy) = (b[0] - q[0], b[1] - q[1]);
+            let l2 = sx * sx + sy * sy;
+            let u = if l2 > 0.0 {
+                (((t[0] - q[0]) * sx + (t[1] - q[1]) * sy) / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            [q[0] + u * sx, q[1] + u * sy]
+        }
+        None => [q[0], q[1]],
+    };
+    let (dx, dy) = (aim[0] - t[0], aim[1] - t[1]);
+    let dn = (dx * dx + dy * dy).sqrt();
+    if dn <= r_in {
+        aim
+    } else {
+        [t[0] + r_in * dx / dn, t[1] + r_in * dy / dn]
+    }
 }
 
 /// The EE-priced transit speed at `q` (see [`MissionPlanner::with_ee_speed_law`]).
@@ -734,5 +811,114 @@ mod tests {
             e > frontier + 0.015 && e > cruise + 0.005,
             "{e} at {s} steps vs the V_eco frontier's {frontier} and the 31 m/s planner's {cruise}"
         );
+    }
+
+    #[test]
+    fn target_waypoints_meet_every_target_on_a_shorter_way_at_a_higher_ee() {
+        let world = Preset::EfficientTimePriced.world();
+        let mut env = UavIsacEnv::new(world.clone(), crate::Ablation::None).unwrap();
+        let task = Task::final_for(&world);
+        let (mut plain_len, mut cut_len) = (0.0, 0.0);
+        for i in 0..20 {
+            for cut in [false, true] {
+                let mut p = MissionPlanner::new(9).with_cruise_speed(31.0);
+                if cut {
+                    p = p.with_target_waypoints(0.9);
+                    assert_eq!(p.target_radius_share(), Some(0.9));
+                }
+                env.reset_with(
+                    crate::Scenario::from_set(ScenarioSet::Test, i, &world.area, &world.scenario),
+                    task,
+                )
+                .unwrap();
+                let mut len = 0.0;
+                loop {
+                    let before = env.state().position_m;
+                    let step = env.step(&p.act(&env)).unwrap();
+                    let after = env.state().position_m;
+                    len += (after[0] - before[0]).hypot(after[1] - before[1]);
+                    // Every target arrival meets Γ (the sensing power follows the distance).
+                    for a in step.arrivals.as_slice().iter().filter(|a| !a.is_cu()) {
+                        assert!(a.met, "scenario {i}: {a:?}");
+                    }
+                    if step.terminated {
+                        assert_eq!(step.outcome, crate::Outcome::Success, "scenario {i}");
+                        break;
+                    }
+                }
+                if cut {
+                    cut_len += len;
+                } else {
+                    plain_len += len;
+                }
+            }
+        }
+        // 36.6 km against 38.0 km when written: about 23 m a target.
+        assert!(
+            cut_len < plain_len - 15.0 * 60.0,
+            "{cut_len} m against {plain_len} m"
+        );
+        // Less energy for about the same bits and steps: a higher EE (+0.014 Mbit/J on 200
+        // validation scenarios with the EE-priced speed).
+        let ee = |p: MissionPlanner| {
+            fly_mission_planner(&world, crate::Ablation::None, ScenarioSet::Test, 20, p)
+                .unwrap()
+                .mean_ee_completed_mbit_per_j
+                .unwrap()
+        };
+        let plain = MissionPlanner::new(9).with_cruise_speed(31.0);
+        let (e_plain, e_cut) = (ee(plain.clone()), ee(plain.with_target_waypoints(0.9)));
+        assert!(e_cut > e_plain + 0.005, "{e_cut} against {e_plain}");
+    }
+
+    #[test]
+    fn target_waypoints_lie_in_the_disc_and_on_the_way_when_it_crosses_it() {
+        let world = Preset::Paper.world();
+        let mut env = UavIsacEnv::new(world.clone(), crate::Ablation::None).unwrap();
+        env.reset_with(
+            crate::Scenario::from_set(ScenarioSet::Test, 0, &world.area, &world.scenario),
+            Task::final_for(&world),
+        )
+        .unwrap();
+        let h = world.area.altitude_min_m;
+        let d_th = env.task().d_th_m;
+        let r = 0.9 * (d_th * d_th - h * h).sqrt();
+        let j = NUM_CUS;
+        let t = env.scenario().node_xy(j);
+        let b = env.scenario().node_xy(0);
+        // From far away: on the disc's rim, on the side facing the way to the next node.
+        let q = [t[0] - 300.0, t[1] - 300.0, h];
+        let w = target_waypoint(&env, q, j, Some(0), h, 0.9);
+        assert!(((w[0] - t[0]).hypot(w[1] - t[1]) - r).abs() < 1e-9);
+        // A way that crosses the disc: the waypoint is that way's point nearest the target.
+        let u = {
+            let (dx, dy) = (b[0] - t[0], b[1] - t[1]);
+            let n = dx.hypot(dy);
+            [dx / n, dy / n]
+        };
+        let q = [
+            t[0] - 200.0 * u[0] + 5.0 * u[1],
+            t[1] - 200.0 * u[1] - 5.0 * u[0],
+            h,
+        ];
+        let w = target_waypoint(&env, q, j, Some(0), h, 0.9);
+        let off = (w[0] - t[0]).hypot(w[1] - t[1]);
+        assert!(off <= 5.0 + 1e-9 && off < r, "{off}");
+        // on the way q → b, and nearer the target than its other points nearby
+        let cross = (w[0] - q[0]) * (b[1] - q[1]) - (w[1] - q[1]) * (b[0] - q[0]);
+        assert!(
+            cross.abs() < 1e-6 * (b[0] - q[0]).hypot(b[1] - q[1]),
+            "{cross}"
+        );
+        for e in [-1.0, 1.0] {
+            let (dx, dy) = (b[0] - q[0], b[1] - q[1]);
+            let n = dx.hypot(dy);
+            let p = [w[0] + e * dx / n, w[1] + e * dy / n];
+            assert!((p[0] - t[0]).hypot(p[1] - t[1]) > off);
+        }
+        // The last node: the nearest point of the disc.
+        let q = [t[0] + 100.0, t[1], h];
+        let w = target_waypoint(&env, q, j, None, h, 0.9);
+        assert!((w[0] - (t[0] + r)).abs() < 1e-9 && (w[1] - t[1]).abs() < 1e-9);
     }
 }
