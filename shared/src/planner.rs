@@ -313,8 +313,7 @@ impl MissionPlanner {
                         .iter()
                         .copied()
                         .find(|&n| !st.served[n] && n != j);
-                    let h = q[2].max(cfg.area.altitude_min_m);
-                    (target_waypoint(env, q, j, after, h, share), 0.0)
+                    (target_waypoint(env, q, j, after, share), 0.0)
                 }
                 _ => (sc.node_xy(j), 0.0),
             },
@@ -415,18 +414,18 @@ pub fn with_planner_radio_margin(
     a
 }
 
-/// The point of target `j`'s service disc (radius `share` · √(d_th² − h²) around it) that
-/// [`MissionPlanner::with_target_waypoints`] aims for from `q` on the way to node `after`
-/// (`None`: `j` is the last node, so the nearest point of the disc).
+/// The point of target `j`'s service disc (radius `share` · √(d_th² − z²) around it, z the
+/// altitude of `q`) that [`MissionPlanner::with_target_waypoints`] aims for from `q` on the
+/// way to node `after` (`None`: `j` is the last node, so the nearest point of the disc).
 fn target_waypoint(
     env: &UavIsacEnv,
     q: [f64; 3],
     j: usize,
     after: Option<usize>,
-    h: f64,
     share: f64,
 ) -> [f64; 2] {
     let d_th = env.task().d_th_m;
+    let h = q[2].max(env.config().area.altitude_min_m);
     let r_in = (d_th * d_th - h * h).max(0.0).sqrt() * share;
     let t = env.scenario().node_xy(j);
     // The point of the straight way q → next node nearest the target.
@@ -454,7 +453,7 @@ fn target_waypoint(
 }
 
 /// The EE-priced transit speed at `q` (see [`MissionPlanner::with_ee_speed_law`]).
-pub fn ee_priced_speed(env: &UavIsacEnv, q: [f64; 3], ee_price_bit_per_j: f64) -> f64 {
+fn ee_priced_speed(env: &UavIsacEnv, q: [f64; 3], ee_price_bit_per_j: f64) -> f64 {
     let cfg = env.config();
     let h_min = cfg.area.altitude_min_m;
     let full =
@@ -888,7 +887,7 @@ mod tests {
         let b = env.scenario().node_xy(0);
         // From far away: on the disc's rim, on the side facing the way to the next node.
         let q = [t[0] - 300.0, t[1] - 300.0, h];
-        let w = target_waypoint(&env, q, j, Some(0), h, 0.9);
+        let w = target_waypoint(&env, q, j, Some(0), 0.9);
         assert!(((w[0] - t[0]).hypot(w[1] - t[1]) - r).abs() < 1e-9);
         // A way that crosses the disc: the waypoint is that way's point nearest the target.
         let u = {
@@ -901,7 +900,7 @@ mod tests {
             t[1] - 200.0 * u[1] - 5.0 * u[0],
             h,
         ];
-        let w = target_waypoint(&env, q, j, Some(0), h, 0.9);
+        let w = target_waypoint(&env, q, j, Some(0), 0.9);
         let off = (w[0] - t[0]).hypot(w[1] - t[1]);
         assert!(off <= 5.0 + 1e-9 && off < r, "{off}");
         // on the way q → b, and nearer the target than its other points nearby
@@ -918,7 +917,7 @@ mod tests {
         }
         // The last node: the nearest point of the disc.
         let q = [t[0] + 100.0, t[1], h];
-        let w = target_waypoint(&env, q, j, None, h, 0.9);
+        let w = target_waypoint(&env, q, j, None, 0.9);
         assert!((w[0] - (t[0] + r)).abs() < 1e-9 && (w[1] - t[1]).abs() < 1e-9);
     }
 }
