@@ -133,6 +133,11 @@ pub struct FlyArgs {
     /// (0, 1); `[demonstrations] target_radius_share`).
     #[arg(long, value_name = "SHARE")]
     pub target_radius_share: Option<f64>,
+    /// With `--policy planner`: switch the sensing power on this far (3-D, m) before the
+    /// tracked target's service sphere, with the power that meets Γ at d_th times the margin
+    /// (`[demonstrations] sensing_lead_m`). Default: 0, only inside it.
+    #[arg(long, value_name = "M")]
+    pub sensing_lead_m: Option<f64>,
     /// Number of scenarios from the seeded test set (ignored with --scenario-file).
     #[arg(long, default_value_t = 100)]
     pub scenarios: usize,

@@ -99,6 +99,8 @@ pub enum FlyPolicy {
         ee_speed_law: Option<EeSpeedLaw>,
         /// Aim for this share of a target's service radius (`None`: the target itself).
         target_radius_share: Option<f64>,
+        /// Sensing power on this far before the service sphere, m (0: only inside it).
+        sensing_lead_m: f64,
     },
 }
 
@@ -111,6 +113,7 @@ impl FlyPolicy {
             sensing_margin: shared::planner::SENSING_MARGIN,
             ee_speed_law: None,
             target_radius_share: None,
+            sensing_lead_m: 0.0,
         }
     }
 }
@@ -141,7 +144,8 @@ impl FlyOptions {
             || a.cruise_mps.is_some()
             || a.sensing_margin.is_some()
             || a.ee_price.is_some()
-            || a.target_radius_share.is_some();
+            || a.target_radius_share.is_some()
+            || a.sensing_lead_m.is_some();
         let policy = match (a.policy, a.weights, planner_flags) {
             (PolicyArg::Actor, Some(weights), false) => FlyPolicy::Actor { weights },
             (PolicyArg::Actor, None, _) => {
@@ -151,7 +155,7 @@ impl FlyOptions {
             }
             (PolicyArg::Actor, Some(_), true) => {
                 return Err(FlyError::Usage(
-                    "--hover, --cruise-mps, --sensing-margin, --ee-price and --target-radius-share apply to --policy planner only",
+                    "--hover, --cruise-mps, --sensing-margin, --ee-price, --target-radius-share and --sensing-lead-m apply to --policy planner only",
                 ));
             }
             (PolicyArg::Planner, None, _) => {
@@ -217,12 +221,24 @@ impl FlyOptions {
                         reason: "the share of a target's service radius must lie in (0, 1)".into(),
                     });
                 }
+                let sensing_lead_m = a.sensing_lead_m.unwrap_or(0.0);
+                if !(0.0..=shared::planner::MAX_SENSING_LEAD_M).contains(&sensing_lead_m) {
+                    return Err(FlyError::PlannerSetting {
+                        flag: "--sensing-lead-m",
+                        value: sensing_lead_m,
+                        reason: format!(
+                            "the lead must be a distance in [0, {}] m before the service sphere",
+                            shared::planner::MAX_SENSING_LEAD_M
+                        ),
+                    });
+                }
                 FlyPolicy::Planner {
                     hover_steps: a.hover.unwrap_or(0),
                     cruise_mps: a.cruise_mps,
                     sensing_margin,
                     ee_speed_law,
                     target_radius_share: a.target_radius_share,
+                    sensing_lead_m,
                 }
             }
             (PolicyArg::Planner, Some(_), _) => {
@@ -376,6 +392,10 @@ pub struct FlySummary {
     /// for a planner that aims at the targets).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub target_radius_share: Option<f64>,
+    /// How far before a target's service sphere the planner switches its sensing power on,
+    /// m (absent for an actor and for a planner without a lead).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sensing_lead_m: Option<f64>,
     pub weights_version: u64,
     pub kernel: &'static str,
     pub forward_p50_us: f64,
@@ -539,9 +559,13 @@ fn fly_with(
             "planner",
         ),
     };
-    let (ee_speed_law, target_radius_share) = match &pilot {
-        Pilot::Planner(p) => (p.ee_speed_law(), p.target_radius_share()),
-        Pilot::Actor(_) => (None, None),
+    let (ee_speed_law, target_radius_share, sensing_lead_m) = match &pilot {
+        Pilot::Planner(p) => (
+            p.ee_speed_law(),
+            p.target_radius_share(),
+            Some(p.sensing_lead_m()).filter(|&l| l > 0.0),
+        ),
+        Pilot::Actor(_) => (None, None, None),
     };
     let summary = FlySummary {
         eval,
@@ -552,6 +576,7 @@ fn fly_with(
         ee_price_mbit_per_j: ee_speed_law.map(|l| l.ee_price_bit_per_j / 1e6),
         ee_floor_mps: ee_speed_law.map(|l| l.floor_mps),
         target_radius_share,
+        sensing_lead_m,
         weights_version,
         kernel,
         forward_p50_us: lat.p50_us,
@@ -581,9 +606,11 @@ pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
             sensing_margin,
             ee_speed_law,
             target_radius_share,
+            sensing_lead_m,
         } => {
-            let mut planner =
-                MissionPlanner::new(*hover_steps).with_sensing_margin(*sensing_margin);
+            let mut planner = MissionPlanner::new(*hover_steps)
+                .with_sensing_margin(*sensing_margin)
+                .with_sensing_lead(*sensing_lead_m);
             if let Some(v) = cruise_mps {
                 planner = planner.with_cruise_speed(*v);
             }
@@ -647,6 +674,11 @@ pub fn render_summary(s: &FlySummary) -> String {
     }
     if let Some(t) = s.target_radius_share {
         policy.push_str(&format!(", target waypoints at {t} of the service radius"));
+    }
+    if let Some(l) = s.sensing_lead_m {
+        policy.push_str(&format!(
+            ", sensing power on {l} m before the service sphere"
+        ));
     }
     let rows = [
         ("policy", policy),
@@ -896,6 +928,9 @@ mod tests {
         assert!(
             err(&["--weights", "a", "--sensing-margin", "2"]).contains("--policy planner only")
         );
+        assert!(
+            err(&["--weights", "a", "--sensing-lead-m", "10"]).contains("--policy planner only")
+        );
         for (flag, bad) in [
             ("--cruise-mps", "0"),
             ("--cruise-mps", "nan"),
@@ -905,6 +940,9 @@ mod tests {
             ("--ee-price", "700000"),
             ("--target-radius-share", "1"),
             ("--target-radius-share", "0"),
+            ("--sensing-lead-m", "inf"),
+            ("--sensing-lead-m", "nan"),
+            ("--sensing-lead-m", "5000"),
         ] {
             let e = err(&["--policy", "planner", flag, bad]);
             assert!(e.starts_with(flag), "{e}");
@@ -950,6 +988,7 @@ mod tests {
                 sensing_margin: 2.0,
                 ee_speed_law: None,
                 target_radius_share: None,
+                sensing_lead_m: 0.0,
             }
         );
         let o = parse(&["--policy", "planner", "--ee-price", "0.7"]).unwrap();
@@ -1042,6 +1081,7 @@ mod tests {
             sensing_margin,
             ee_speed_law: None,
             target_radius_share: None,
+            sensing_lead_m: 0.0,
         };
         let (v_eco, s_eco) = fly_as(FlyPolicy::planner(10));
         let (fast, s_fast) = fly_as(planner(Some(31.0), shared::planner::SENSING_MARGIN));
@@ -1085,6 +1125,7 @@ mod tests {
                 floor_mps: 4.0,
             }),
             target_radius_share: None,
+            sensing_lead_m: 0.0,
         });
         assert!(ee(&priced) > ee(&fast), "{} {}", ee(&priced), ee(&fast));
         assert_eq!(s_priced["ee_price_mbit_per_j"], 0.7);
@@ -1101,12 +1142,31 @@ mod tests {
                 floor_mps: 4.0,
             }),
             target_radius_share: Some(0.9),
+            sensing_lead_m: 0.0,
         });
         assert!(ee(&cut) > ee(&priced), "{} {}", ee(&cut), ee(&priced));
         assert_eq!(cut.summary.eval.sensing_satisfaction, Some(1.0));
         assert_eq!(s_cut["target_radius_share"], 0.9);
         assert!(s_priced.get("target_radius_share").is_none());
         assert!(render_summary(&cut.summary).contains("target waypoints at 0.9"));
+        // A sensing lead: the same path, a little less EE, every target sensed.
+        let (led, s_led) = fly_as(FlyPolicy::Planner {
+            hover_steps: 10,
+            cruise_mps: Some(31.0),
+            sensing_margin: shared::planner::SENSING_MARGIN,
+            ee_speed_law: Some(EeSpeedLaw {
+                ee_price_bit_per_j: 0.7e6,
+                floor_mps: 4.0,
+            }),
+            target_radius_share: Some(0.9),
+            sensing_lead_m: 10.0,
+        });
+        assert_eq!(steps(&led), steps(&cut));
+        assert!(ee(&led) < ee(&cut), "{} {}", ee(&led), ee(&cut));
+        assert_eq!(led.summary.eval.sensing_satisfaction, Some(1.0));
+        assert_eq!(s_led["sensing_lead_m"], 10.0);
+        assert!(s_cut.get("sensing_lead_m").is_none());
+        assert!(render_summary(&led.summary).contains("sensing power on 10 m before"));
     }
 
     #[test]

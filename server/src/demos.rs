@@ -14,7 +14,9 @@
 //! on the curriculum values, and on training scenarios the actors never get.
 
 use serde::{Deserialize, Serialize};
-use shared::planner::{MissionPlanner, SENSING_MARGIN, with_planner_radio_margin};
+use shared::planner::{
+    MAX_SENSING_LEAD_M, MissionPlanner, SENSING_MARGIN, with_planner_radio_lead,
+};
 use shared::{
     Ablation, Action, EpisodeMetrics, EvalSummary, Scenario, ScenarioSet, Task, UavIsacEnv,
     WorldConfig,
@@ -59,6 +61,11 @@ pub struct DemonstrationConfig {
     /// from the target, nearest the way on (`MissionPlanner::with_target_waypoints`), in
     /// [0, 1); 0: the target itself.
     pub target_radius_share: f64,
+    /// **[choice]** Switch the sensing power on this far (3-D, m) before the tracked
+    /// target's service sphere, with the power that meets Γ at d_th times the margin
+    /// (`MissionPlanner::with_sensing_lead`), in the demonstrations and the radio labels;
+    /// 0: only inside it. A clone learns a switch on d_th a step late.
+    pub sensing_lead_m: f64,
 }
 
 impl Default for DemonstrationConfig {
@@ -74,6 +81,7 @@ impl Default for DemonstrationConfig {
             ee_price_mbit_per_j: 0.0,
             ee_floor_mps: 4.0,
             target_radius_share: 0.0,
+            sensing_lead_m: 0.0,
         }
     }
 }
@@ -91,7 +99,7 @@ impl DemonstrationConfig {
         if self.target_radius_share > 0.0 {
             p = p.with_target_waypoints(self.target_radius_share);
         }
-        p
+        p.with_sensing_lead(self.sensing_lead_m)
     }
 
     /// Checks every field; the error names the first bad one (without its section).
@@ -156,6 +164,15 @@ impl DemonstrationConfig {
                 "target_radius_share",
                 format!(
                     "must be a share of the target's service radius in [0, 1) (0: the target itself), got {t}"
+                ),
+            ));
+        }
+        let l = self.sensing_lead_m;
+        if !(0.0..=MAX_SENSING_LEAD_M).contains(&l) {
+            return Err((
+                "sensing_lead_m",
+                format!(
+                    "must be a distance in [0, {MAX_SENSING_LEAD_M}] m before the service sphere (0: no lead), got {l}"
                 ),
             ));
         }
@@ -278,8 +295,8 @@ fn rows_to_replay(rows: &[Row]) -> Result<Replay, DemoError> {
 }
 
 /// Flies `episodes` missions with the mean action of `actor` for the motion (a0 … a2) and
-/// the mission planner's radio decision for that motion command, with `sensing_margin` times
-/// the sensing power that meets Γ ([`shared::planner::with_planner_radio_margin`]), in
+/// the mission planner's radio decision for that motion command, with the sensing margin and
+/// lead of `radio` ([`shared::planner::with_planner_radio_lead`]), in
 /// `world` under `task`, on the training scenarios from `first_scenario` on, all in lockstep
 /// (one batched forward a step), full episodes. The transitions are what was flown (the planner's radio included), so the
 /// critics learn from them as from any other; the actor clones only their radio. The
@@ -291,8 +308,9 @@ pub fn fly_radio_relabelled(
     actor: &crate::learner::ActorParams,
     episodes: u64,
     first_scenario: u64,
-    sensing_margin: f64,
+    radio: &DemonstrationConfig,
 ) -> Result<DemoSet, DemoError> {
+    let (sensing_margin, sensing_lead_m) = (radio.sensing_margin, radio.sensing_lead_m);
     let world_err = |e: &dyn std::fmt::Display| DemoError::World(e.to_string());
     let actor = crate::validation::BatchedActor::new(actor)?;
     let mut flying = Vec::with_capacity(episodes as usize);
@@ -321,8 +339,12 @@ pub fn fly_radio_relabelled(
             let (env, metrics, obs, rows) = &mut flying[i];
             let own: Action = std::array::from_fn(|d| f64::from(mean[k * shared::ACT_DIM + d]));
             let v_cmd = env.decode_action(&own).v_cmd_mps;
-            let action =
-                env.action_from_world(&with_planner_radio_margin(env, v_cmd, sensing_margin));
+            let action = env.action_from_world(&with_planner_radio_lead(
+                env,
+                v_cmd,
+                sensing_margin,
+                sensing_lead_m,
+            ));
             let step = env.step(&action).map_err(|e| world_err(&e))?;
             metrics.observe(&step);
             rows.push((
@@ -459,6 +481,25 @@ mod tests {
             w.summary.mean_ee_completed_mbit_per_j,
             p.summary.mean_ee_completed_mbit_per_j
         );
+        // And the sensing lead: the same path with the sensing power on before the sphere,
+        // every target still sensed, the bits that power took from communication lost.
+        let lead = DemonstrationConfig {
+            sensing_lead_m: 10.0,
+            ..waypoints.clone()
+        };
+        assert_eq!(lead.planner().sensing_lead_m(), 10.0);
+        let l = fly_demonstrations(&world, Ablation::None, task, &lead, FIRST_SCENARIO).unwrap();
+        assert_eq!(l.summary.sensing_satisfaction, Some(1.0));
+        assert_eq!(
+            l.summary.mean_steps_completed,
+            w.summary.mean_steps_completed
+        );
+        assert!(
+            l.summary.mean_ee_completed_mbit_per_j < w.summary.mean_ee_completed_mbit_per_j,
+            "{:?} vs {:?}",
+            l.summary.mean_ee_completed_mbit_per_j,
+            w.summary.mean_ee_completed_mbit_per_j
+        );
     }
 
     #[test]
@@ -483,7 +524,7 @@ mod tests {
                 &params,
                 3,
                 first,
-                SENSING_MARGIN,
+                &DemonstrationConfig::default(),
             )
             .unwrap()
         };
@@ -627,6 +668,27 @@ mod tests {
                     ..Default::default()
                 },
                 "target_radius_share",
+            ),
+            (
+                DemonstrationConfig {
+                    sensing_lead_m: -1.0,
+                    ..Default::default()
+                },
+                "sensing_lead_m",
+            ),
+            (
+                DemonstrationConfig {
+                    sensing_lead_m: f64::NAN,
+                    ..Default::default()
+                },
+                "sensing_lead_m",
+            ),
+            (
+                DemonstrationConfig {
+                    sensing_lead_m: 5000.0,
+                    ..Default::default()
+                },
+                "sensing_lead_m",
             ),
         ] {
             assert_eq!(cfg.validate().unwrap_err().0, field);

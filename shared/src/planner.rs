@@ -91,6 +91,9 @@ pub struct MissionPlanner {
     /// Aim for a point of a target's service disc, this share of its radius from the
     /// target, instead of the target itself; `None`: the target.
     target_radius_share: Option<f64>,
+    /// Switch the sensing power on this far (3-D, m) before the tracked target's service
+    /// sphere; 0: only inside it.
+    sensing_lead_m: f64,
 }
 
 /// The settings of [`MissionPlanner::with_ee_speed_law`].
@@ -111,6 +114,10 @@ pub const MAX_EE_PRICE_MBIT_PER_J: f64 = 100.0;
 /// (the evaluation suite's planner).
 pub const SENSING_MARGIN: f64 = 1.1;
 
+/// Largest sensing lead a caller may ask for, m (a bound that catches centimetres; d_th is
+/// 60–80 m).
+pub const MAX_SENSING_LEAD_M: f64 = 1000.0;
+
 /// Largest sensing margin a caller may ask for (a bound that catches a percentage written
 /// for a factor; the sensing power is capped at P_max anyway).
 pub const MAX_SENSING_MARGIN: f64 = 100.0;
@@ -126,7 +133,32 @@ impl MissionPlanner {
             sensing_margin: SENSING_MARGIN,
             ee_speed_law: None,
             target_radius_share: None,
+            sensing_lead_m: 0.0,
         }
+    }
+
+    /// The same planner switching the sensing power on `lead_m` (3-D) before the tracked
+    /// target's service sphere: from there on it gives the power that meets Γ at d_th (times
+    /// the margin), inside the sphere the power at the predicted distance, as without a lead.
+    /// Why: a clone of the planner has to learn the switch as a function of its observation,
+    /// and a switch that sits exactly on d_th is learned late by a step, so the arrival step
+    /// finds the power still rising (README "Making it learn", step 24). The lead costs the
+    /// communication power that the sensing takes over those steps.
+    ///
+    /// Panics unless 0 ≤ `lead_m` ≤ [`MAX_SENSING_LEAD_M`] (a caller's bug; flags and
+    /// profiles are checked before they get here).
+    pub fn with_sensing_lead(mut self, lead_m: f64) -> Self {
+        assert!(
+            (0.0..=MAX_SENSING_LEAD_M).contains(&lead_m),
+            "MissionPlanner::with_sensing_lead: the lead must lie in [0, {MAX_SENSING_LEAD_M}] m, got {lead_m}"
+        );
+        self.sensing_lead_m = lead_m;
+        self
+    }
+
+    /// How far before the service sphere it switches the sensing power on, m (0: none).
+    pub fn sensing_lead_m(&self) -> f64 {
+        self.sensing_lead_m
     }
 
     /// The same planner pricing its transit speed by EE: wherever it flies (not hovering) it
@@ -335,7 +367,7 @@ impl MissionPlanner {
         let h_min = cfg.area.altitude_min_m;
         let vz = ((h_min - q[2]) / k.dt_s).clamp(-k.v_z_max_mps, k.v_z_max_mps);
         let v_cmd = [ux * v_goal, uy * v_goal, vz];
-        let a = with_planner_radio_margin(env, v_cmd, self.sensing_margin);
+        let a = with_planner_radio_lead(env, v_cmd, self.sensing_margin, self.sensing_lead_m);
         env.action_from_world(&a)
     }
 }
@@ -355,6 +387,18 @@ pub fn with_planner_radio_margin(
     env: &UavIsacEnv,
     v_cmd_mps: [f64; 3],
     sensing_margin: f64,
+) -> Action {
+    with_planner_radio_lead(env, v_cmd_mps, sensing_margin, 0.0)
+}
+
+/// [`with_planner_radio_margin`] switching the sensing power on `sensing_lead_m` before the
+/// tracked target's service sphere, with the power that meets Γ at d_th there
+/// ([`MissionPlanner::with_sensing_lead`]).
+pub fn with_planner_radio_lead(
+    env: &UavIsacEnv,
+    v_cmd_mps: [f64; 3],
+    sensing_margin: f64,
+    sensing_lead_m: f64,
 ) -> Action {
     let st = env.state();
     let cfg = env.config();
@@ -402,8 +446,9 @@ pub fn with_planner_radio_margin(
             tracked = Some((kk, dist));
         }
     }
-    if let Some((_, dist)) = tracked.filter(|&(_, dist)| dist <= task.d_th_m) {
-        let d2 = dist * dist;
+    if let Some((_, dist)) = tracked.filter(|&(_, dist)| dist <= task.d_th_m + sensing_lead_m) {
+        let d = dist.min(task.d_th_m);
+        let d2 = d * d;
         let p_need = cfg.sensing.error_scale * d2 * d2
             / (task.sensing_scale * env.derived().radar_snr_coeff * task.gamma_sens);
         let p_sens = (p_need * sensing_margin).min(cfg.power.p_max_w);
@@ -810,6 +855,51 @@ mod tests {
             e > frontier + 0.015 && e > cruise + 0.005,
             "{e} at {s} steps vs the V_eco frontier's {frontier} and the 31 m/s planner's {cruise}"
         );
+    }
+
+    #[test]
+    fn a_sensing_lead_switches_the_power_on_before_the_sphere_at_the_d_th_power() {
+        let cfg = Preset::EfficientTimePriced.world();
+        let mut env = UavIsacEnv::new(cfg.clone(), crate::Ablation::None).unwrap();
+        let sc = Scenario::from_set(ScenarioSet::Test, 5, &cfg.area, &cfg.scenario);
+        env.reset_with(sc, Task::final_for(&cfg)).unwrap();
+        let mut planner = MissionPlanner::new(9)
+            .with_cruise_speed(31.0)
+            .with_target_waypoints(0.9)
+            .with_sensing_margin(2.0)
+            .with_sensing_lead(10.0);
+        assert_eq!(planner.sensing_lead_m(), 10.0);
+        let (mut lead_only, mut inside) = (Vec::new(), Vec::new());
+        loop {
+            let a = planner.act(&env);
+            let v_cmd = env.decode_action(&a).v_cmd_mps;
+            let radio = |lead| {
+                env.decode_action(
+                    &env.action_from_world(&with_planner_radio_lead(&env, v_cmd, 2.0, lead)),
+                )
+            };
+            let (plain, led) = (radio(0.0), radio(10.0));
+            // What the planner flies is the lead's radio.
+            assert_eq!(env.decode_action(&a).p_sens_w, led.p_sens_w);
+            assert_eq!(plain.beta, led.beta);
+            if plain.p_sens_w > 0.01 {
+                assert_eq!(plain.p_sens_w, led.p_sens_w);
+                inside.push(plain.p_sens_w);
+            } else if led.p_sens_w > 0.01 {
+                lead_only.push(led.p_sens_w);
+            }
+            if env.step(&a).unwrap().terminated {
+                break;
+            }
+        }
+        // At least a step before each of the three spheres, each at the power that meets Γ at
+        // d_th (times the margin): no less than anywhere inside, where ε ∝ d⁴ needs less.
+        assert!(lead_only.len() >= 3, "{lead_only:?}");
+        let w = lead_only[0];
+        for &p in &lead_only {
+            assert!((p - w).abs() < 1e-9 * w, "{lead_only:?}");
+        }
+        assert!(inside.iter().all(|&p| p <= w + 1e-9), "{w} vs {inside:?}");
     }
 
     #[test]

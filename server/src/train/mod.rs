@@ -322,9 +322,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         let n = demo_cfg.radio_relabel_episodes;
         let first = crate::demos::FIRST_RELABEL_SCENARIO + generation * n;
         let params = core.learner().actor_params().map_err(CoreError::from)?;
-        let margin = demo_cfg.sensing_margin;
         let d =
-            crate::demos::fly_radio_relabelled(&world, ablation, task, &params, n, first, margin)
+            crate::demos::fly_radio_relabelled(&world, ablation, task, &params, n, first, demo_cfg)
                 .map_err(demo_error)?;
         let what = "radio labels flown: the actor's path with the mission planner's radio";
         log_demo_set(&d, generation, c, what);
