@@ -10,7 +10,7 @@ use crate::trace::{ScenarioSpec, TraceError, scenario_spec};
 use proto::ExplorationMode;
 use proto::actor::ActorError;
 use serde::{Deserialize, Serialize};
-use shared::planner::{EeSpeedLaw, MissionPlanner};
+use shared::planner::{EeSpeedLaw, MissionPlanner, PlannerSettings};
 use shared::{
     Ablation, Arrival, ConfigError, EpisodeReport, EvalSummary, Interference, Outcome, Preset,
     Scenario, ScenarioSet, Task,
@@ -88,33 +88,15 @@ pub const DEFAULT_EE_FLOOR_MPS: f64 = 4.0;
 pub enum FlyPolicy {
     /// An exported actor, with its mean action.
     Actor { weights: PathBuf },
-    /// [`shared::planner::MissionPlanner`] with `hover_steps` over each CU after serving it,
-    /// cruising at `cruise_mps` (`None`: V_eco) and giving a tracked target `sensing_margin`
-    /// times the sensing power that just meets Γ.
-    Planner {
-        hover_steps: u32,
-        cruise_mps: Option<f64>,
-        sensing_margin: f64,
-        /// The EE-priced transit speed (`None`: a constant cruise).
-        ee_speed_law: Option<EeSpeedLaw>,
-        /// Aim for this share of a target's service radius (`None`: the target itself).
-        target_radius_share: Option<f64>,
-        /// Sensing power on this far before the service sphere, m (0: only inside it).
-        sensing_lead_m: f64,
-    },
+    /// [`shared::planner::MissionPlanner`] with these settings (the same ones a profile's
+    /// `[demonstrations]` describes).
+    Planner(PlannerSettings),
 }
 
 impl FlyPolicy {
     /// The evaluation suite's planner: V_eco cruise, [`shared::planner::SENSING_MARGIN`].
     pub fn planner(hover_steps: u32) -> Self {
-        FlyPolicy::Planner {
-            hover_steps,
-            cruise_mps: None,
-            sensing_margin: shared::planner::SENSING_MARGIN,
-            ee_speed_law: None,
-            target_radius_share: None,
-            sensing_lead_m: 0.0,
-        }
+        FlyPolicy::Planner(PlannerSettings::new(hover_steps))
     }
 }
 
@@ -232,14 +214,14 @@ impl FlyOptions {
                         ),
                     });
                 }
-                FlyPolicy::Planner {
+                FlyPolicy::Planner(PlannerSettings {
                     hover_steps: a.hover.unwrap_or(0),
                     cruise_mps: a.cruise_mps,
                     sensing_margin,
                     ee_speed_law,
                     target_radius_share: a.target_radius_share,
                     sensing_lead_m,
-                }
+                })
             }
             (PolicyArg::Planner, Some(_), _) => {
                 return Err(FlyError::Usage("--weights applies to --policy actor only"));
@@ -600,28 +582,7 @@ fn fly_with(
 /// planner thinks in world axes, so it flies the same missions under every preset.
 pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
     let weights = match &opts.policy {
-        FlyPolicy::Planner {
-            hover_steps,
-            cruise_mps,
-            sensing_margin,
-            ee_speed_law,
-            target_radius_share,
-            sensing_lead_m,
-        } => {
-            let mut planner = MissionPlanner::new(*hover_steps)
-                .with_sensing_margin(*sensing_margin)
-                .with_sensing_lead(*sensing_lead_m);
-            if let Some(v) = cruise_mps {
-                planner = planner.with_cruise_speed(*v);
-            }
-            if let Some(law) = ee_speed_law {
-                planner = planner.with_ee_speed_law(law.ee_price_bit_per_j, law.floor_mps);
-            }
-            if let Some(share) = target_radius_share {
-                planner = planner.with_target_waypoints(*share);
-            }
-            return fly_planner(planner, opts, out);
-        }
+        FlyPolicy::Planner(settings) => return fly_planner(settings.planner(), opts, out),
         FlyPolicy::Actor { weights } => weights,
     };
     let err = |source| FlyError::Weights {
@@ -982,17 +943,17 @@ mod tests {
         .unwrap();
         assert_eq!(
             o.policy,
-            FlyPolicy::Planner {
+            FlyPolicy::Planner(PlannerSettings {
                 hover_steps: 10,
                 cruise_mps: Some(31.0),
                 sensing_margin: 2.0,
                 ee_speed_law: None,
                 target_radius_share: None,
                 sensing_lead_m: 0.0,
-            }
+            })
         );
         let o = parse(&["--policy", "planner", "--ee-price", "0.7"]).unwrap();
-        let FlyPolicy::Planner { ee_speed_law, .. } = o.policy else {
+        let FlyPolicy::Planner(PlannerSettings { ee_speed_law, .. }) = o.policy else {
             panic!("a planner")
         };
         assert_eq!(
@@ -1075,13 +1036,15 @@ mod tests {
     #[test]
     fn the_planners_cruise_and_sensing_margin_are_flown_and_reported() {
         let fly_as = fly_json_on_four;
-        let planner = |cruise_mps, sensing_margin| FlyPolicy::Planner {
-            hover_steps: 10,
-            cruise_mps,
-            sensing_margin,
-            ee_speed_law: None,
-            target_radius_share: None,
-            sensing_lead_m: 0.0,
+        let planner = |cruise_mps, sensing_margin| {
+            FlyPolicy::Planner(PlannerSettings {
+                hover_steps: 10,
+                cruise_mps,
+                sensing_margin,
+                ee_speed_law: None,
+                target_radius_share: None,
+                sensing_lead_m: 0.0,
+            })
         };
         let (v_eco, s_eco) = fly_as(FlyPolicy::planner(10));
         let (fast, s_fast) = fly_as(planner(Some(31.0), shared::planner::SENSING_MARGIN));
@@ -1116,7 +1079,7 @@ mod tests {
         assert!(render_summary(&careful.summary).contains("sensing margin 2"));
         // The EE-priced speed: a higher EE than the 31 m/s cruise with the same hover,
         // and the summary says so.
-        let (priced, s_priced) = fly_as(FlyPolicy::Planner {
+        let (priced, s_priced) = fly_as(FlyPolicy::Planner(PlannerSettings {
             hover_steps: 10,
             cruise_mps: Some(31.0),
             sensing_margin: shared::planner::SENSING_MARGIN,
@@ -1126,14 +1089,14 @@ mod tests {
             }),
             target_radius_share: None,
             sensing_lead_m: 0.0,
-        });
+        }));
         assert!(ee(&priced) > ee(&fast), "{} {}", ee(&priced), ee(&fast));
         assert_eq!(s_priced["ee_price_mbit_per_j"], 0.7);
         assert_eq!(s_priced["ee_floor_mps"], 4.0);
         assert!(s_fast.get("ee_price_mbit_per_j").is_none());
         assert!(render_summary(&priced.summary).contains("EE-priced speed at 0.7 Mbit/J"));
         // Target waypoints on top: higher again, every target still sensed.
-        let (cut, s_cut) = fly_as(FlyPolicy::Planner {
+        let (cut, s_cut) = fly_as(FlyPolicy::Planner(PlannerSettings {
             hover_steps: 10,
             cruise_mps: Some(31.0),
             sensing_margin: shared::planner::SENSING_MARGIN,
@@ -1143,14 +1106,14 @@ mod tests {
             }),
             target_radius_share: Some(0.9),
             sensing_lead_m: 0.0,
-        });
+        }));
         assert!(ee(&cut) > ee(&priced), "{} {}", ee(&cut), ee(&priced));
         assert_eq!(cut.summary.eval.sensing_satisfaction, Some(1.0));
         assert_eq!(s_cut["target_radius_share"], 0.9);
         assert!(s_priced.get("target_radius_share").is_none());
         assert!(render_summary(&cut.summary).contains("target waypoints at 0.9"));
         // A sensing lead: the same path, a little less EE, every target sensed.
-        let (led, s_led) = fly_as(FlyPolicy::Planner {
+        let (led, s_led) = fly_as(FlyPolicy::Planner(PlannerSettings {
             hover_steps: 10,
             cruise_mps: Some(31.0),
             sensing_margin: shared::planner::SENSING_MARGIN,
@@ -1160,7 +1123,7 @@ mod tests {
             }),
             target_radius_share: Some(0.9),
             sensing_lead_m: 10.0,
-        });
+        }));
         assert_eq!(steps(&led), steps(&cut));
         assert!(ee(&led) < ee(&cut), "{} {}", ee(&led), ee(&cut));
         assert_eq!(led.summary.eval.sensing_satisfaction, Some(1.0));

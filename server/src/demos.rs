@@ -15,7 +15,8 @@
 
 use serde::{Deserialize, Serialize};
 use shared::planner::{
-    MAX_SENSING_LEAD_M, MissionPlanner, SENSING_MARGIN, with_planner_radio_lead,
+    EeSpeedLaw, MAX_SENSING_LEAD_M, MissionPlanner, PlannerSettings, SENSING_MARGIN,
+    with_planner_radio_lead,
 };
 use shared::{
     Ablation, Action, EpisodeMetrics, EvalSummary, Scenario, ScenarioSet, Task, UavIsacEnv,
@@ -87,19 +88,24 @@ impl Default for DemonstrationConfig {
 }
 
 impl DemonstrationConfig {
+    /// The planner settings these describe (the fly command's flags describe the same).
+    pub fn planner_settings(&self) -> PlannerSettings {
+        PlannerSettings {
+            hover_steps: self.hover_steps,
+            cruise_mps: Some(self.cruise_mps).filter(|&v| v > 0.0),
+            sensing_margin: self.sensing_margin,
+            ee_speed_law: (self.ee_price_mbit_per_j > 0.0).then_some(EeSpeedLaw {
+                ee_price_bit_per_j: self.ee_price_mbit_per_j * 1e6,
+                floor_mps: self.ee_floor_mps,
+            }),
+            target_radius_share: Some(self.target_radius_share).filter(|&t| t > 0.0),
+            sensing_lead_m: self.sensing_lead_m,
+        }
+    }
+
     /// The planner these settings describe.
     pub fn planner(&self) -> MissionPlanner {
-        let mut p = MissionPlanner::new(self.hover_steps).with_sensing_margin(self.sensing_margin);
-        if self.cruise_mps > 0.0 {
-            p = p.with_cruise_speed(self.cruise_mps);
-        }
-        if self.ee_price_mbit_per_j > 0.0 {
-            p = p.with_ee_speed_law(self.ee_price_mbit_per_j * 1e6, self.ee_floor_mps);
-        }
-        if self.target_radius_share > 0.0 {
-            p = p.with_target_waypoints(self.target_radius_share);
-        }
-        p.with_sensing_lead(self.sensing_lead_m)
+        self.planner_settings().planner()
     }
 
     /// Checks every field; the error names the first bad one (without its section).
@@ -488,6 +494,17 @@ mod tests {
             ..waypoints.clone()
         };
         assert_eq!(lead.planner().sensing_lead_m(), 10.0);
+        // Zero means off: no option where a profile leaves one at 0.
+        let settings = DemonstrationConfig::default().planner_settings();
+        assert_eq!(
+            (
+                settings.cruise_mps,
+                settings.ee_speed_law,
+                settings.target_radius_share
+            ),
+            (None, None, None)
+        );
+        assert_eq!(lead.planner().settings(), lead.planner_settings());
         let l = fly_demonstrations(&world, Ablation::None, task, &lead, FIRST_SCENARIO).unwrap();
         assert_eq!(l.summary.sensing_satisfaction, Some(1.0));
         assert_eq!(

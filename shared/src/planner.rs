@@ -77,23 +77,66 @@ pub fn loiter_action(env: &UavIsacEnv, radius_m: f64) -> Action {
 /// with `t == 0` starts a new plan.
 #[derive(Debug, Clone)]
 pub struct MissionPlanner {
-    hover_steps: u32,
-    /// Cruise speed between nodes; `None` = V_eco (the frontier of the evaluation suite).
-    cruise_mps: Option<f64>,
+    settings: PlannerSettings,
     order: [usize; NUM_NODES],
     served_seen: [bool; NUM_NODES],
     /// (CU being hovered over, steps left).
     hover: Option<(usize, u32)>,
-    /// Factor on the sensing power that exactly meets Γ at the predicted distance.
-    sensing_margin: f64,
+}
+
+/// What a [`MissionPlanner`] is built from: the one description that `onboard fly`'s planner
+/// flags and a profile's `[demonstrations]` both turn into a planner
+/// ([`PlannerSettings::planner`]), and that a planner reports back
+/// ([`MissionPlanner::settings`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerSettings {
+    /// Steps it hovers over each CU after serving it (the frontier's knob).
+    pub hover_steps: u32,
+    /// Cruise speed between nodes, m/s; `None` = V_eco (the frontier of the evaluation suite).
+    pub cruise_mps: Option<f64>,
+    /// Factor on the sensing power that exactly meets Γ at the predicted distance (≥ 1).
+    pub sensing_margin: f64,
     /// EE-priced transit speed; `None`: the cruise speed wherever it does not brake.
-    ee_speed_law: Option<EeSpeedLaw>,
+    pub ee_speed_law: Option<EeSpeedLaw>,
     /// Aim for a point of a target's service disc, this share of its radius from the
     /// target, instead of the target itself; `None`: the target.
-    target_radius_share: Option<f64>,
+    pub target_radius_share: Option<f64>,
     /// Switch the sensing power on this far (3-D, m) before the tracked target's service
     /// sphere; 0: only inside it.
-    sensing_lead_m: f64,
+    pub sensing_lead_m: f64,
+}
+
+impl PlannerSettings {
+    /// The evaluation suite's planner with `hover_steps`: V_eco, [`SENSING_MARGIN`], no
+    /// options.
+    pub fn new(hover_steps: u32) -> Self {
+        Self {
+            hover_steps,
+            cruise_mps: None,
+            sensing_margin: SENSING_MARGIN,
+            ee_speed_law: None,
+            target_radius_share: None,
+            sensing_lead_m: 0.0,
+        }
+    }
+
+    /// The planner these settings describe. Panics where a builder of [`MissionPlanner`]
+    /// would (a caller's bug: flags and profiles are checked before they get here).
+    pub fn planner(&self) -> MissionPlanner {
+        let mut p = MissionPlanner::new(self.hover_steps)
+            .with_sensing_margin(self.sensing_margin)
+            .with_sensing_lead(self.sensing_lead_m);
+        if let Some(v) = self.cruise_mps {
+            p = p.with_cruise_speed(v);
+        }
+        if let Some(law) = self.ee_speed_law {
+            p = p.with_ee_speed_law(law.ee_price_bit_per_j, law.floor_mps);
+        }
+        if let Some(share) = self.target_radius_share {
+            p = p.with_target_waypoints(share);
+        }
+        p
+    }
 }
 
 /// The settings of [`MissionPlanner::with_ee_speed_law`].
@@ -125,16 +168,16 @@ pub const MAX_SENSING_MARGIN: f64 = 100.0;
 impl MissionPlanner {
     pub fn new(hover_steps: u32) -> Self {
         Self {
-            hover_steps,
-            cruise_mps: None,
+            settings: PlannerSettings::new(hover_steps),
             order: [0, 1, 2, 3, 4, 5],
             served_seen: [false; NUM_NODES],
             hover: None,
-            sensing_margin: SENSING_MARGIN,
-            ee_speed_law: None,
-            target_radius_share: None,
-            sensing_lead_m: 0.0,
         }
+    }
+
+    /// The settings it was built with.
+    pub fn settings(&self) -> PlannerSettings {
+        self.settings
     }
 
     /// The same planner switching the sensing power on `lead_m` (3-D) before the tracked
@@ -152,13 +195,13 @@ impl MissionPlanner {
             (0.0..=MAX_SENSING_LEAD_M).contains(&lead_m),
             "MissionPlanner::with_sensing_lead: the lead must lie in [0, {MAX_SENSING_LEAD_M}] m, got {lead_m}"
         );
-        self.sensing_lead_m = lead_m;
+        self.settings.sensing_lead_m = lead_m;
         self
     }
 
     /// How far before the service sphere it switches the sensing power on, m (0: none).
     pub fn sensing_lead_m(&self) -> f64 {
-        self.sensing_lead_m
+        self.settings.sensing_lead_m
     }
 
     /// The same planner pricing its transit speed by EE: wherever it flies (not hovering) it
@@ -181,7 +224,7 @@ impl MissionPlanner {
                 && floor_mps > 0.0,
             "MissionPlanner::with_ee_speed_law: the EE price and the floor speed must be finite and > 0, got {ee_price_bit_per_j} bit/J, {floor_mps} m/s"
         );
-        self.ee_speed_law = Some(EeSpeedLaw {
+        self.settings.ee_speed_law = Some(EeSpeedLaw {
             ee_price_bit_per_j,
             floor_mps,
         });
@@ -203,32 +246,32 @@ impl MissionPlanner {
             radius_share > 0.0 && radius_share < 1.0,
             "MissionPlanner::with_target_waypoints: the share of the service radius must lie in (0, 1), got {radius_share}"
         );
-        self.target_radius_share = Some(radius_share);
+        self.settings.target_radius_share = Some(radius_share);
         self
     }
 
     /// The share of a target's service radius it aims at, if it aims for the disc.
     pub fn target_radius_share(&self) -> Option<f64> {
-        self.target_radius_share
+        self.settings.target_radius_share
     }
 
     /// The EE-priced transit speed law, if it flies one.
     pub fn ee_speed_law(&self) -> Option<EeSpeedLaw> {
-        self.ee_speed_law
+        self.settings.ee_speed_law
     }
 
     pub fn hover_steps(&self) -> u32 {
-        self.hover_steps
+        self.settings.hover_steps
     }
 
     /// The cruise speed between nodes, m/s; `None`: V_eco.
     pub fn cruise_speed(&self) -> Option<f64> {
-        self.cruise_mps
+        self.settings.cruise_mps
     }
 
     /// The factor on the sensing power that exactly meets Γ.
     pub fn sensing_margin(&self) -> f64 {
-        self.sensing_margin
+        self.settings.sensing_margin
     }
 
     /// The same planner cruising at `cruise_mps` between nodes instead of V_eco. V_eco
@@ -242,7 +285,7 @@ impl MissionPlanner {
             cruise_mps.is_finite() && cruise_mps > 0.0,
             "MissionPlanner::with_cruise_speed: the cruise speed must be a finite number > 0 m/s, got {cruise_mps}"
         );
-        self.cruise_mps = Some(cruise_mps);
+        self.settings.cruise_mps = Some(cruise_mps);
         self
     }
 
@@ -258,7 +301,7 @@ impl MissionPlanner {
             sensing_margin.is_finite() && sensing_margin >= 1.0,
             "MissionPlanner::with_sensing_margin: the margin must be a finite factor >= 1, got {sensing_margin}"
         );
-        self.sensing_margin = sensing_margin;
+        self.settings.sensing_margin = sensing_margin;
         self
     }
 
@@ -319,8 +362,8 @@ impl MissionPlanner {
         for j in 0..NUM_NODES {
             if st.served[j] && !self.served_seen[j] {
                 self.served_seen[j] = true;
-                if j < NUM_CUS && self.hover_steps > 0 {
-                    self.hover = Some((j, self.hover_steps));
+                if j < NUM_CUS && self.settings.hover_steps > 0 {
+                    self.hover = Some((j, self.settings.hover_steps));
                 }
             }
         }
@@ -328,7 +371,7 @@ impl MissionPlanner {
         let k = &cfg.kinematics;
         let sc = env.scenario();
         let q = st.position_m;
-        let v_cruise = self.cruise_mps.unwrap_or(env.derived().v_eco);
+        let v_cruise = self.settings.cruise_mps.unwrap_or(env.derived().v_eco);
         let next = self.order.iter().copied().find(|&j| !st.served[j]);
         let (goal, speed): ([f64; 2], f64) = match (self.hover, next) {
             (Some((j, left)), _) => {
@@ -338,7 +381,7 @@ impl MissionPlanner {
             // Brake into every node: on the test set this beat passing through at 3, 6,
             // 12, 18 or 24.7 m/s (83.2 steps against 83.3–85.0 without hover), since a
             // turn at speed costs more time than braking does.
-            (None, Some(j)) => match self.target_radius_share {
+            (None, Some(j)) => match self.settings.target_radius_share {
                 Some(share) if j >= NUM_CUS => {
                     let after = self
                         .order
@@ -357,7 +400,7 @@ impl MissionPlanner {
             .sqrt()
             .min(v_cruise);
         let v_goal = v_goal.min(r / k.dt_s + speed);
-        let v_goal = match self.ee_speed_law {
+        let v_goal = match self.settings.ee_speed_law {
             Some(law) => {
                 v_goal.min(ee_priced_speed(env, q, law.ee_price_bit_per_j).max(law.floor_mps))
             }
@@ -367,7 +410,12 @@ impl MissionPlanner {
         let h_min = cfg.area.altitude_min_m;
         let vz = ((h_min - q[2]) / k.dt_s).clamp(-k.v_z_max_mps, k.v_z_max_mps);
         let v_cmd = [ux * v_goal, uy * v_goal, vz];
-        let a = with_planner_radio_lead(env, v_cmd, self.sensing_margin, self.sensing_lead_m);
+        let a = with_planner_radio_lead(
+            env,
+            v_cmd,
+            self.settings.sensing_margin,
+            self.settings.sensing_lead_m,
+        );
         env.action_from_world(&a)
     }
 }
@@ -854,6 +902,34 @@ mod tests {
         assert!(
             e > frontier + 0.015 && e > cruise + 0.005,
             "{e} at {s} steps vs the V_eco frontier's {frontier} and the 31 m/s planner's {cruise}"
+        );
+    }
+
+    #[test]
+    fn a_planner_reports_the_settings_it_was_built_from() {
+        let plain = PlannerSettings::new(7);
+        assert_eq!(plain.planner().settings(), plain);
+        assert_eq!(MissionPlanner::new(7).settings(), plain);
+        let all = PlannerSettings {
+            hover_steps: 9,
+            cruise_mps: Some(31.0),
+            sensing_margin: 2.0,
+            ee_speed_law: Some(EeSpeedLaw {
+                ee_price_bit_per_j: 0.7e6,
+                floor_mps: 4.0,
+            }),
+            target_radius_share: Some(0.9),
+            sensing_lead_m: 10.0,
+        };
+        let p = all.planner();
+        assert_eq!(p.settings(), all);
+        assert_eq!(
+            (p.hover_steps(), p.cruise_speed(), p.sensing_margin()),
+            (9, Some(31.0), 2.0)
+        );
+        assert_eq!(
+            (p.target_radius_share(), p.sensing_lead_m()),
+            (Some(0.9), 10.0)
         );
     }
 
