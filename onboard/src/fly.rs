@@ -1096,7 +1096,7 @@ mod tests {
         assert!(s_fast.get("ee_price_mbit_per_j").is_none());
         assert!(render_summary(&priced.summary).contains("EE-priced speed at 0.7 Mbit/J"));
         // Target waypoints on top: higher again, every target still sensed.
-        let (cut, s_cut) = fly_as(FlyPolicy::Planner(PlannerSettings {
+        let cut_settings = PlannerSettings {
             hover_steps: 10,
             cruise_mps: Some(31.0),
             sensing_margin: shared::planner::SENSING_MARGIN,
@@ -1106,7 +1106,8 @@ mod tests {
             }),
             target_radius_share: Some(0.9),
             sensing_lead_m: 0.0,
-        }));
+        };
+        let (cut, s_cut) = fly_as(FlyPolicy::Planner(cut_settings));
         assert!(ee(&cut) > ee(&priced), "{} {}", ee(&cut), ee(&priced));
         assert_eq!(cut.summary.eval.sensing_satisfaction, Some(1.0));
         assert_eq!(s_cut["target_radius_share"], 0.9);
@@ -1114,15 +1115,8 @@ mod tests {
         assert!(render_summary(&cut.summary).contains("target waypoints at 0.9"));
         // A sensing lead: the same path, a little less EE, every target sensed.
         let (led, s_led) = fly_as(FlyPolicy::Planner(PlannerSettings {
-            hover_steps: 10,
-            cruise_mps: Some(31.0),
-            sensing_margin: shared::planner::SENSING_MARGIN,
-            ee_speed_law: Some(EeSpeedLaw {
-                ee_price_bit_per_j: 0.7e6,
-                floor_mps: 4.0,
-            }),
-            target_radius_share: Some(0.9),
             sensing_lead_m: 10.0,
+            ..cut_settings
         }));
         assert_eq!(steps(&led), steps(&cut));
         assert!(ee(&led) < ee(&cut), "{} {}", ee(&led), ee(&cut));
