@@ -530,35 +530,21 @@ fn fly_with(
     }
     let eval = EvalSummary::from_reports(&reports, opts.rate_threshold_bps, opts.sensing_threshold);
     let lat = latency.summary();
-    let (policy, hover_steps, cruise_mps, sensing_margin, weights_version, kernel) = match &pilot {
-        Pilot::Actor(p) => ("actor", None, None, None, p.version(), p.kernel().as_str()),
-        Pilot::Planner(p) => (
-            "planner",
-            Some(p.hover_steps()),
-            p.cruise_speed(),
-            Some(p.sensing_margin()),
-            0,
-            "planner",
-        ),
+    let (policy, weights_version, kernel, planner) = match &pilot {
+        Pilot::Actor(p) => ("actor", p.version(), p.kernel().as_str(), None),
+        Pilot::Planner(p) => ("planner", 0, "planner", Some(p.settings())),
     };
-    let (ee_speed_law, target_radius_share, sensing_lead_m) = match &pilot {
-        Pilot::Planner(p) => (
-            p.ee_speed_law(),
-            p.target_radius_share(),
-            Some(p.sensing_lead_m()).filter(|&l| l > 0.0),
-        ),
-        Pilot::Actor(_) => (None, None, None),
-    };
+    let ee_speed_law = planner.and_then(|p| p.ee_speed_law);
     let summary = FlySummary {
         eval,
         policy,
-        hover_steps,
-        cruise_mps,
-        sensing_margin,
+        hover_steps: planner.map(|p| p.hover_steps),
+        cruise_mps: planner.and_then(|p| p.cruise_mps),
+        sensing_margin: planner.map(|p| p.sensing_margin),
         ee_price_mbit_per_j: ee_speed_law.map(|l| l.ee_price_bit_per_j / 1e6),
         ee_floor_mps: ee_speed_law.map(|l| l.floor_mps),
-        target_radius_share,
-        sensing_lead_m,
+        target_radius_share: planner.and_then(|p| p.target_radius_share),
+        sensing_lead_m: planner.map(|p| p.sensing_lead_m).filter(|&l| l > 0.0),
         weights_version,
         kernel,
         forward_p50_us: lat.p50_us,

@@ -459,7 +459,8 @@ mod tests {
         assert_eq!(
             priced
                 .planner()
-                .ee_speed_law()
+                .settings()
+                .ee_speed_law
                 .map(|l| l.ee_price_bit_per_j),
             Some(0.7e6)
         );
@@ -476,7 +477,10 @@ mod tests {
             target_radius_share: 0.9,
             ..priced.clone()
         };
-        assert_eq!(waypoints.planner().target_radius_share(), Some(0.9));
+        assert_eq!(
+            waypoints.planner().settings().target_radius_share,
+            Some(0.9)
+        );
         let w =
             fly_demonstrations(&world, Ablation::None, task, &waypoints, FIRST_SCENARIO).unwrap();
         assert_eq!(w.summary.completion_rate, 1.0);
@@ -493,7 +497,7 @@ mod tests {
             sensing_lead_m: 10.0,
             ..waypoints.clone()
         };
-        assert_eq!(lead.planner().sensing_lead_m(), 10.0);
+        assert_eq!(lead.planner().settings().sensing_lead_m, 10.0);
         // Zero means off: no option where a profile leaves one at 0.
         let settings = DemonstrationConfig::default().planner_settings();
         assert_eq!(

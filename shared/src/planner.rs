@@ -199,11 +199,6 @@ impl MissionPlanner {
         self
     }
 
-    /// How far before the service sphere it switches the sensing power on, m (0: none).
-    pub fn sensing_lead_m(&self) -> f64 {
-        self.settings.sensing_lead_m
-    }
-
     /// The same planner pricing its transit speed by EE: wherever it flies (not hovering) it
     /// goes no faster than v = ((R_hover − R(q)) / (2 η κ))^(1/3) and no slower than
     /// `floor_mps`, where R(q) is the best CU's rate at full communication power at q and
@@ -248,30 +243,6 @@ impl MissionPlanner {
         );
         self.settings.target_radius_share = Some(radius_share);
         self
-    }
-
-    /// The share of a target's service radius it aims at, if it aims for the disc.
-    pub fn target_radius_share(&self) -> Option<f64> {
-        self.settings.target_radius_share
-    }
-
-    /// The EE-priced transit speed law, if it flies one.
-    pub fn ee_speed_law(&self) -> Option<EeSpeedLaw> {
-        self.settings.ee_speed_law
-    }
-
-    pub fn hover_steps(&self) -> u32 {
-        self.settings.hover_steps
-    }
-
-    /// The cruise speed between nodes, m/s; `None`: V_eco.
-    pub fn cruise_speed(&self) -> Option<f64> {
-        self.settings.cruise_mps
-    }
-
-    /// The factor on the sensing power that exactly meets Γ.
-    pub fn sensing_margin(&self) -> f64 {
-        self.settings.sensing_margin
     }
 
     /// The same planner cruising at `cruise_mps` between nodes instead of V_eco. V_eco
@@ -883,7 +854,7 @@ mod tests {
             .with_cruise_speed(34.0)
             .with_ee_speed_law(0.7e6, 4.0);
         assert_eq!(
-            law.ee_speed_law(),
+            law.settings().ee_speed_law,
             Some(EeSpeedLaw {
                 ee_price_bit_per_j: 0.7e6,
                 floor_mps: 4.0
@@ -923,12 +894,13 @@ mod tests {
         };
         let p = all.planner();
         assert_eq!(p.settings(), all);
+        let got = p.settings();
         assert_eq!(
-            (p.hover_steps(), p.cruise_speed(), p.sensing_margin()),
+            (got.hover_steps, got.cruise_mps, got.sensing_margin),
             (9, Some(31.0), 2.0)
         );
         assert_eq!(
-            (p.target_radius_share(), p.sensing_lead_m()),
+            (got.target_radius_share, got.sensing_lead_m),
             (Some(0.9), 10.0)
         );
     }
@@ -944,7 +916,7 @@ mod tests {
             .with_target_waypoints(0.9)
             .with_sensing_margin(2.0)
             .with_sensing_lead(10.0);
-        assert_eq!(planner.sensing_lead_m(), 10.0);
+        assert_eq!(planner.settings().sensing_lead_m, 10.0);
         let (mut lead_only, mut inside) = (Vec::new(), Vec::new());
         loop {
             let a = planner.act(&env);
@@ -989,7 +961,7 @@ mod tests {
                 let mut p = MissionPlanner::new(9).with_cruise_speed(31.0);
                 if cut {
                     p = p.with_target_waypoints(0.9);
-                    assert_eq!(p.target_radius_share(), Some(0.9));
+                    assert_eq!(p.settings().target_radius_share, Some(0.9));
                 }
                 env.reset_with(
                     crate::Scenario::from_set(ScenarioSet::Test, i, &world.area, &world.scenario),
