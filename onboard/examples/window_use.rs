@@ -1,15 +1,15 @@
 //! How long a policy holds each CU's service window, and what ends the hold: for an exported
 //! actor's mean action and for the mission planner that demonstrates `reference` (EE-priced
-//! speed at 0.7 Mbit/J, waypoints at 0.7 of the radius, a 5 m sensing lead, margin 2, HOVER
-//! steps over each CU), every CU service on N scenarios: the steps from the service to the
+//! speed at EE_PRICE Mbit/J, waypoints at 0.7 of the radius, a 5 m sensing lead, margin 2,
+//! HOVER steps over each CU), every CU service on N scenarios: the steps from the service to the
 //! last step that still added bits to the window (`UavState::window_bits`), the window's use
 //! then over `reward.cu_window_bit`, and the share of windows used to at least 99 %. Under a
 //! preset whose tracked order holds a CU while its window is open, a hold that ends with the
 //! window full is the observation's doing; one that ends short is the policy's.
 //!
-//! `cargo run --release -p onboard --example window_use -- ACTOR.safetensors [N] [SET] [HOVER]`
-//! (N scenarios, 200; SET `validation` (default) or `test`; HOVER 10; the preset the file
-//! records).
+//! `cargo run --release -p onboard --example window_use -- ACTOR.safetensors [N] [SET] [HOVER]
+//! [EE_PRICE]` (N scenarios, 200; SET `validation` (default) or `test`; HOVER 10; EE_PRICE
+//! 0.7; the preset the file records).
 
 use anyhow::Context;
 use onboard::policy::ActorPolicy;
@@ -72,7 +72,7 @@ fn fly(
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    let usage = "usage: window_use ACTOR.safetensors [N] [validation|test] [HOVER]";
+    let usage = "usage: window_use ACTOR.safetensors [N] [validation|test] [HOVER] [EE_PRICE]";
     let path = args.get(1).context(usage)?;
     let n: u64 = match args.get(2) {
         None => 200,
@@ -93,6 +93,14 @@ fn main() -> anyhow::Result<()> {
             .parse()
             .with_context(|| format!("HOVER must be a whole number of steps, got `{s}`"))?,
     };
+    let ee_price: f64 = match args.get(5) {
+        None => 0.7,
+        Some(s) => s
+            .parse()
+            .ok()
+            .filter(|&p: &f64| p > 0.0 && p.is_finite())
+            .with_context(|| format!("EE_PRICE (Mbit/J) must be a positive number, got `{s}`"))?,
+    };
     let file = read_safetensors_file(path).with_context(|| format!("reading {path}"))?;
     let preset = file.preset.unwrap_or_default();
     let mut policy = ActorPolicy::from_file(file, None)?;
@@ -108,7 +116,7 @@ fn main() -> anyhow::Result<()> {
         cruise_mps: Some(31.0),
         sensing_margin: 2.0,
         ee_speed_law: Some(EeSpeedLaw {
-            ee_price_bit_per_j: 0.7e6,
+            ee_price_bit_per_j: ee_price * 1e6,
             floor_mps: 4.0,
         }),
         target_radius_share: Some(0.7),
@@ -140,7 +148,7 @@ fn main() -> anyhow::Result<()> {
     );
     for (name, h) in [
         ("actor".to_string(), &actor),
-        (format!("planner, hover {hover}"), &planner),
+        (format!("planner, hover {hover}, η {ee_price}"), &planner),
     ] {
         let full = h.use_share.iter().filter(|&&u| u >= 0.99).count();
         println!(

@@ -36,6 +36,14 @@ pub enum CoreError {
     /// From reading or writing a checkpoint.
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
+    /// The actor average (`actor_average_tau`) is not the actor's size.
+    #[error("the actor average holds {average} values, the actor {actor}")]
+    AverageSize {
+        /// Values in the average.
+        average: usize,
+        /// Values in the actor.
+        actor: usize,
+    },
     /// A checkpoint that does not belong to this run.
     #[error("checkpoint in {dir}: {reason}")]
     Mismatch {
@@ -381,11 +389,15 @@ impl LearnerCore {
     /// (`actor_average_tau`) once an update has run, else the live actor.
     pub fn validated_actor_params(&self) -> Result<crate::learner::ActorParams, CoreError> {
         let mut p = self.learner.actor_params()?;
-        if let Some(avg) = self
-            .actor_average
-            .as_ref()
-            .filter(|a| a.len() == p.params.len())
-        {
+        if let Some(avg) = &self.actor_average {
+            // Never the live actor in the average's place unannounced: a validation or an
+            // export would fly another actor than the one it names.
+            if avg.len() != p.params.len() {
+                return Err(CoreError::AverageSize {
+                    average: avg.len(),
+                    actor: p.params.len(),
+                });
+            }
             p.params.clone_from(avg);
         }
         Ok(p)
@@ -821,6 +833,8 @@ mod tests {
         assert_eq!(exported.params, avg.params);
         // A checkpoint whose average is not this actor's size is refused by name.
         core.actor_average = Some(vec![0.0; 3]);
+        let e = core.validated_actor_params().unwrap_err().to_string();
+        assert!(e.contains("actor average holds 3 values"), "{e}");
         core.save_checkpoint(dir.path()).unwrap();
         let e = LearnerCore::resume_from(dir.path(), 1)
             .unwrap_err()
