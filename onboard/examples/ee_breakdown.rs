@@ -12,6 +12,8 @@
 //! (N test scenarios, 200; PRESET: the one the file records, else `paper`). `EE_SET=validation`
 //! flies the validation set instead, for design choices (the test set is for reported figures).
 
+mod cli_args;
+
 use anyhow::Context;
 use onboard::policy::ActorPolicy;
 use proto::actor::read_safetensors_file;
@@ -196,14 +198,7 @@ fn main() -> anyhow::Result<()> {
     let path = args
         .get(1)
         .context("usage: ee_breakdown ACTOR.safetensors [N] [PRESET]")?;
-    let n: u64 = match args.get(2) {
-        None => 200,
-        Some(s) => s
-            .parse()
-            .ok()
-            .filter(|&n| n > 0)
-            .with_context(|| format!("N (scenarios) must be a positive integer, got `{s}`"))?,
-    };
+    let n = cli_args::scenario_count(args.get(2))?;
     let file = read_safetensors_file(path).with_context(|| format!("reading {path}"))?;
     let preset = match args.get(3) {
         Some(p) => Preset::parse(p)?,

@@ -8,6 +8,8 @@
 //! `cargo run --release -p onboard --example sensing_arrivals -- ACTOR.safetensors [N] [SET]`
 //! (N scenarios, 200; SET `validation` (default) or `test`; the preset the file records).
 
+mod cli_args;
+
 use anyhow::Context;
 use onboard::policy::ActorPolicy;
 use proto::actor::read_safetensors_file;
@@ -41,19 +43,8 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let usage = "usage: sensing_arrivals ACTOR.safetensors [N] [validation|test]";
     let path = args.get(1).context(usage)?;
-    let n: u64 = match args.get(2) {
-        None => 200,
-        Some(s) => s
-            .parse()
-            .ok()
-            .filter(|&n| n > 0)
-            .with_context(|| format!("N (scenarios) must be a positive integer, got `{s}`"))?,
-    };
-    let set = match args.get(3).map(String::as_str) {
-        None | Some("validation") => ScenarioSet::Validation,
-        Some("test") => ScenarioSet::Test,
-        Some(other) => anyhow::bail!("SET must be `validation` or `test`, got `{other}`"),
-    };
+    let n = cli_args::scenario_count(args.get(2))?;
+    let set = cli_args::scenario_set(args.get(3).map(String::as_str))?;
     let file = read_safetensors_file(path).with_context(|| format!("reading {path}"))?;
     let preset = file.preset.unwrap_or_default();
     let mut policy = ActorPolicy::from_file(file, None)?;

@@ -11,6 +11,8 @@
 //! [EE_PRICE]` (N scenarios, 200; SET `validation` (default) or `test`; HOVER 10; EE_PRICE
 //! 0.7; the preset the file records).
 
+mod cli_args;
+
 use anyhow::Context;
 use onboard::policy::ActorPolicy;
 use proto::actor::read_safetensors_file;
@@ -74,19 +76,8 @@ fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
     let usage = "usage: window_use ACTOR.safetensors [N] [validation|test] [HOVER] [EE_PRICE]";
     let path = args.get(1).context(usage)?;
-    let n: u64 = match args.get(2) {
-        None => 200,
-        Some(s) => s
-            .parse()
-            .ok()
-            .filter(|&n| n > 0)
-            .with_context(|| format!("N (scenarios) must be a positive integer, got `{s}`"))?,
-    };
-    let set = match args.get(3).map(String::as_str) {
-        None | Some("validation") => ScenarioSet::Validation,
-        Some("test") => ScenarioSet::Test,
-        Some(other) => anyhow::bail!("SET must be `validation` or `test`, got `{other}`"),
-    };
+    let n = cli_args::scenario_count(args.get(2))?;
+    let set = cli_args::scenario_set(args.get(3).map(String::as_str))?;
     let hover: u32 = match args.get(4) {
         None => 10,
         Some(s) => s
