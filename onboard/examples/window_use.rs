@@ -9,7 +9,7 @@
 //!
 //! `cargo run --release -p onboard --example window_use -- ACTOR.safetensors [N] [SET] [HOVER]
 //! [EE_PRICE]` (N scenarios, 200; SET `validation` (default) or `test`; HOVER 10; EE_PRICE
-//! 0.7; the preset the file records).
+//! 0.73, `reference`'s since step 25; the preset the file records).
 
 mod cli_args;
 
@@ -85,7 +85,7 @@ fn main() -> anyhow::Result<()> {
             .with_context(|| format!("HOVER must be a whole number of steps, got `{s}`"))?,
     };
     let ee_price: f64 = match args.get(5) {
-        None => 0.7,
+        None => 0.73,
         Some(s) => s
             .parse()
             .ok()
