@@ -205,6 +205,16 @@ pub enum Ranking {
         min_sensing: f64,
         min_rate: f64,
     },
+    /// As [`Ranking::FrontierMargin`] (completion up to `min_completion`, then the step limit
+    /// and the service bars), but then EE on completed missions instead of the margin, then
+    /// completion: the paper's figure is EE at a length (0.72 Mbit/J at ≤ 107.6 steps, issue
+    /// 13's second goal), and under a step limit the margin, flat in the steps, picks any
+    /// length under it, where this picks the most efficient, so the longest, within it.
+    PaperPoint {
+        min_completion: f64,
+        min_sensing: f64,
+        min_rate: f64,
+    },
 }
 
 /// The planner frontier on the first `scenarios` validation scenarios: the mission planner
@@ -251,9 +261,9 @@ pub const OVER_THE_STEP_LIMIT: f64 = 1e3;
 /// A validation's rank under `ranking`, best first; compare with `>` (lexicographic); kept
 /// in checkpoints. With a step limit (`max_steps` > 0) a validation whose mean steps on
 /// completed missions exceed it (or that completes none) ranks below every one within it
-/// (under [`Ranking::FrontierMargin`]: every one within it at the same completion floor):
-/// its first component is lowered by 2, below any completion rate (under
-/// [`Ranking::FrontierMargin`] its margin by [`OVER_THE_STEP_LIMIT`]).
+/// (under [`Ranking::FrontierMargin`] and [`Ranking::PaperPoint`]: every one within it at
+/// the same completion floor): its first component is lowered by 2, below any completion
+/// rate (under those two its margin or EE by [`OVER_THE_STEP_LIMIT`]).
 pub fn score(s: &EvalSummary, max_steps: f64, ranking: &Ranking) -> [f64; 3] {
     let over = max_steps > 0.0 && s.mean_steps_completed.is_none_or(|n| n > max_steps);
     let lowered = if over { 2.0 } else { 0.0 };
@@ -270,25 +280,40 @@ pub fn score(s: &EvalSummary, max_steps: f64, ranking: &Ranking) -> [f64; 3] {
             min_completion,
             min_sensing,
             min_rate,
-        } => {
-            // A bar of 0 holds also where nothing was measured (no arrival of that kind).
-            let meets =
-                |share: Option<f64>, bar: f64| bar <= 0.0 || share.is_some_and(|v| v >= bar);
-            let served = meets(s.sensing_satisfaction, *min_sensing)
-                && meets(s.rate_satisfaction, *min_rate);
-            [
-                s.completion_rate.min(*min_completion),
-                // Finite (JSON): below any margin an EE in Mbit/J can have.
-                frontier_margin(s, frontier).unwrap_or(-1e9)
-                    - if over || !served {
-                        OVER_THE_STEP_LIMIT
-                    } else {
-                        0.0
-                    },
-                s.completion_rate,
-            ]
-        }
+        } => [
+            s.completion_rate.min(*min_completion),
+            // Finite (JSON): below any margin an EE in Mbit/J can have.
+            frontier_margin(s, frontier).unwrap_or(-1e9)
+                - if over || !serves(s, *min_sensing, *min_rate) {
+                    OVER_THE_STEP_LIMIT
+                } else {
+                    0.0
+                },
+            s.completion_rate,
+        ],
+        Ranking::PaperPoint {
+            min_completion,
+            min_sensing,
+            min_rate,
+        } => [
+            s.completion_rate.min(*min_completion),
+            s.mean_ee_completed_mbit_per_j.unwrap_or(-1e9)
+                - if over || !serves(s, *min_sensing, *min_rate) {
+                    OVER_THE_STEP_LIMIT
+                } else {
+                    0.0
+                },
+            s.completion_rate,
+        ],
     }
+}
+
+/// Whether a validation meets the service bars (shares of the target and CU arrivals that
+/// meet Γ and R_min). A bar of 0 holds also where nothing was measured (no arrival of that
+/// kind).
+fn serves(s: &EvalSummary, min_sensing: f64, min_rate: f64) -> bool {
+    let meets = |share: Option<f64>, bar: f64| bar <= 0.0 || share.is_some_and(|v| v >= bar);
+    meets(s.sensing_satisfaction, min_sensing) && meets(s.rate_satisfaction, min_rate)
 }
 
 #[cfg(test)]
@@ -383,6 +408,69 @@ mod tests {
         s
     }
 
+    /// The paper's point ranks EE under the limit and the bars: the longer, more efficient
+    /// validation within the limit wins where the margin would pick the shorter one; one
+    /// over the limit or under a bar ranks below every one within them at the floor.
+    #[test]
+    fn the_paper_point_ranks_efficiency_within_the_limit_and_the_bars() {
+        let frontier = vec![
+            FrontierPoint {
+                hover_steps: 0,
+                point: PlanePoint {
+                    steps: 100.0,
+                    ee_mbit_per_j: 0.70,
+                    completion: 1.0,
+                },
+            },
+            FrontierPoint {
+                hover_steps: 10,
+                point: PlanePoint {
+                    steps: 110.0,
+                    ee_mbit_per_j: 0.76,
+                    completion: 1.0,
+                },
+            },
+        ];
+        let margin = Ranking::FrontierMargin {
+            frontier,
+            min_completion: 0.95,
+            min_sensing: 0.95,
+            min_rate: 0.0,
+        };
+        let paper = Ranking::PaperPoint {
+            min_completion: 0.95,
+            min_sensing: 0.95,
+            min_rate: 0.0,
+        };
+        let served = |completion, ee, steps| {
+            let mut s = summary(completion, ee, steps);
+            s.sensing_satisfaction = Some(1.0);
+            s
+        };
+        // +0.02 at 105 steps (the frontier there is 0.73) against +0.01 at 107 (0.742).
+        let short = served(1.0, 0.75, 105.0);
+        let long = served(1.0, 0.752, 107.0);
+        assert!(score(&short, 108.0, &margin) > score(&long, 108.0, &margin));
+        assert!(score(&long, 108.0, &paper) > score(&short, 108.0, &paper));
+        // Over the limit: below the shorter one whatever its EE.
+        let over = served(1.0, 0.80, 109.0);
+        assert!(score(&short, 108.0, &paper) > score(&over, 108.0, &paper));
+        // Under the sensing bar: the same.
+        let mut unsensed = served(1.0, 0.80, 106.0);
+        unsensed.sensing_satisfaction = Some(0.9);
+        assert!(score(&short, 108.0, &paper) > score(&unsensed, 108.0, &paper));
+        // Completion counts up to the floor, then EE decides; under it completion wins.
+        let fewer = served(0.96, 0.76, 106.0);
+        assert!(score(&fewer, 108.0, &paper) > score(&long, 108.0, &paper));
+        let far_fewer = served(0.90, 0.79, 106.0);
+        assert!(score(&long, 108.0, &paper) > score(&far_fewer, 108.0, &paper));
+        // No completed mission: below every one that completes some.
+        let mut none = served(0.96, 0.0, 0.0);
+        none.mean_ee_completed_mbit_per_j = None;
+        none.mean_steps_completed = None;
+        assert!(score(&long, 0.0, &paper) > score(&none, 0.0, &paper));
+    }
+
     #[test]
     fn the_frontier_margin_ranks_efficiency_at_the_actors_own_steps() {
         let point = |hover_steps, steps, ee| FrontierPoint {
@@ -409,7 +497,7 @@ mod tests {
             &fast,
             match &ranking {
                 Ranking::FrontierMargin { frontier, .. } => frontier,
-                Ranking::Ee => unreachable!(),
+                Ranking::Ee | Ranking::PaperPoint { .. } => unreachable!(),
             },
         )
         .unwrap();

@@ -167,8 +167,8 @@ struct BestValidation {
 
 impl BestValidation {
     /// Scores this validation again under `rank` / `ranking` from what it kept. Under
-    /// `frontier_margin` the kept fields give the score exactly (the frontier is flown again
-    /// on the same scenarios), so it is always rescored: a resume may change the step limit
+    /// `frontier_margin` and `paper_point` the kept fields give the score exactly (the
+    /// frontier is flown again on the same scenarios), so it is always rescored: a resume may change the step limit
     /// or the service bars. Under `ee` only a change of ranking rescores, because the kept
     /// fields lack the all-episode EE a validation without a completed mission ranks by.
     fn rescore(
@@ -437,6 +437,11 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         ValidationRank::Ee => crate::validation::Ranking::Ee,
         ValidationRank::FrontierMargin => crate::validation::Ranking::FrontierMargin {
             frontier: validation_frontier.clone(),
+            min_completion: run.validation_min_completion,
+            min_sensing: run.validation_min_sensing,
+            min_rate: run.validation_min_rate,
+        },
+        ValidationRank::PaperPoint => crate::validation::Ranking::PaperPoint {
             min_completion: run.validation_min_completion,
             min_sensing: run.validation_min_sensing,
             min_rate: run.validation_min_rate,

@@ -41,19 +41,21 @@ pub struct RunConfig {
     pub validation_scenarios: usize,
     /// Choose the exported actor under a mission-length limit: a validation whose mean
     /// steps on completed missions exceed this ranks below every one that keeps to it
-    /// (under `frontier_margin`: every one at the same completion floor; 0: no limit). EE can be bought with time, so "the most efficient actor" means
+    /// (under `frontier_margin` and `paper_point`: every one at the same completion floor; 0: no limit). EE can be bought with time, so "the most efficient actor" means
     /// little without a length; this is the length the run is asked to keep (issue 9's
     /// `reference`: ≤ 110 steps), judged on the validation set only.
     pub validation_max_steps: f64,
     /// How validations rank: `ee` (completion, then EE on completed missions, then fewer
     /// steps) or `frontier_margin` (completion up to `validation_min_completion`, then the
     /// margin over the planner frontier flown on the same validation scenarios at the
-    /// actor's own steps: issue 13's measure, judged on the validation set only).
+    /// actor's own steps: issue 13's measure, judged on the validation set only) or
+    /// `paper_point` (as `frontier_margin`, then EE on completed missions instead of the
+    /// margin: the paper's EE at a length, issue 13's second goal).
     pub validation_rank: ValidationRank,
-    /// With `validation_rank = "frontier_margin"`: the completion rate (a fraction) at which
+    /// With `validation_rank = "frontier_margin"` or `"paper_point"`: the completion rate (a fraction) at which
     /// validations tie on completion and the margin decides (issue 13 asks ≥ 95 %).
     pub validation_min_completion: f64,
-    /// With `validation_rank = "frontier_margin"`: the sensing satisfaction (a fraction of
+    /// With `validation_rank = "frontier_margin"` or `"paper_point"`: the sensing satisfaction (a fraction of
     /// the target arrivals with ε ≤ Γ) a validation must reach on the validation scenarios to
     /// rank by its margin; one under it ranks below every one that reaches it at the same
     /// completion floor, as over the step limit (0: no bar). Issue 13 asks ≥ 90 % on the test
@@ -74,6 +76,10 @@ pub enum ValidationRank {
     /// Completion up to `validation_min_completion`, then the margin over the planner
     /// frontier at the actor's own steps, then completion.
     FrontierMargin,
+    /// As `frontier_margin` (the completion floor, the step limit, the service bars), then
+    /// EE on completed missions: the paper's point is EE at a length, and the margin, flat
+    /// in the steps, picks any length under the limit where this picks the longest.
+    PaperPoint,
 }
 
 impl Default for RunConfig {
@@ -182,11 +188,11 @@ impl TrainProfile {
                 ));
             }
             // The `ee` ranking has no place for a bar: refuse it rather than ignore it.
-            if bar > 0.0 && self.run.validation_rank != ValidationRank::FrontierMargin {
+            if bar > 0.0 && self.run.validation_rank == ValidationRank::Ee {
                 return Err(bad(
                     field,
                     format!(
-                        "a service bar ({bar}) ranks validations only with validation_rank = \"frontier_margin\""
+                        "a service bar ({bar}) ranks validations only with validation_rank = \"frontier_margin\" or \"paper_point\""
                     ),
                 ));
             }
@@ -300,6 +306,11 @@ mod tests {
         }
         let p = TrainProfile::from_toml("[run]\nvalidation_rank = \"frontier_margin\"\n").unwrap();
         assert_eq!(p.run.validation_rank, ValidationRank::FrontierMargin);
+        let p = TrainProfile::from_toml(
+            "[run]\nvalidation_rank = \"paper_point\"\nvalidation_min_sensing = 0.95\n",
+        )
+        .unwrap();
+        assert_eq!(p.run.validation_rank, ValidationRank::PaperPoint);
         let p = TrainProfile::from_toml(
             "[run]\nvalidation_rank = \"frontier_margin\"\nvalidation_min_sensing = 0.95\nvalidation_min_rate = 0.99\n",
         )
