@@ -87,6 +87,10 @@ pub struct LearnerCore {
     /// Radio labels on the actor's own path (`[demonstrations] radio_relabel_episodes`):
     /// demonstration rows too, whose flight the actor does not clone; not checkpointed.
     radio_labels: Option<Replay>,
+    /// Recovery demonstrations (`[demonstrations] recovery_episodes`): the planner's steps
+    /// after it took over the actor's missions, cloned in full like the demonstrations; not
+    /// checkpointed.
+    recovery: Option<Replay>,
     /// The Polyak average of the actor's parameters (`actor_average_tau`), in
     /// [`crate::learner::ActorParams::params`]'s layout; `None` until the first update.
     actor_average: Option<Vec<f32>>,
@@ -115,6 +119,7 @@ impl LearnerCore {
             demos: None,
             demo_buf: Vec::new(),
             radio_labels: None,
+            recovery: None,
             actor_average: None,
             device,
             learner,
@@ -301,29 +306,55 @@ impl LearnerCore {
         self.radio_labels.as_ref()
     }
 
-    /// Rows of a batch of `n` drawn from the demonstrations and radio labels together:
-    /// `demo_fraction · n`, rounded, at least one replay row; 0 without either.
+    /// Replaces the recovery demonstrations ([`crate::demos::fly_recovery_demonstrations`]).
+    pub fn set_recovery_demonstrations(&mut self, recovery: Replay) {
+        self.recovery = Some(recovery);
+    }
+
+    /// The recovery demonstrations held, if any.
+    pub fn recovery_demonstrations(&self) -> Option<&Replay> {
+        self.recovery.as_ref()
+    }
+
+    /// Rows of a batch of `n` drawn from the demonstrations, recovery demonstrations and
+    /// radio labels together: `demo_fraction · n`, rounded, at least one replay row; 0
+    /// without any of them.
     fn demo_rows(&self, n: usize) -> usize {
         let held = |r: &Option<Replay>| r.as_ref().map_or(0, Replay::len);
-        if held(&self.demos) + held(&self.radio_labels) > 0 && self.cfg.demo_fraction > 0.0 {
+        let sets = held(&self.demos) + held(&self.recovery) + held(&self.radio_labels);
+        if sets > 0 && self.cfg.demo_fraction > 0.0 {
             ((self.cfg.demo_fraction * n as f64).round() as usize).min(n.saturating_sub(1))
         } else {
             0
         }
     }
 
-    /// Of `k` demonstration rows, how many come from the radio labels: their share of the
-    /// rows held by both sets, rounded.
-    fn radio_label_rows(&self, k: usize) -> usize {
+    /// `k` demonstration rows split between the demonstrations, the recovery demonstrations
+    /// and the radio labels, each by its share of the rows the three hold (rounded; the
+    /// demonstrations take what rounding leaves).
+    fn shares(&self, k: usize) -> (usize, usize, usize) {
         let held = |r: &Option<Replay>| r.as_ref().map_or(0, Replay::len);
-        let (d, r) = (held(&self.demos), held(&self.radio_labels));
-        if r == 0 {
-            0
-        } else if d == 0 {
-            k
-        } else {
-            ((k * r) as f64 / (d + r) as f64).round() as usize
+        let (d, c, r) = (
+            held(&self.demos),
+            held(&self.recovery),
+            held(&self.radio_labels),
+        );
+        let all = d + c + r;
+        if all == 0 {
+            return (0, 0, 0);
         }
+        let part = |x: usize| ((k * x) as f64 / all as f64).round() as usize;
+        let (c_rows, r_rows) = if d == 0 && c == 0 {
+            (0, k)
+        } else if d == 0 && r == 0 {
+            (k, 0)
+        } else {
+            (part(c), part(r))
+        };
+        // Rounding both up can pass k by one: the radio labels give it back.
+        let r_rows = r_rows.min(k - c_rows.min(k));
+        let c_rows = c_rows.min(k);
+        (k - c_rows - r_rows, c_rows, r_rows)
     }
 
     /// One update if the limiter allows it (`None` otherwise).
@@ -339,13 +370,17 @@ impl LearnerCore {
         let n = self.cfg.batch_size;
         let k = self.demo_rows(n);
         let batch = if k > 0 {
-            // The replay's rows first, then the planner's demonstrations, the radio labels
-            // last (`Batch::demos`, `Batch::radio_only`).
-            let r = self.radio_label_rows(k);
+            // The replay's rows first, then the planner's demonstrations and the recovery
+            // ones, the radio labels last (`Batch::demos`, `Batch::radio_only`).
+            let (d, c, r) = self.shares(k);
             let versions =
                 self.replay
                     .sample_rows(&mut self.sample_rng, n - k, &mut self.batch_buf);
-            for (set, rows) in [(&self.demos, k - r), (&self.radio_labels, r)] {
+            for (set, rows) in [
+                (&self.demos, d),
+                (&self.recovery, c),
+                (&self.radio_labels, r),
+            ] {
                 if let Some(set) = set.as_ref().filter(|_| rows > 0) {
                     set.sample_rows(&mut self.sample_rng, rows, &mut self.demo_buf);
                     self.batch_buf.extend_from_slice(&self.demo_buf);
@@ -710,7 +745,7 @@ mod tests {
         let accepted = s.demo_accepted.unwrap();
         assert!((0.0..=1.0).contains(&accepted) && s.bc_loss >= 0.0, "{s:?}");
         // Radio labels share the demonstration rows by how many rows each set holds.
-        assert_eq!(core.radio_label_rows(64), 0);
+        assert_eq!(core.shares(64).2, 0);
         let mut labels = Replay::new(48);
         for i in 0..48 {
             labels.push_transition(&transition(&mut rng, i)).unwrap();
@@ -718,8 +753,8 @@ mod tests {
         core.set_radio_labels(labels);
         assert_eq!(core.radio_labels().map(Replay::len), Some(48));
         assert_eq!(core.demo_rows(8), 2);
-        assert_eq!(core.radio_label_rows(64), 48);
-        assert_eq!(core.radio_label_rows(2), 2);
+        assert_eq!(core.shares(64).2, 48);
+        assert_eq!(core.shares(2).2, 2);
         let s = core.update().unwrap().unwrap();
         assert!(s.demo_accepted.is_some() && s.bc_loss >= 0.0, "{s:?}");
         // Radio labels alone are all of the demonstration rows.
@@ -733,7 +768,34 @@ mod tests {
             labels.push_transition(&transition(&mut rng, i)).unwrap();
         }
         only.set_radio_labels(labels);
-        assert_eq!((only.demo_rows(8), only.radio_label_rows(2)), (2, 2));
+        assert_eq!((only.demo_rows(8), only.shares(2).2), (2, 2));
+        // Recovery demonstrations take their share of the rows the three sets hold (16
+        // demonstrations, 32 recovery rows, 48 radio labels: 1 : 2 : 3), and update.
+        let mut recovery = Replay::new(32);
+        for i in 0..32 {
+            recovery.push_transition(&transition(&mut rng, i)).unwrap();
+        }
+        core.set_recovery_demonstrations(recovery);
+        assert_eq!(core.recovery_demonstrations().map(Replay::len), Some(32));
+        assert_eq!(core.shares(96), (16, 32, 48));
+        assert_eq!(core.shares(2), (0, 1, 1));
+        let (d, c, r) = core.shares(7);
+        assert_eq!(d + c + r, 7);
+        let s = core.update().unwrap().unwrap();
+        assert!(s.demo_accepted.is_some() && s.bc_loss >= 0.0, "{s:?}");
+        // Recovery rows alone are all of the demonstration rows, and clone in full.
+        let mut rec_only = LearnerCore::build(LearnerConfig {
+            demo_fraction: 0.25,
+            bc_weight: 1.0,
+            ..cfg()
+        });
+        let mut recovery = Replay::new(16);
+        for i in 0..16 {
+            recovery.push_transition(&transition(&mut rng, i)).unwrap();
+        }
+        rec_only.set_recovery_demonstrations(recovery);
+        assert_eq!(rec_only.demo_rows(8), 2);
+        assert_eq!(rec_only.shares(2), (0, 2, 0));
     }
 
     #[test]

@@ -47,6 +47,19 @@ pub struct DemonstrationConfig {
     pub radio_relabel_episodes: u64,
     /// Fly those again with the then-current actor every this many wall seconds (> 0).
     pub radio_relabel_every_s: f64,
+    /// **[choice]** Recovery demonstrations (counts episodes; 0: none): missions the current
+    /// actor flies up to a switch step, and the mission planner then takes over where it
+    /// stands (`MissionPlanner::take_over`) and finishes; the planner's steps are
+    /// demonstration rows like the planner's own missions (cloned in full, learned by the
+    /// critics), on the states a clone reaches rather than only on the planner's path.
+    /// DAgger's idea (Ross et al. 2011) with the expert's own roll-out, so every row is a
+    /// transition that was flown.
+    pub recovery_episodes: u64,
+    /// Fly those again with the then-current actor every this many wall seconds (> 0).
+    pub recovery_every_s: f64,
+    /// The switch step of each recovery mission is drawn uniformly from 0 … this (a step
+    /// count); a mission that ends before it adds no row.
+    pub recovery_switch_max_step: u32,
     /// The planner's factor on the sensing power that exactly meets Γ for a tracked target,
     /// in the demonstrations and the radio labels (≥ 1; the evaluation suite's planner: 1.1).
     /// A clone of "just enough" lands below Γ about as often as above (README "Making it
@@ -78,6 +91,9 @@ impl Default for DemonstrationConfig {
             refresh_progress: 0.1,
             radio_relabel_episodes: 0,
             radio_relabel_every_s: 60.0,
+            recovery_episodes: 0,
+            recovery_every_s: 60.0,
+            recovery_switch_max_step: 100,
             sensing_margin: SENSING_MARGIN,
             ee_price_mbit_per_j: 0.0,
             ee_floor_mps: 4.0,
@@ -129,6 +145,7 @@ impl DemonstrationConfig {
         for (field, n) in [
             ("episodes", self.episodes),
             ("radio_relabel_episodes", self.radio_relabel_episodes),
+            ("recovery_episodes", self.recovery_episodes),
         ] {
             if n > MAX_EPISODES {
                 return Err((
@@ -182,12 +199,16 @@ impl DemonstrationConfig {
                 ),
             ));
         }
-        let e = self.radio_relabel_every_s;
-        if !(e.is_finite() && e > 0.0) {
-            return Err((
-                "radio_relabel_every_s",
-                format!("must be a finite number of seconds > 0, got {e}"),
-            ));
+        for (field, e) in [
+            ("radio_relabel_every_s", self.radio_relabel_every_s),
+            ("recovery_every_s", self.recovery_every_s),
+        ] {
+            if !(e.is_finite() && e > 0.0) {
+                return Err((
+                    field,
+                    format!("must be a finite number of seconds > 0, got {e}"),
+                ));
+            }
         }
         Ok(())
     }
@@ -211,6 +232,10 @@ pub const FIRST_SCENARIO: u64 = 1 << 40;
 /// the planner's demonstrations of any run).
 pub const FIRST_RELABEL_SCENARIO: u64 = 1 << 41;
 
+/// The actor's recovery missions take training-set scenarios from this index on (beyond the
+/// planner's demonstrations and the radio labels of any run).
+pub const FIRST_RECOVERY_SCENARIO: u64 = 1 << 42;
+
 /// Why demonstrations could not be flown.
 #[derive(Debug, thiserror::Error)]
 pub enum DemoError {
@@ -221,7 +246,7 @@ pub enum DemoError {
     #[error("demonstration transition")]
     Replay(#[from] ReplayError),
     /// The actor's parameters do not form an actor.
-    #[error("actor for the radio relabelling")]
+    #[error("actor for the radio relabelling or the recovery demonstrations")]
     Actor(#[from] crate::validation::ValidationError),
 }
 
@@ -375,6 +400,125 @@ pub fn fly_radio_relabelled(
     })
 }
 
+/// The switch step of recovery mission `scenario`: uniform in 0 ..= `max_step`, a function of
+/// the scenario index alone (SplitMix64), so a set is the same whenever it is flown again.
+pub fn recovery_switch_step(scenario: u64, max_step: u32) -> u32 {
+    let mut z = scenario.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z % (u64::from(max_step) + 1)) as u32
+}
+
+/// Flies `episodes` recovery missions (`[demonstrations] recovery_episodes`) in `world`
+/// under `task`, on the training scenarios from `first_scenario` on: the mean action of
+/// `actor` up to each mission's switch step ([`recovery_switch_step`] of
+/// `cfg.recovery_switch_max_step`), then the mission planner of `cfg` taking over where the
+/// UAV stands ([`MissionPlanner::take_over`]) to the mission's end. The actor's steps run in
+/// lockstep (one batched forward a step) and are not kept; every step of the planner is a
+/// transition (what was flown), so the critics learn from them as from the planner's own
+/// missions and the actor clones them in full. The summary is the spec §4 one of these
+/// missions as flown (the actor's part and the planner's).
+pub fn fly_recovery_demonstrations(
+    world: &WorldConfig,
+    ablation: Ablation,
+    task: Task,
+    actor: &crate::learner::ActorParams,
+    episodes: u64,
+    first_scenario: u64,
+    cfg: &DemonstrationConfig,
+) -> Result<DemoSet, DemoError> {
+    let world_err = |e: &dyn std::fmt::Display| DemoError::World(e.to_string());
+    let actor = crate::validation::BatchedActor::new(actor)?;
+    struct Mission {
+        env: UavIsacEnv,
+        metrics: EpisodeMetrics,
+        obs: shared::Observation,
+        switch_step: u32,
+        planner: Option<MissionPlanner>,
+        rows: Vec<Row>,
+        done: bool,
+    }
+    let mut missions = Vec::with_capacity(episodes as usize);
+    for i in 0..episodes {
+        let mut env = UavIsacEnv::new(world.clone(), ablation).map_err(|e| world_err(&e))?;
+        let index = first_scenario + i;
+        let scenario = Scenario::from_set(ScenarioSet::Train, index, &world.area, &world.scenario);
+        let obs = env.reset_with(scenario, task).map_err(|e| world_err(&e))?;
+        missions.push(Mission {
+            env,
+            metrics: EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max),
+            obs,
+            switch_step: recovery_switch_step(index, cfg.recovery_switch_max_step),
+            planner: None,
+            rows: Vec::new(),
+            done: false,
+        });
+    }
+    // Each pass: the actor's forward for the missions still before their switch, then one
+    // step of every mission still flying.
+    let mut flat = Vec::with_capacity(missions.len() * shared::OBS_DIM);
+    loop {
+        let before: Vec<usize> = (0..missions.len())
+            .filter(|&i| {
+                let m = &missions[i];
+                !m.done && m.planner.is_none() && m.env.state().t < m.switch_step
+            })
+            .collect();
+        flat.clear();
+        for &i in &before {
+            flat.extend_from_slice(&missions[i].obs);
+        }
+        let mean = if before.is_empty() {
+            Vec::new()
+        } else {
+            actor.mean_action(&flat, before.len())
+        };
+        let mut flying = false;
+        let mut k = 0;
+        for (i, m) in missions.iter_mut().enumerate() {
+            if m.done {
+                continue;
+            }
+            flying = true;
+            let action: Action = if before.get(k) == Some(&i) {
+                let a = std::array::from_fn(|d| f64::from(mean[k * shared::ACT_DIM + d]));
+                k += 1;
+                a
+            } else {
+                let planner = m.planner.get_or_insert_with(|| {
+                    let mut p = cfg.planner();
+                    p.take_over(&m.env);
+                    p
+                });
+                planner.act(&m.env)
+            };
+            let step = m.env.step(&action).map_err(|e| world_err(&e))?;
+            m.metrics.observe(&step);
+            if m.planner.is_some() {
+                m.rows.push((
+                    m.obs,
+                    action.map(|a| a.clamp(-1.0, 1.0) as f32),
+                    step.reward.total as f32,
+                    step.obs,
+                    step.terminated,
+                ));
+            }
+            m.obs = step.obs;
+            m.done = step.terminated;
+        }
+        if !flying {
+            break;
+        }
+    }
+    let reports: Vec<_> = missions.iter().map(|m| m.metrics.report()).collect();
+    let rows: Vec<Row> = missions.into_iter().flat_map(|m| m.rows).collect();
+    Ok(DemoSet {
+        replay: rows_to_replay(&rows)?,
+        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -521,6 +665,121 @@ mod tests {
             l.summary.mean_ee_completed_mbit_per_j,
             w.summary.mean_ee_completed_mbit_per_j
         );
+    }
+
+    /// A recovery mission switched at step 0 is the planner's own mission, row for row; one
+    /// switched later keeps only the planner's steps: its first row starts where the actor's
+    /// mean action left the UAV at the switch step, and its actions are the planner's.
+    #[test]
+    fn recovery_demonstrations_are_the_planners_steps_after_it_takes_over() {
+        let world = Preset::EfficientTimePriced.world();
+        let task = Task::final_for(&world);
+        let params = crate::core::LearnerCore::build(crate::config::LearnerConfig {
+            hidden: 32,
+            device: crate::config::DeviceSpec::Cpu,
+            threads: 1,
+            ..Default::default()
+        })
+        .learner()
+        .actor_params()
+        .unwrap();
+        let cfg = DemonstrationConfig {
+            episodes: 3,
+            hover_steps: 10,
+            cruise_mps: 31.0,
+            recovery_switch_max_step: 0,
+            ..DemonstrationConfig::default()
+        };
+        let first = FIRST_RECOVERY_SCENARIO;
+        let fly = |cfg: &DemonstrationConfig| {
+            fly_recovery_demonstrations(&world, Ablation::None, task, &params, 3, first, cfg)
+                .unwrap()
+        };
+        let at_start = fly(&cfg);
+        let planner = fly_demonstrations(&world, Ablation::None, task, &cfg, first).unwrap();
+        assert_eq!(at_start.replay.state().rows, planner.replay.state().rows);
+        assert_eq!(at_start.summary.completion_rate, 1.0);
+        // Switched at 0 … 30: each mission's rows start at its switch step.
+        let later = DemonstrationConfig {
+            recovery_switch_max_step: 30,
+            ..cfg.clone()
+        };
+        let d = fly(&later);
+        assert_eq!(d.replay.state().rows, fly(&later).replay.state().rows);
+        // Replayed by hand one mission at a time (a batch of one: a batched forward's
+        // rounding differs by the batch's size).
+        let actor = crate::validation::BatchedActor::new(&params).unwrap();
+        let mut switched_late = 0;
+        for i in 0..3 {
+            let one = fly_recovery_demonstrations(
+                &world,
+                Ablation::None,
+                task,
+                &params,
+                1,
+                first + i,
+                &later,
+            )
+            .unwrap();
+            let st = one.replay.state();
+            let rows: Vec<&[f32]> = st.rows.chunks(crate::replay::ROW).collect();
+            let mut at = 0;
+            let mut env = UavIsacEnv::new(world.clone(), Ablation::None).unwrap();
+            let sc =
+                Scenario::from_set(ScenarioSet::Train, first + i, &world.area, &world.scenario);
+            let mut obs = env.reset_with(sc, task).unwrap();
+            let switch = recovery_switch_step(first + i, 30);
+            assert!(switch <= 30);
+            let mut ended = false;
+            while env.state().t < switch {
+                let mean = actor.mean_action(&obs, 1);
+                let own: Action = std::array::from_fn(|k| f64::from(mean[k]));
+                let step = env.step(&own).unwrap();
+                obs = step.obs;
+                if step.terminated {
+                    ended = true;
+                    break;
+                }
+            }
+            if ended {
+                assert_eq!(one.replay.len(), 0);
+                continue;
+            }
+            switched_late += usize::from(switch > 0);
+            let mut p = later.planner();
+            p.take_over(&env);
+            loop {
+                let row = rows[at];
+                assert_eq!(&row[..shared::OBS_DIM], &obs[..], "mission {i}, row {at}");
+                let a = p.act(&env);
+                let got = &row[shared::OBS_DIM..shared::OBS_DIM + shared::ACT_DIM];
+                let want: Vec<f32> = a.iter().map(|x| x.clamp(-1.0, 1.0) as f32).collect();
+                assert_eq!(got, &want[..], "mission {i}, row {at}");
+                let step = env.step(&a).unwrap();
+                obs = step.obs;
+                at += 1;
+                if step.terminated {
+                    assert_eq!(row[crate::replay::COL_DONE], 1.0);
+                    break;
+                }
+            }
+            assert_eq!(at, rows.len());
+        }
+        assert!(switched_late > 0, "no mission switched after step 0");
+    }
+
+    #[test]
+    fn the_recovery_switch_step_is_uniform_over_its_range() {
+        let mut counts = [0u32; 5];
+        for i in 0..5000 {
+            let s = recovery_switch_step(FIRST_RECOVERY_SCENARIO + i, 4);
+            counts[s as usize] += 1;
+        }
+        assert!(
+            counts.iter().all(|&c| (900..1100).contains(&c)),
+            "{counts:?}"
+        );
+        assert_eq!(recovery_switch_step(7, 0), 0);
     }
 
     #[test]

@@ -284,8 +284,26 @@ impl MissionPlanner {
     /// Shortest horizontal path from the start through all nodes (all 720 orders).
     pub fn plan(&mut self, env: &UavIsacEnv) {
         let sc = env.scenario();
-        let p: Vec<[f64; 2]> = (0..NUM_NODES).map(|j| sc.node_xy(j)).collect();
-        let s = [sc.start[0], sc.start[1]];
+        self.plan_from(env, [sc.start[0], sc.start[1]], [false; NUM_NODES]);
+    }
+
+    /// Takes a mission over where it stands (another policy flew it so far): the shortest
+    /// horizontal path from the UAV's position through the nodes not yet served (all 720
+    /// orders), no hover pending. The nodes served so far count as seen, so none of them
+    /// starts a hover; a hover the other policy cut short is not flown again, since the
+    /// observation does not hold how long it lasted. Why: recovery demonstrations
+    /// (`[demonstrations] recovery_episodes`) show the planner's way on from the states a
+    /// learner reaches, not only from its own (README "Making it learn", step 26).
+    pub fn take_over(&mut self, env: &UavIsacEnv) {
+        let st = env.state();
+        self.plan_from(env, [st.position_m[0], st.position_m[1]], st.served);
+    }
+
+    /// The shortest horizontal path from `from` through the nodes `served` leaves (the served
+    /// ones, skipped, keep their places in the order): all 720 orders, the first shortest.
+    fn plan_from(&mut self, env: &UavIsacEnv, from: [f64; 2], served: [bool; NUM_NODES]) {
+        let sc = env.scenario();
+        let p: [[f64; 2]; NUM_NODES] = std::array::from_fn(|j| sc.node_xy(j));
         let dist =
             |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
         let mut perm = [0, 1, 2, 3, 4, 5];
@@ -293,9 +311,11 @@ impl MissionPlanner {
         // Heap's algorithm over all 720 permutations.
         let mut c = [0usize; NUM_NODES];
         let eval = |perm: &[usize; NUM_NODES], best: &mut (f64, [usize; NUM_NODES])| {
-            let mut len = dist(s, p[perm[0]]);
-            for w in perm.windows(2) {
-                len += dist(p[w[0]], p[w[1]]);
+            let mut at = from;
+            let mut len = 0.0;
+            for &j in perm.iter().filter(|&&j| !served[j]) {
+                len += dist(at, p[j]);
+                at = p[j];
             }
             if len < best.0 {
                 *best = (len, *perm);
@@ -319,7 +339,7 @@ impl MissionPlanner {
             }
         }
         self.order = best.1;
-        self.served_seen = [false; NUM_NODES];
+        self.served_seen = served;
         self.hover = None;
     }
 
@@ -656,6 +676,67 @@ mod tests {
             "{} vs {best}",
             len(&order)
         );
+    }
+
+    /// Taking over at the start is planning; taking over a mission another policy began
+    /// plans the shortest way on from where it stands through what it left, starts no
+    /// hover for a CU served before, and completes the mission.
+    #[test]
+    fn a_planner_takes_a_mission_over_where_another_policy_left_it() {
+        let cfg = Preset::EfficientTimePriced.world();
+        let mut env = UavIsacEnv::new(cfg.clone(), crate::Ablation::None).unwrap();
+        let task = Task::final_for(&cfg);
+        for index in 0..6 {
+            let sc = Scenario::from_set(ScenarioSet::Validation, index, &cfg.area, &cfg.scenario);
+            env.reset_with(sc, task).unwrap();
+            let mut planned = MissionPlanner::new(10);
+            planned.plan(&env);
+            let mut taken = MissionPlanner::new(10);
+            taken.take_over(&env);
+            assert_eq!(planned.order(), taken.order());
+            // The greedy planner serves two nodes (it visits nearest first), then this one
+            // takes over.
+            let mut served = 0;
+            while served < 2 {
+                let step = env.step(&greedy_nearest_action(&env)).unwrap();
+                assert!(!step.terminated, "{index}: {:?}", step.outcome);
+                served = env.state().served.iter().filter(|&&x| x).count();
+            }
+            let st = env.state().clone();
+            let mut planner = MissionPlanner::new(10);
+            planner.take_over(&env);
+            // Its way on is the shortest through the unserved nodes from here.
+            let len = |o: &[usize]| {
+                let mut at = [st.position_m[0], st.position_m[1]];
+                let mut l = 0.0;
+                for &j in o.iter().filter(|&&j| !st.served[j]) {
+                    let p = sc.node_xy(j);
+                    l += ((p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2)).sqrt();
+                    at = p;
+                }
+                l
+            };
+            let mut best = f64::INFINITY;
+            for code in 0..6usize.pow(6) {
+                let o: Vec<usize> = (0..6).map(|i| code / 6usize.pow(i) % 6).collect();
+                let mut seen = [false; 6];
+                if o.iter().all(|&j| !std::mem::replace(&mut seen[j], true)) {
+                    best = best.min(len(&o));
+                }
+            }
+            assert!((len(&planner.order()) - best).abs() < 1e-9, "{index}");
+            // No hover for the CUs served before: the first action heads for a node.
+            let a = planner.act(&env);
+            let v = env.decode_action(&a).v_cmd_mps;
+            assert!(v[0].hypot(v[1]) > 1.0, "{index}: {v:?}");
+            let outcome = loop {
+                let step = env.step(&planner.act(&env)).unwrap();
+                if step.terminated {
+                    break step.outcome;
+                }
+            };
+            assert_eq!(outcome, crate::Outcome::Success, "{index}");
+        }
     }
 
     #[test]

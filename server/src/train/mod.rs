@@ -336,6 +336,31 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         let c = progress(episode, &core);
         relabel(&mut core, c, relabel_generation)?;
     }
+    // Recovery demonstrations (`recovery_episodes`): the actor flown up to each mission's
+    // switch step, the planner taking over; flown now and again every `recovery_every_s`,
+    // each time with the then-current actor (the one validations fly) and task.
+    let mut recovery_generation = 0u64;
+    let recover = |core: &mut LearnerCore, c: f64, generation: u64| -> Result<(), TrainError> {
+        let task = profile.curriculum.task_at_progress(c, &profile.task);
+        let n = demo_cfg.recovery_episodes;
+        let first = crate::demos::FIRST_RECOVERY_SCENARIO + generation * n;
+        let params = core.validated_actor_params()?;
+        let d = crate::demos::fly_recovery_demonstrations(
+            &world, ablation, task, &params, n, first, demo_cfg,
+        )
+        .map_err(demo_error)?;
+        let what =
+            "recovery demonstrations flown: the actor's missions taken over by the mission planner";
+        log_demo_set(&d, generation, c, what);
+        core.set_recovery_demonstrations(d.replay);
+        Ok(())
+    };
+    let recovery_every = std::time::Duration::from_secs_f64(demo_cfg.recovery_every_s);
+    let mut recovered_at = std::time::Instant::now();
+    if demo_cfg.recovery_episodes > 0 {
+        let c = progress(episode, &core);
+        recover(&mut core, c, recovery_generation)?;
+    }
     link.publish_weights(core.publish_weights()?);
     let mut exploration = core.exploration();
     link.publish_task(task_config(
@@ -706,6 +731,11 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
                 relabel_generation += 1;
                 relabelled_at = std::time::Instant::now();
                 relabel(&mut core, c, relabel_generation)?;
+            }
+            if demo_cfg.recovery_episodes > 0 && recovered_at.elapsed() >= recovery_every {
+                recovery_generation += 1;
+                recovered_at = std::time::Instant::now();
+                recover(&mut core, c, recovery_generation)?;
             }
             core.begin_episode(c, &profile.curriculum);
             lr = core.set_run_fraction(run_fraction(episode, &core));

@@ -201,19 +201,15 @@ impl TrainProfile {
         world.task = self.task.clone();
         world.validate().map_err(|e| bad("task", e.to_string()))?;
         let demos = &self.demonstrations;
-        demos.validate().map_err(|(field, reason)| {
-            bad(
-                match field {
-                    "cruise_mps" => "demonstrations.cruise_mps",
-                    "refresh_progress" => "demonstrations.refresh_progress",
-                    "radio_relabel_episodes" => "demonstrations.radio_relabel_episodes",
-                    "radio_relabel_every_s" => "demonstrations.radio_relabel_every_s",
-                    _ => "demonstrations.episodes",
-                },
-                reason,
-            )
-        })?;
-        if self.learner.demo_fraction > 0.0 && demos.episodes + demos.radio_relabel_episodes == 0 {
+        // Every field by its own name (the section in front).
+        demos
+            .validate()
+            .map_err(|(field, reason)| TrainError::Profile {
+                path: "<profile>".into(),
+                source: format!("`demonstrations.{field}`: {reason}").into(),
+            })?;
+        let flown = demos.episodes + demos.radio_relabel_episodes + demos.recovery_episodes;
+        if self.learner.demo_fraction > 0.0 && flown == 0 {
             return Err(bad(
                 "demonstrations.episodes",
                 format!(
@@ -222,7 +218,6 @@ impl TrainProfile {
                 ),
             ));
         }
-        let flown = demos.episodes + demos.radio_relabel_episodes;
         if flown > 0 && self.learner.demo_fraction == 0.0 {
             return Err(bad(
                 "learner.demo_fraction",
@@ -371,6 +366,23 @@ mod tests {
                 "[learner]\ndemo_fraction = 0.25\nbc_weight = 1.0\n[demonstrations]\nradio_relabel_episodes = 10\nradio_relabel_every_s = -1.0\n",
                 "demonstrations.radio_relabel_every_s",
             ),
+            (
+                "[demonstrations]\nrecovery_episodes = 10\n",
+                "learner.demo_fraction",
+            ),
+            (
+                "[learner]\ndemo_fraction = 0.25\n[demonstrations]\nrecovery_episodes = 10\nrecovery_every_s = 0.0\n",
+                "demonstrations.recovery_every_s",
+            ),
+            (
+                "[learner]\ndemo_fraction = 0.25\n[demonstrations]\nrecovery_episodes = 200000\n",
+                "demonstrations.recovery_episodes",
+            ),
+            // Every field by its own name, not the section's first.
+            (
+                "[learner]\ndemo_fraction = 0.25\n[demonstrations]\nepisodes = 10\nsensing_margin = 0.5\n",
+                "demonstrations.sensing_margin",
+            ),
         ] {
             let e = TrainProfile::from_toml(text).unwrap_err();
             let msg = format!("{:#}", anyhow::Error::from(e));
@@ -383,6 +395,18 @@ mod tests {
         assert_eq!(
             (p.demonstrations.episodes, p.demonstrations.hover_steps),
             (10, 10)
+        );
+        // Recovery demonstrations alone are demonstrations enough for the batch share.
+        let p = TrainProfile::from_toml(
+            "[learner]\ndemo_fraction = 0.25\n[demonstrations]\nrecovery_episodes = 10\nrecovery_switch_max_step = 50\n",
+        )
+        .unwrap();
+        assert_eq!(
+            (
+                p.demonstrations.recovery_episodes,
+                p.demonstrations.recovery_switch_max_step
+            ),
+            (10, 50)
         );
         // Radio labels alone are demonstrations enough for the batch share.
         let p = TrainProfile::from_toml(
