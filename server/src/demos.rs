@@ -667,14 +667,9 @@ mod tests {
         );
     }
 
-    /// A recovery mission switched at step 0 is the planner's own mission, row for row; one
-    /// switched later keeps only the planner's steps: its first row starts where the actor's
-    /// mean action left the UAV at the switch step, and its actions are the planner's.
-    #[test]
-    fn recovery_demonstrations_are_the_planners_steps_after_it_takes_over() {
-        let world = Preset::EfficientTimePriced.world();
-        let task = Task::final_for(&world);
-        let params = crate::core::LearnerCore::build(crate::config::LearnerConfig {
+    /// A small untrained actor (what the relabelling and recovery tests fly).
+    fn untrained_actor() -> crate::learner::ActorParams {
+        crate::core::LearnerCore::build(crate::config::LearnerConfig {
             hidden: 32,
             device: crate::config::DeviceSpec::Cpu,
             threads: 1,
@@ -682,7 +677,17 @@ mod tests {
         })
         .learner()
         .actor_params()
-        .unwrap();
+        .unwrap()
+    }
+
+    /// A recovery mission switched at step 0 is the planner's own mission, row for row; one
+    /// switched later keeps only the planner's steps: its first row starts where the actor's
+    /// mean action left the UAV at the switch step, and its actions are the planner's.
+    #[test]
+    fn recovery_demonstrations_are_the_planners_steps_after_it_takes_over() {
+        let world = Preset::EfficientTimePriced.world();
+        let task = Task::final_for(&world);
+        let params = untrained_actor();
         let cfg = DemonstrationConfig {
             episodes: 3,
             hover_steps: 10,
@@ -786,15 +791,7 @@ mod tests {
     fn radio_labels_fly_the_actors_motion_with_the_planners_radio() {
         let world = Preset::EfficientTimePriced.world();
         let task = Task::final_for(&world);
-        let params = crate::core::LearnerCore::build(crate::config::LearnerConfig {
-            hidden: 32,
-            device: crate::config::DeviceSpec::Cpu,
-            threads: 1,
-            ..Default::default()
-        })
-        .learner()
-        .actor_params()
-        .unwrap();
+        let params = untrained_actor();
         let first = FIRST_RELABEL_SCENARIO;
         let fly = || {
             fly_radio_relabelled(

@@ -640,6 +640,20 @@ mod tests {
         .unwrap()
     }
 
+    /// The least `len` over every order of the six nodes, enumerated lexicographically (not
+    /// as the planner does).
+    fn shortest_of_every_order(len: impl Fn(&[usize]) -> f64) -> f64 {
+        let mut best = f64::INFINITY;
+        for code in 0..6usize.pow(6) {
+            let o: Vec<usize> = (0..6).map(|i| code / 6usize.pow(i) % 6).collect();
+            let mut seen = [false; 6];
+            if o.iter().all(|&j| !std::mem::replace(&mut seen[j], true)) {
+                best = best.min(len(&o));
+            }
+        }
+        best
+    }
+
     #[test]
     fn plan_is_the_shortest_of_all_orders() {
         let cfg = Preset::Paper.world();
@@ -663,14 +677,7 @@ mod tests {
             l
         };
         // Against every order by a different enumeration (lexicographic).
-        let mut best = f64::INFINITY;
-        for code in 0..6usize.pow(6) {
-            let o: Vec<usize> = (0..6).map(|i| code / 6usize.pow(i) % 6).collect();
-            let mut seen = [false; 6];
-            if o.iter().all(|&j| !std::mem::replace(&mut seen[j], true)) {
-                best = best.min(len(&o));
-            }
-        }
+        let best = shortest_of_every_order(&len);
         assert!(
             (len(&order) - best).abs() < 1e-9,
             "{} vs {best}",
@@ -716,14 +723,7 @@ mod tests {
                 }
                 l
             };
-            let mut best = f64::INFINITY;
-            for code in 0..6usize.pow(6) {
-                let o: Vec<usize> = (0..6).map(|i| code / 6usize.pow(i) % 6).collect();
-                let mut seen = [false; 6];
-                if o.iter().all(|&j| !std::mem::replace(&mut seen[j], true)) {
-                    best = best.min(len(&o));
-                }
-            }
+            let best = shortest_of_every_order(&len);
             assert!((len(&planner.order()) - best).abs() < 1e-9, "{index}");
             // No hover for the CUs served before: the first action heads for a node.
             let a = planner.act(&env);
