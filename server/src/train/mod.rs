@@ -168,9 +168,10 @@ struct BestValidation {
 impl BestValidation {
     /// Scores this validation again under `rank` / `ranking` from what it kept. Under
     /// `frontier_margin` and `paper_point` the kept fields give the score exactly (the
-    /// frontier is flown again on the same scenarios), so it is always rescored: a resume may change the step limit
-    /// or the service bars. Under `ee` only a change of ranking rescores, because the kept
-    /// fields lack the all-episode EE a validation without a completed mission ranks by.
+    /// frontier is flown again on the same scenarios), so it is always rescored: a resume
+    /// may change the step limit or the service bars. Under `ee` only a change of ranking
+    /// rescores, because the kept fields lack the all-episode EE a validation without a
+    /// completed mission ranks by.
     fn rescore(
         &mut self,
         rank: ValidationRank,
