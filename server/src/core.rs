@@ -344,16 +344,10 @@ impl LearnerCore {
             return (0, 0, 0);
         }
         let part = |x: usize| ((k * x) as f64 / all as f64).round() as usize;
-        let (c_rows, r_rows) = if d == 0 && c == 0 {
-            (0, k)
-        } else if d == 0 && r == 0 {
-            (k, 0)
-        } else {
-            (part(c), part(r))
-        };
-        // Rounding both up can pass k by one: the radio labels give it back.
-        let r_rows = r_rows.min(k - c_rows.min(k));
-        let c_rows = c_rows.min(k);
+        // Rounding both up can pass k by one: the radio labels give it back. Without
+        // demonstrations the two shares' rounding never leaves a row over for them.
+        let c_rows = part(c).min(k);
+        let r_rows = part(r).min(k - c_rows);
         (k - c_rows - r_rows, c_rows, r_rows)
     }
 
