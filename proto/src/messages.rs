@@ -465,6 +465,8 @@ mod wire_order {
             Preset::EfficientLeanSensing,
             Preset::EfficientLeanRadio,
             Preset::EfficientTimePriced,
+            Preset::EfficientMarginPriced,
+            Preset::EfficientTimePricedNext,
         ];
         let outcomes = [
             Outcome::Running,

@@ -27,7 +27,7 @@ pub enum ConfigError {
     #[error("config is not valid TOML for the world model: {0}")]
     Toml(String),
     #[error(
-        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing, efficient_lean_radio, efficient_time_priced, efficient_margin_priced)"
+        "unknown preset `{0}` (known: paper, finish, finish_tracked, guided, efficient, efficient_radio, efficient_tour, efficient_hover, efficient_ranked, efficient_ranked_tour, efficient_ranked_hover, efficient_near_sensing, efficient_lean_sensing, efficient_lean_radio, efficient_time_priced, efficient_margin_priced, efficient_time_priced_next)"
     )]
     UnknownPreset(String),
     #[error("unknown ablation `{0}` (known: none, no_nav, no_rate, no_sens, no_ee)")]
@@ -195,10 +195,19 @@ pub enum Preset {
     /// windows (0.99 Gbit unpaid against 0.52), which the metric counts; and with every bit
     /// paid at μ = 60 Mbit/s a hover pays without end (+24 Mbit a step), hence the windows.
     EfficientMarginPriced,
+    /// `efficient_time_priced` with the user allocation ranked at q_{t+1}
+    /// (AllocationOrder::ChannelRankNext): the CU whose logit a4 is has the best channel
+    /// where the step ends and the rates are computed, so the planner's "all to the best CU"
+    /// is the constant a4 = 1, a5 = a6 = −1 on every step, also where one CU's channel
+    /// overtakes another's during the step. On step 26's actors (`ee_breakdown`, 200
+    /// validation scenarios, 2026-12-24) those 2.6 % of the steps held 83 % of the
+    /// communication power not given to the best CU, and the planner's allocation on the
+    /// actor's own actions was worth +0.0015 Mbit/J.
+    EfficientTimePricedNext,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 16] = [
+    pub const ALL: [Preset; 17] = [
         Preset::Paper,
         Preset::Finish,
         Preset::FinishTracked,
@@ -215,6 +224,7 @@ impl Preset {
         Preset::EfficientLeanRadio,
         Preset::EfficientTimePriced,
         Preset::EfficientMarginPriced,
+        Preset::EfficientTimePricedNext,
     ];
 
     pub fn parse(name: &str) -> Result<Self, ConfigError> {
@@ -235,6 +245,7 @@ impl Preset {
             "efficient_lean_radio" => Ok(Preset::EfficientLeanRadio),
             "efficient_time_priced" => Ok(Preset::EfficientTimePriced),
             "efficient_margin_priced" => Ok(Preset::EfficientMarginPriced),
+            "efficient_time_priced_next" => Ok(Preset::EfficientTimePricedNext),
             other => Err(ConfigError::UnknownPreset(other.to_string())),
         }
     }
@@ -257,6 +268,7 @@ impl Preset {
             Preset::EfficientLeanRadio => "efficient_lean_radio",
             Preset::EfficientTimePriced => "efficient_time_priced",
             Preset::EfficientMarginPriced => "efficient_margin_priced",
+            Preset::EfficientTimePricedNext => "efficient_time_priced_next",
         }
     }
 
@@ -279,6 +291,7 @@ impl Preset {
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
                 | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.reward.spd_baseline = 1.0;
             w.reward.ee_baseline = 1.0;
@@ -305,6 +318,7 @@ impl Preset {
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
                 | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.observation = ObservationMode::TrackedFrame;
             w.reward.lambda_nav = 40.0;
@@ -323,6 +337,7 @@ impl Preset {
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
                 | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.reward.ee_form = EeForm::BitsMinusEnergy;
             w.reward.ee_price_bit_per_j = 0.9e6;
@@ -342,6 +357,7 @@ impl Preset {
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
                 | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.power.sensing_split = SensingSplit::Logarithmic;
             w.power.sensing_split_decades = 3.0;
@@ -357,6 +373,7 @@ impl Preset {
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
                 | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.power.allocation_order = AllocationOrder::ChannelRank;
         }
@@ -378,6 +395,7 @@ impl Preset {
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
                 | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.reward.spd_form = SpeedForm::SymmetricOutsideWindows;
             // ≈ 10 steps at the ≈ 145 Mbps of a hover over the CU, part of it spent on the
@@ -392,6 +410,7 @@ impl Preset {
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
                 | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.reward.pen_sens_scope = PenSensScope::NearService;
             // `efficient_ranked_hover`'s 1.5 Gbit flew 111.7 steps with 30 minutes of
@@ -404,6 +423,7 @@ impl Preset {
                 | Preset::EfficientLeanRadio
                 | Preset::EfficientTimePriced
                 | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.reward.sensing_visit = SensingVisit::Requirement;
             // 1 W where no service can happen costs λ_EE · 1e7 / 1e8 = 4 a step on top of the
@@ -416,7 +436,9 @@ impl Preset {
         }
         if matches!(
             self,
-            Preset::EfficientTimePriced | Preset::EfficientMarginPriced
+            Preset::EfficientTimePriced
+                | Preset::EfficientMarginPriced
+                | Preset::EfficientTimePricedNext
         ) {
             w.reward.ee_price_bit_per_j = 0.7e6;
             w.reward.ee_time_price_bps = 6.0e7;
@@ -427,6 +449,9 @@ impl Preset {
             // ≈ 12 steps over a CU at ≈ 145 Mbps (sized with examples/reward_analysis.rs:
             // the planner at 31 m/s with 10 steps of hover then earns the most).
             w.reward.cu_window_bit = 1.8e9;
+        }
+        if self == Preset::EfficientTimePricedNext {
+            w.power.allocation_order = AllocationOrder::ChannelRankNext;
         }
         if self == Preset::EfficientMarginPriced {
             // Every bit paid, as the metric counts it: the windows left 1.0 Gbit an episode
@@ -634,6 +659,15 @@ pub enum AllocationOrder {
     /// CU" is a sharp function of the state that the critics must resolve; here it is one
     /// constant action, as the tracked frame made "towards the node" one.
     ChannelRank,
+    /// As [`AllocationOrder::ChannelRank`], with the rank taken at q_{t+1}, where this
+    /// step's action puts the UAV and where the rates are computed (spec §3 steps 2–6), not
+    /// at q_t. Under `channel_rank` "all to the best CU" is constant only while the best CU
+    /// at q_t is also the best at q_{t+1}: on the 2.6 % of the steps where it is not (one
+    /// CU's channel overtakes another's during the step), the planner's label is the second
+    /// slot, and step 26's clones gave the right CU 27 % of the power there and 99.6 %
+    /// elsewhere (`ee_breakdown`, 200 validation scenarios, 2026-12-24): 83 % of the
+    /// communication power they lost. Here the label is a4 on every step.
+    ChannelRankNext,
 }
 
 /// How the action's a3 splits P_max between communication and sensing.

@@ -523,13 +523,7 @@ impl UavIsacEnv {
             Some(u) => (a[0] * u[0] - a[1] * u[1], a[0] * u[1] + a[1] * u[0]),
             None => (a[0], a[1]),
         };
-        let mut v_cmd = [a0 * k.v_max_mps, a1 * k.v_max_mps, a[2] * k.v_z_max_mps];
-        let h = (v_cmd[0] * v_cmd[0] + v_cmd[1] * v_cmd[1]).sqrt();
-        if h > k.v_max_mps {
-            let s = k.v_max_mps / h;
-            v_cmd[0] *= s;
-            v_cmd[1] *= s;
-        }
+        let v_cmd = velocity_command(k, [a0, a1, a[2]]);
         let comm_share = self.comm_share_of(a[3]);
         let kb = self.cfg.power.beta_softmax_sharpness;
         let logits = [kb * a[4], kb * a[5], kb * a[6]];
@@ -551,7 +545,7 @@ impl UavIsacEnv {
         }
         let sum = e[0] + e[1] + e[2];
         let mut beta = [e[0] / sum, e[1] / sum, e[2] / sum];
-        if let Some(rank) = self.allocation_rank() {
+        if let Some(rank) = self.allocation_rank(v_cmd) {
             // beta is in rank order here: slot i belongs to the CU ranked i.
             let ranked = beta;
             for (i, &cu) in rank.iter().enumerate() {
@@ -570,13 +564,31 @@ impl UavIsacEnv {
         }
     }
 
-    /// Under [`AllocationOrder::ChannelRank`]: the CUs by channel gain at q_t, best first (ties
-    /// to the lower index); `None` under the spec's order.
-    pub fn allocation_rank(&self) -> Option<[usize; NUM_CUS]> {
-        if self.cfg.power.allocation_order != AllocationOrder::ChannelRank {
-            return None;
-        }
-        let g = self.channel_gains_at(self.state.position_m);
+    /// The velocity command of a world-axes action `world` (spec §3.1, as
+    /// [`UavIsacEnv::decode_action`] reads a0 … a2 without a frame).
+    fn world_velocity_command(&self, world: &Action) -> [f64; 3] {
+        let a = |i: usize| {
+            if world[i].is_finite() {
+                world[i].clamp(-1.0, 1.0)
+            } else {
+                0.0
+            }
+        };
+        velocity_command(&self.cfg.kinematics, [a(0), a(1), a(2)])
+    }
+
+    /// The CUs in the order an action's allocation logits a4 … a6 are read for the (world
+    /// axes, clamped) velocity command `v_cmd_mps`: by channel gain, best first (ties to the
+    /// lower index), at q_t under [`AllocationOrder::ChannelRank`], at the q_{t+1} the
+    /// command leads to under [`AllocationOrder::ChannelRankNext`]; `None` under the spec's
+    /// order.
+    pub fn allocation_rank(&self, v_cmd_mps: [f64; 3]) -> Option<[usize; NUM_CUS]> {
+        let q = match self.cfg.power.allocation_order {
+            AllocationOrder::Users => return None,
+            AllocationOrder::ChannelRank => self.state.position_m,
+            AllocationOrder::ChannelRankNext => self.motion(v_cmd_mps).0,
+        };
+        let g = self.channel_gains_at(q);
         let mut rank = [0, 1, 2];
         // Stable sort: equal gains keep the lower index first.
         rank.sort_by(|&i, &j| g[j].total_cmp(&g[i]));
@@ -643,7 +655,7 @@ impl UavIsacEnv {
             a[0] = world[0] * u[0] + world[1] * u[1];
             a[1] = -world[0] * u[1] + world[1] * u[0];
         }
-        if let Some(rank) = self.allocation_rank() {
+        if let Some(rank) = self.allocation_rank(self.world_velocity_command(world)) {
             for (i, &cu) in rank.iter().enumerate() {
                 a[4 + i] = world[4 + cu];
             }
@@ -1137,6 +1149,19 @@ pub fn observation_bounds(cfg: &WorldConfig) -> [(f32, f32); OBS_DIM] {
         };
     }
     b
+}
+
+/// Step 1's velocity command from saturated motion actions (world axes): a · (V_max, V_max,
+/// V_zmax), the horizontal part clamped to V_max.
+fn velocity_command(k: &crate::config::KinematicsConfig, a: [f64; 3]) -> [f64; 3] {
+    let mut v_cmd = [a[0] * k.v_max_mps, a[1] * k.v_max_mps, a[2] * k.v_z_max_mps];
+    let h = (v_cmd[0] * v_cmd[0] + v_cmd[1] * v_cmd[1]).sqrt();
+    if h > k.v_max_mps {
+        let s = k.v_max_mps / h;
+        v_cmd[0] *= s;
+        v_cmd[1] *= s;
+    }
+    v_cmd
 }
 
 /// What the radio sees at q_{t+1} (steps 5–6).

@@ -415,7 +415,7 @@ fn channel_rank_allocation_reads_a4_as_the_best_channel_cu() {
     };
     let mut env = UavIsacEnv::new(Preset::EfficientRanked.world(), Ablation::None).unwrap();
     env.reset_with(sc, Task::default()).unwrap();
-    assert_eq!(env.allocation_rank(), Some([2, 1, 0]));
+    assert_eq!(env.allocation_rank([0.0; 3]), Some([2, 1, 0]));
     let all_to_best = env.decode_action(&[0.0, 0.0, 0.0, 1.0, 1.0, -1.0, -1.0]);
     assert!(all_to_best.beta[2] > 0.999_999, "{:?}", all_to_best.beta);
     let second = env.decode_action(&[0.0, 0.0, 0.0, 1.0, -1.0, 1.0, -1.0]);
@@ -435,7 +435,61 @@ fn channel_rank_allocation_reads_a4_as_the_best_channel_cu() {
         );
     }
     // Every other preset keeps the spec's order.
-    assert_eq!(radio.allocation_rank(), None);
+    assert_eq!(radio.allocation_rank([0.0; 3]), None);
+}
+
+#[test]
+fn next_rank_allocation_reads_a4_as_the_best_channel_cu_where_the_step_ends() {
+    // At rest 2 m left of the midpoint between CU0 (400, 500) and CU1 (600, 500): CU0 has the
+    // better channel at q_t; full speed along +x moves the UAV a_max · dt = 5 m, past the
+    // midpoint, where CU1's channel is the better one and the rates are computed.
+    let sc = Scenario {
+        cus: [[400.0, 500.0], [600.0, 500.0], [100.0, 100.0]],
+        start: [498.0, 500.0, 100.0],
+        ..hand_scenario()
+    };
+    let east = [40.0, 0.0, 0.0];
+    let mut now = UavIsacEnv::new(Preset::EfficientTimePriced.world(), Ablation::None).unwrap();
+    now.reset_with(sc, Task::default()).unwrap();
+    let mut next =
+        UavIsacEnv::new(Preset::EfficientTimePricedNext.world(), Ablation::None).unwrap();
+    next.reset_with(sc, Task::default()).unwrap();
+    assert_eq!(now.allocation_rank(east), Some([0, 1, 2]));
+    assert_eq!(next.allocation_rank(east), Some([1, 0, 2]));
+    // At rest the UAV stays on CU0's side: the same rank either way.
+    assert_eq!(next.allocation_rank([0.0; 3]), Some([0, 1, 2]));
+    // The planner's world-axes "all to CU1" (the best where the step ends) is a4 = 1 here,
+    // the second slot under the rank at q_t.
+    let world = [1.0, 0.0, 0.0, 1.0, -1.0, 1.0, -1.0];
+    let a_next = next.action_from_world(&world);
+    let a_now = now.action_from_world(&world);
+    assert_eq!(&a_next[4..], &[1.0, -1.0, -1.0]);
+    assert_eq!(&a_now[4..], &[-1.0, 1.0, -1.0]);
+    for env in [&now, &next] {
+        let d = env.decode_action(&env.action_from_world(&world));
+        assert!(d.beta[1] > 0.999_999, "{:?}", d.beta);
+    }
+    // The constant "all to a4" with the same motion: the rate goes to CU1 under the rank at
+    // q_{t+1}, to CU0 (now the worse channel) under the rank at q_t.
+    let mut constant = a_next;
+    constant[4..].copy_from_slice(&[1.0, -1.0, -1.0]);
+    let r_next = next.step(&constant).unwrap();
+    let mut constant_now = a_now;
+    constant_now[4..].copy_from_slice(&[1.0, -1.0, -1.0]);
+    let r_now = now.step(&constant_now).unwrap();
+    assert_eq!(r_next.position_m, r_now.position_m);
+    assert!(r_next.position_m[0] > 500.0, "{:?}", r_next.position_m);
+    assert!(
+        r_next.rates_bps[1] > r_next.rates_bps[0],
+        "{:?}",
+        r_next.rates_bps
+    );
+    assert!(
+        r_now.rates_bps[0] > r_now.rates_bps[1],
+        "{:?}",
+        r_now.rates_bps
+    );
+    assert!(r_next.rates_bps[1] > r_now.rates_bps[0]);
 }
 
 #[test]
