@@ -210,6 +210,8 @@ pub enum Ranking {
     /// completion: the paper's figure is EE at a length (0.72 Mbit/J at ≤ 107.6 steps, issue
     /// 13's second goal), and under a step limit the margin, flat in the steps, picks any
     /// length under it, where this picks the most efficient, so the longest, within it.
+    /// Where no validation keeps to the limit, the one nearest to it ranks first, then those
+    /// under a bar.
     PaperPoint {
         min_completion: f64,
         min_sensing: f64,
@@ -263,7 +265,9 @@ pub const OVER_THE_STEP_LIMIT: f64 = 1e3;
 /// completed missions exceed it (or that completes none) ranks below every one within it
 /// (under [`Ranking::FrontierMargin`] and [`Ranking::PaperPoint`]: every one within it at
 /// the same completion floor): its first component is lowered by 2, below any completion
-/// rate (under those two its margin or EE by [`OVER_THE_STEP_LIMIT`]).
+/// rate (under those two its margin or EE by [`OVER_THE_STEP_LIMIT`]; under
+/// [`Ranking::PaperPoint`] the steps it is over the limit by take the EE's place, and one
+/// under a service bar is lowered by that once more).
 pub fn score(s: &EvalSummary, max_steps: f64, ranking: &Ranking) -> [f64; 3] {
     let over = max_steps > 0.0 && s.mean_steps_completed.is_none_or(|n| n > max_steps);
     let lowered = if over { 2.0 } else { 0.0 };
@@ -297,12 +301,21 @@ pub fn score(s: &EvalSummary, max_steps: f64, ranking: &Ranking) -> [f64; 3] {
             min_rate,
         } => [
             s.completion_rate.min(*min_completion),
-            s.mean_ee_completed_mbit_per_j.unwrap_or(-1e9)
-                - if over || !serves(s, *min_sensing, *min_rate) {
-                    OVER_THE_STEP_LIMIT
-                } else {
-                    0.0
-                },
+            match (s.mean_ee_completed_mbit_per_j, s.mean_steps_completed) {
+                (Some(ee), Some(steps)) => {
+                    // Over the limit, the EE of a longer mission is not the paper's figure:
+                    // the nearest to the limit first (the EE picked the longest of them).
+                    let within = if over { max_steps - steps } else { ee };
+                    within
+                        - if over { OVER_THE_STEP_LIMIT } else { 0.0 }
+                        - if serves(s, *min_sensing, *min_rate) {
+                            0.0
+                        } else {
+                            OVER_THE_STEP_LIMIT
+                        }
+                }
+                _ => -1e9,
+            },
             s.completion_rate,
         ],
     }
@@ -452,9 +465,15 @@ mod tests {
         let long = served(1.0, 0.752, 107.0);
         assert!(score(&short, 108.0, &margin) > score(&long, 108.0, &margin));
         assert!(score(&long, 108.0, &paper) > score(&short, 108.0, &paper));
-        // Over the limit: below the shorter one whatever its EE.
+        // Over the limit: below the shorter one whatever its EE; among those over it, the
+        // nearest to it first, whatever their EE.
         let over = served(1.0, 0.80, 109.0);
         assert!(score(&short, 108.0, &paper) > score(&over, 108.0, &paper));
+        let further = served(1.0, 0.85, 111.0);
+        assert!(score(&over, 108.0, &paper) > score(&further, 108.0, &paper));
+        let mut unsensed_over = served(1.0, 0.80, 108.5);
+        unsensed_over.sensing_satisfaction = Some(0.9);
+        assert!(score(&further, 108.0, &paper) > score(&unsensed_over, 108.0, &paper));
         // Under the sensing bar: the same.
         let mut unsensed = served(1.0, 0.80, 106.0);
         unsensed.sensing_satisfaction = Some(0.9);

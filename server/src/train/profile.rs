@@ -50,7 +50,8 @@ pub struct RunConfig {
     /// margin over the planner frontier flown on the same validation scenarios at the
     /// actor's own steps: issue 13's measure, judged on the validation set only) or
     /// `paper_point` (as `frontier_margin`, then EE on completed missions instead of the
-    /// margin: the paper's EE at a length, issue 13's second goal).
+    /// margin: the paper's EE at a length, issue 13's second goal; over the limit the
+    /// nearest to it first).
     pub validation_rank: ValidationRank,
     /// With `validation_rank = "frontier_margin"` or `"paper_point"`: the completion rate (a fraction) at which
     /// validations tie on completion and the margin decides (issue 13 asks ≥ 95 %).
