@@ -7,6 +7,8 @@
 //! actor loses on its radio from what it loses on its path (longer, no hover). Two more rows
 //! take one part of the planner's radio each (the sensing split a3, or the user allocation
 //! a4 … a6) and leave the rest of the actor's action as it is: which part of the radio costs.
+//! A last table splits the best-CU share by whether the best CU changes during the step (one
+//! CU's channel overtakes another's between q_t and q_{t+1}, where the rates are computed).
 //!
 //! `cargo run --release -p onboard --example ee_breakdown -- ACTOR.safetensors [N] [PRESET]`
 //! (N test scenarios, 200; PRESET: the one the file records, else `paper`). `EE_SET=validation`
@@ -36,6 +38,14 @@ struct Acc {
     speed_mps: f64,
     altitude_m: f64,
     slow_steps: f64,
+    /// Steps on which the CU with the best channel at q_{t+1} (where the rates are
+    /// computed) is not the best at q_t (one CU's channel overtakes another's during the
+    /// step), the best-CU share summed over them, and the communication power (W) not given
+    /// to the best CU, summed over those steps and over all steps.
+    overtaken_steps: f64,
+    overtaken_best_share: f64,
+    overtaken_lost_comm_w: f64,
+    lost_comm_w: f64,
     /// Σ over episodes of the return discounted at γ = 0.95 from the start (the training
     /// reward of the preset, final curriculum).
     discounted_return: f64,
@@ -118,10 +128,19 @@ fn fly(
                 Pilot::Planner(p) => p.act(&env),
             };
             let dec = env.decode_action(&a);
+            let best_before = best_index(&env.channel_gains_at(env.state().position_m));
             let s = env.step(&a)?;
             let q = s.position_m;
             // Best channel at the new position (where the rates are computed).
-            acc.best_cu_share += dec.beta[best_index(&env.channel_gains_at(q))];
+            let best = best_index(&env.channel_gains_at(q));
+            acc.best_cu_share += dec.beta[best];
+            let lost_w = (1.0 - dec.beta[best]) * dec.p_comm_w;
+            acc.lost_comm_w += lost_w;
+            if best != best_before {
+                acc.overtaken_steps += 1.0;
+                acc.overtaken_best_share += dec.beta[best];
+                acc.overtaken_lost_comm_w += lost_w;
+            }
             // 3-D distance to the tracked target (∞ without one).
             let target_m = s.tracked.map_or(f64::INFINITY, |k| {
                 let t = sc.targets[k as usize];
@@ -242,6 +261,7 @@ fn main() -> anyhow::Result<()> {
         "sens pen"
     );
     let mut parts = Vec::new();
+    let mut overtaken = Vec::new();
     for (name, mut pilot) in [
         ("actor", Pilot::Actor(Box::new(policy))),
         (
@@ -280,6 +300,21 @@ fn main() -> anyhow::Result<()> {
         ),
     ] {
         let a = fly(&mut pilot, preset, set, n, gamma)?;
+        overtaken.push((
+            name,
+            [
+                100.0 * a.overtaken_steps / a.steps,
+                100.0 * a.overtaken_best_share / a.overtaken_steps.max(1.0),
+                100.0 * (a.best_cu_share - a.overtaken_best_share)
+                    / (a.steps - a.overtaken_steps).max(1.0),
+                // Undefined where next to nothing is lost (a mean under 1 mW a step).
+                if a.lost_comm_w / a.steps < 1e-3 {
+                    f64::NAN
+                } else {
+                    100.0 * a.overtaken_lost_comm_w / a.lost_comm_w
+                },
+            ],
+        ));
         parts.push((
             name,
             [
@@ -373,6 +408,29 @@ fn main() -> anyhow::Result<()> {
          windows (counted by the metric, not paid); energy: η* · E; idle sens: the price on \
          sensing power where no service can happen; time: μ per step; speed: EE+speed less \
          the EE term (λ_spd · R_spd); Mbit/ep, kJ/ep: bits and energy per episode"
+    );
+    // Where the allocation misses: the steps on which the best CU changes during the step.
+    println!();
+    println!(
+        "{:<26} {:>9} {:>11} {:>11} {:>11}",
+        "best CU overtaken", "steps", "best there", "elsewhere", "lost there"
+    );
+    for (name, o) in &overtaken {
+        let lost = if o[3].is_nan() {
+            "-".to_string()
+        } else {
+            format!("{:.1}%", o[3])
+        };
+        println!(
+            "{:<26} {:>8.1}% {:>10.1}% {:>10.1}% {:>11}",
+            name, o[0], o[1], o[2], lost
+        );
+    }
+    println!(
+        "steps: share of the steps on which the CU with the best channel at q_{{t+1}} (where the \
+         rates are computed) is not the best at q_t; best there / elsewhere: the best-CU share \
+         on those steps / on the others; lost there: their share of all the communication power \
+         not given to the best CU (-: under 1 mW a step lost in all)"
     );
     Ok(())
 }
