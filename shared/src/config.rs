@@ -202,7 +202,8 @@ pub enum Preset {
     /// overtakes another's during the step. On step 26's actors (`ee_breakdown`, 200
     /// validation scenarios, 2026-12-24) those 2.6 % of the steps held 83 % of the
     /// communication power not given to the best CU, and the planner's allocation on the
-    /// actor's own actions was worth +0.0015 Mbit/J.
+    /// actor's own actions raised its pooled EE from 0.722 to 0.724 Mbit/J. Through the main
+    /// job (README "Making it learn", step 27) the clones' margin went from +0.020 to +0.023.
     EfficientTimePricedNext,
 }
 
