@@ -56,6 +56,16 @@ fn bench_step(c: &mut Criterion) {
             "step_efficient_near_sensing_preset",
             Preset::EfficientNearSensing.world(),
         ),
+        // `reference` to step 27, and since (the rank at q_{t+1}: one motion preview per
+        // decode in place of nothing).
+        (
+            "step_efficient_time_priced_preset",
+            Preset::EfficientTimePriced.world(),
+        ),
+        (
+            "step_efficient_time_priced_next_preset",
+            Preset::EfficientTimePricedNext.world(),
+        ),
     ] {
         let mut env = UavIsacEnv::new(cfg, Ablation::None).unwrap();
         let mut episode = 0u64;

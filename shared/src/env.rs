@@ -503,14 +503,7 @@ impl UavIsacEnv {
     /// Spec §3.1. Non-finite components count as 0 and values are saturated to [−1, 1],
     /// as an actuator would; the trace interface rejects such input before it gets here.
     pub fn decode_action(&self, action: &Action) -> DecodedAction {
-        let mut a = [0.0; ACT_DIM];
-        for (dst, &src) in a.iter_mut().zip(action) {
-            *dst = if src.is_finite() {
-                src.clamp(-1.0, 1.0)
-            } else {
-                0.0
-            };
-        }
+        let a: Action = action.map(saturated);
         let k = &self.cfg.kinematics;
         // (forward, left) in the tracked node's frame → world axes; the paper's presets skip
         // the bearing search on this hot path.
@@ -567,14 +560,14 @@ impl UavIsacEnv {
     /// The velocity command of a world-axes action `world` (spec §3.1, as
     /// [`UavIsacEnv::decode_action`] reads a0 … a2 without a frame).
     fn world_velocity_command(&self, world: &Action) -> [f64; 3] {
-        let a = |i: usize| {
-            if world[i].is_finite() {
-                world[i].clamp(-1.0, 1.0)
-            } else {
-                0.0
-            }
-        };
-        velocity_command(&self.cfg.kinematics, [a(0), a(1), a(2)])
+        velocity_command(
+            &self.cfg.kinematics,
+            [
+                saturated(world[0]),
+                saturated(world[1]),
+                saturated(world[2]),
+            ],
+        )
     }
 
     /// The CUs in the order an action's allocation logits a4 … a6 are read for the (world
@@ -1149,6 +1142,17 @@ pub fn observation_bounds(cfg: &WorldConfig) -> [(f32, f32); OBS_DIM] {
         };
     }
     b
+}
+
+/// An action component as step 1 reads it: non-finite counts as 0, the rest saturated to
+/// [−1, 1].
+#[inline]
+fn saturated(x: f64) -> f64 {
+    if x.is_finite() {
+        x.clamp(-1.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 /// Step 1's velocity command from saturated motion actions (world axes): a · (V_max, V_max,
