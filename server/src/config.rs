@@ -560,13 +560,11 @@ impl LearnerConfig {
         } else {
             "bc_radio_weight"
         };
-        if self.behaviour_cloning() && self.algorithm != Algorithm::Sac {
+        if self.behaviour_cloning() && self.algorithm == Algorithm::Ppo {
             return bad(
                 bc_field,
-                format!(
-                    "the behaviour-cloning term is a SAC option; algorithm `{}` takes only 0",
-                    self.algorithm.as_str()
-                ),
+                "the behaviour-cloning term is an off-policy option (sac, td3, ddpg); \
+                 algorithm `ppo` takes only 0",
             );
         }
         if self.behaviour_cloning() && self.demo_fraction == 0.0 {
@@ -668,7 +666,7 @@ mod tests {
             ("bc_weight = 1.0", "bc_weight"),
             ("bc_radio_weight = 2.0", "bc_radio_weight"),
             (
-                "algorithm = \"td3\"\ndemo_fraction = 0.25\nbc_radio_weight = 1.0",
+                "algorithm = \"ppo\"\ndemo_fraction = 0.25\nbc_radio_weight = 1.0",
                 "bc_radio_weight",
             ),
             (
@@ -676,7 +674,7 @@ mod tests {
                 "bc_radio_weight",
             ),
             (
-                "algorithm = \"td3\"\ndemo_fraction = 0.25\nbc_weight = 1.0",
+                "algorithm = \"ppo\"\ndemo_fraction = 0.25\nbc_weight = 1.0",
                 "bc_weight",
             ),
         ] {

@@ -137,14 +137,7 @@ pub struct Sac {
     target_entropy: f64,
     use_floor: bool,
     reward_head: RewardHead,
-    /// Any β_i > 0.
-    bc_on: bool,
-    /// β_i per action dimension, `[1, 7]`: `bc_weight` on the flight, `bc_radio_weight` (or
-    /// `bc_weight`) on the radio.
-    bc_weights: Tensor,
-    /// `bc_weights` with the flight's β set to 0: radio-label rows (`Batch::radio_only`).
-    bc_radio_only_weights: Tensor,
-    bc_q_filter: bool,
+    cloning: CloningTerm,
     device: Device,
     actor: Actor,
     critic: TwinCritic,
@@ -183,10 +176,7 @@ impl Sac {
             target_entropy: cfg.target_entropy,
             use_floor: cfg.use_alpha_floor,
             reward_head: cfg.reward_head,
-            bc_on: cfg.behaviour_cloning(),
-            bc_weights: bc_weight_row(cfg.bc_weight, cfg, device),
-            bc_radio_only_weights: bc_weight_row(0.0, cfg, device),
-            bc_q_filter: cfg.bc_q_filter,
+            cloning: CloningTerm::new(cfg, device),
             device,
             actor_opt: Adam::new(&actor.p.flat, cfg.lr),
             critic_opt: Adam::new(&critic.p.flat, cfg.lr),
@@ -318,39 +308,12 @@ impl Learner for Sac {
         };
         let mut pi_loss = actor_loss(&pi.log_prob, &q_pi, alpha);
         // 3b. Behaviour cloning on the batch's demonstration rows (the last `demos`).
-        let (bc, accepted) = if self.bc_on && batch.demos > 0 {
-            let (at, k) = (n - batch.demos, batch.demos);
-            let rows = |x: &Tensor| x.narrow(0, at, k);
-            let (q_demo, q_pi_min, scale) = tch::no_grad(|| {
-                let q_pi_min = q_pi[0].minimum(&q_pi[1]);
-                (
-                    rows(&q[0].minimum(&q[1])).detach(),
-                    rows(&q_pi_min),
-                    q_pi_min.abs().mean(Kind::Float),
-                )
-            });
-            // Radio-label rows last: their flight is the actor's own, not cloned.
-            let r = batch.radio_only.clamp(0, k);
-            let weights = if r > 0 {
-                Tensor::cat(
-                    &[
-                        self.bc_weights.expand([k - r, ACT_DIM], false),
-                        self.bc_radio_only_weights.expand([r, ACT_DIM], false),
-                    ],
-                    0,
-                )
-            } else {
-                self.bc_weights.shallow_clone()
-            };
-            let (bc, accepted) = bc_loss(
-                &rows(&pi_mean).tanh(),
-                &rows(&batch.action()),
-                &q_demo,
-                &q_pi_min,
-                self.bc_q_filter,
-                &weights,
-                &scale,
-            );
+        let (bc, accepted) = if self.cloning.active(batch) {
+            let (q_data, q_pi_min) =
+                tch::no_grad(|| (q[0].minimum(&q[1]), q_pi[0].minimum(&q_pi[1])));
+            let (bc, accepted) = self
+                .cloning
+                .loss(batch, &pi_mean.tanh(), &q_data, &q_pi_min);
             pi_loss = pi_loss + &bc;
             (Some(bc), Some(accepted))
         } else {
@@ -493,6 +456,78 @@ impl Learner for Sac {
         self.updates = meta.updates;
         self.noise_rng = Rng::from_state(meta.noise_rng);
         Ok(())
+    }
+}
+
+/// The behaviour-cloning term of an off-policy actor loss (SAC's, TD3's and DDPG's, one
+/// definition): [`bc_loss`] on a batch's demonstration rows, the last [`Batch::demos`], of
+/// which the last [`Batch::radio_only`] are radio labels whose flight is not cloned.
+#[derive(Debug)]
+pub struct CloningTerm {
+    /// Any β_i > 0.
+    on: bool,
+    /// β_i per action dimension, `[1, 7]`: `bc_weight` on the flight, `bc_radio_weight` (or
+    /// `bc_weight`) on the radio.
+    weights: Tensor,
+    /// `weights` with the flight's β set to 0: radio-label rows.
+    radio_only_weights: Tensor,
+    q_filter: bool,
+}
+
+impl CloningTerm {
+    /// The term `cfg` asks for (`bc_weight`, `bc_radio_weight`, `bc_q_filter`).
+    pub fn new(cfg: &LearnerConfig, device: Device) -> Self {
+        Self {
+            on: cfg.behaviour_cloning(),
+            weights: bc_weight_row(cfg.bc_weight, cfg, device),
+            radio_only_weights: bc_weight_row(0.0, cfg, device),
+            q_filter: cfg.bc_q_filter,
+        }
+    }
+
+    /// Whether the term applies to `batch`: on, and the batch holds demonstration rows.
+    pub fn active(&self, batch: &Batch) -> bool {
+        self.on && batch.demos > 0
+    }
+
+    /// `(loss, share of the demonstration rows cloned)` for the actor's deterministic action
+    /// `action` on every row of `batch` (`[B, 7]`, with autograd), the critics' value of the
+    /// batch's own actions `q_data` and of the actor's `q_pi` (`[B, 1]`, no autograd; the
+    /// Q-filter compares them, and `mean|q_pi|` over the batch scales the term). Call only
+    /// when [`Self::active`].
+    pub fn loss(
+        &self,
+        batch: &Batch,
+        action: &Tensor,
+        q_data: &Tensor,
+        q_pi: &Tensor,
+    ) -> (Tensor, Tensor) {
+        let n = action.size()[0];
+        let k = batch.demos.clamp(1, n);
+        let rows = |x: &Tensor| x.narrow(0, n - k, k);
+        let scale = q_pi.abs().mean(Kind::Float);
+        // Radio-label rows last: their flight is the actor's own, not cloned.
+        let r = batch.radio_only.clamp(0, k);
+        let weights = if r > 0 {
+            Tensor::cat(
+                &[
+                    self.weights.expand([k - r, ACT_DIM], false),
+                    self.radio_only_weights.expand([r, ACT_DIM], false),
+                ],
+                0,
+            )
+        } else {
+            self.weights.shallow_clone()
+        };
+        bc_loss(
+            &rows(action),
+            &rows(&batch.action()),
+            &rows(q_data),
+            &rows(q_pi),
+            self.q_filter,
+            &weights,
+            &scale,
+        )
     }
 }
 

@@ -12,12 +12,19 @@
 //!    gradient, minimise `−E[Q_φ1(s, μ_θ(s))]` through the updated critic (frozen), then
 //!    the soft target updates `θ̂ ← τθ + (1 − τ)θ̂`, `φ̂ ← τφ + (1 − τ)φ̂`.
 //!
+//! With `bc_weight` / `bc_radio_weight` > 0 the actor's loss in step 4 adds SAC's
+//! behaviour-cloning term on the batch's demonstration rows ([`super::sac::CloningTerm`],
+//! scaled by `mean|Q_φ1(s, μ_θ(s))|`): TD3+BC (Fujimoto and Gu, NeurIPS 2021,
+//! arXiv:2106.06860) with α = 1 / β, so a learner beside CG-SAC can take the same
+//! demonstrations.
+//!
 //! Exploration is the daemons' (`ExplorationMode::MeanPlusNoise`: `clip(μ(s) + N(0, σ²))`),
 //! so the learner only publishes μ_θ (`HeadKind::Deterministic`, 7 outputs).
 
 use serde::{Deserialize, Serialize};
 use tch::{Device, Kind, Tensor};
 
+use super::sac::CloningTerm;
 use super::{ActorParams, Learner, LearnerError, LearnerState, UpdateStats};
 use crate::config::LearnerConfig;
 use crate::nets::{ACT_DIM, Actor, TwinCritic};
@@ -99,6 +106,11 @@ pub struct Td3 {
     noise: Vec<f32>,
     updates: u64,
     last_actor_loss: f64,
+    cloning: CloningTerm,
+    /// The last policy step's cloning term and the share of demonstration rows it cloned
+    /// (for the log; not checkpointed: a resumed run reports 0 until its next policy step).
+    last_bc_loss: f64,
+    last_demo_accepted: Option<f64>,
 }
 
 impl Td3 {
@@ -143,6 +155,9 @@ impl Td3 {
             noise: Vec::new(),
             updates: 0,
             last_actor_loss: 0.0,
+            cloning: CloningTerm::new(cfg, device),
+            last_bc_loss: 0.0,
+            last_demo_accepted: None,
         }
     }
 
@@ -243,14 +258,22 @@ impl Learner for Td3 {
                 .critic
                 .forward_all(&Tensor::cat(&[&obs, &a], 1))
                 .swap_remove(0);
-            let loss = -q1.mean(Kind::Float);
+            let mut loss = -q1.mean(Kind::Float);
+            // TD3+BC on the demonstration rows, against Q1 as the policy gradient uses it.
+            let bc = self.cloning.active(batch).then(|| {
+                let (q_data, q_pi) = tch::no_grad(|| (q[0].detach(), q1.detach()));
+                self.cloning.loss(batch, &a, &q_data, &q_pi)
+            });
+            if let Some((l, _)) = &bc {
+                loss = loss + l;
+            }
             let grads = Tensor::f_run_backward(&[&loss], &self.actor.p.params, false, false);
             self.critic.p.set_trainable(true);
             let g = self.actor.p.flat_grad(&grads?);
             self.actor_opt.step(&mut self.actor.p.flat, &g);
             self.actor_target.soft_update_from(&self.actor, self.tau);
             self.target.soft_update_from(&self.critic, self.tau);
-            Some(loss)
+            Some((loss, bc))
         } else {
             None
         };
@@ -258,8 +281,11 @@ impl Learner for Td3 {
         // One device → host copy for every scalar of the update.
         let mut parts: Vec<Tensor> = losses.iter().map(|l| l.shallow_clone()).collect();
         parts.extend(q.iter().map(|qc| qc.mean(Kind::Float)));
-        if let Some(l) = &actor_loss {
+        if let Some((l, bc)) = &actor_loss {
             parts.push(l.shallow_clone());
+            if let Some((b, accepted)) = bc {
+                parts.extend([b.shallow_clone(), accepted.shallow_clone()]);
+            }
         }
         let s = Vec::<f64>::try_from(
             &tch::no_grad(|| Tensor::stack(&parts, 0))
@@ -267,14 +293,19 @@ impl Learner for Td3 {
                 .to_device(Device::Cpu),
         )?;
         let c = q.len();
-        if actor_loss.is_some() {
+        if let Some((_, bc)) = &actor_loss {
             self.last_actor_loss = s[2 * c];
+            (self.last_bc_loss, self.last_demo_accepted) = match bc {
+                Some(_) => (s[2 * c + 1], Some(s[2 * c + 2])),
+                None => (0.0, None),
+            };
         }
         let (l1, q1) = (s[0], s[c]);
         let (l2, q2) = if c > 1 { (s[1], s[c + 1]) } else { (l1, q1) };
         for (what, v) in [
             ("critic loss", l1 + l2),
             ("actor loss", self.last_actor_loss),
+            ("behaviour-cloning loss", self.last_bc_loss),
         ] {
             if !v.is_finite() {
                 return Err(LearnerError::NonFinite {
@@ -289,6 +320,8 @@ impl Learner for Td3 {
             actor_loss: self.last_actor_loss,
             qf1_mean: q1,
             qf2_mean: q2,
+            bc_loss: self.last_bc_loss,
+            demo_accepted: self.last_demo_accepted,
             update: self.updates,
             ..UpdateStats::default()
         })
@@ -354,7 +387,7 @@ impl Learner for Td3 {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::replay::Replay;
+    use crate::replay::{Batch, Replay};
 
     fn t(v: &[f32], shape: &[i64]) -> Tensor {
         Tensor::from_slice(v).view(shape)
@@ -481,6 +514,65 @@ pub(crate) mod tests {
             before > 0.4 && after < 0.25,
             "mean |μ(s) − a*|: {before} → {after}"
         );
+    }
+
+    /// TD3+BC and DDPG+BC: the bandit above (best action +0.5), a quarter of every batch from
+    /// demonstrations that all take −0.5, cloned with β = 200 and no Q-filter. The states are
+    /// alike, so μ settles where the two pulls balance: with `mean|Q| ≈ 7 (0.5 − a)²` and a
+    /// quarter of the rows cloned, `(β / 4)(0.5 − a)(a + 0.5) = 1`, a ≈ −0.48 (without the
+    /// term +0.5, `learns_a_one_step_bandit`). The log gets the term and the share cloned on
+    /// every policy step.
+    #[test]
+    fn cloning_pulls_the_deterministic_actor_to_the_demonstrations() {
+        for variant in ["td3", "ddpg"] {
+            let cfg = LearnerConfig {
+                lr: 1e-3,
+                hidden: 64,
+                demo_fraction: 0.25,
+                bc_weight: 200.0,
+                bc_q_filter: false,
+                ..small_cfg()
+            };
+            let mut learner = match variant {
+                "td3" => Td3::new(&cfg, Device::Cpu),
+                _ => super::super::ddpg::new(&cfg, Device::Cpu),
+            };
+            let reward = |a: &[f32; 7]| -a.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f32>();
+            let mut rng = Rng::new(13);
+            let (mut replay, mut demos) = (Replay::new(4096), Replay::new(1024));
+            for i in 0..5120 {
+                let mut o = [0.0f32; 22];
+                rng.fill_normal(&mut o);
+                let mut a = [-0.5f32; 7];
+                if i < 4096 {
+                    rng.fill_uniform(&mut a, -1.0, 1.0);
+                    replay.push(&o, &a, reward(&a), &o, true, 0).unwrap();
+                } else {
+                    demos.push(&o, &a, reward(&a), &o, true, 0).unwrap();
+                }
+            }
+            let (mut buf, mut demo_buf) = (Vec::new(), Vec::new());
+            for _ in 0..2000 {
+                replay.sample_rows(&mut rng, 96, &mut buf);
+                demos.sample_rows(&mut rng, 32, &mut demo_buf);
+                buf.extend_from_slice(&demo_buf);
+                let mut b = Batch::from_rows(&buf, Device::Cpu);
+                b.demos = 32;
+                let s = learner.update(&b).unwrap();
+                if learner.updates() % u64::from(learner.variant().policy_delay) == 0 {
+                    assert!(s.bc_loss.is_finite() && s.bc_loss > 0.0, "{variant}: {s:?}");
+                    assert_eq!(s.demo_accepted, Some(1.0), "{variant}");
+                }
+            }
+            let mut o = vec![0.0f32; 32 * 22];
+            rng.fill_normal(&mut o);
+            let a = vals(&learner.actor.mean_action(&t(&o, &[32, 22])));
+            let mean = a.iter().sum::<f32>() / a.len() as f32;
+            assert!(
+                mean < -0.3,
+                "{variant}: mean action {mean}, demonstrations −0.5"
+            );
+        }
     }
 
     #[test]
