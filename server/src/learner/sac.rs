@@ -542,7 +542,7 @@ fn bc_weight_row(flight: f64, cfg: &LearnerConfig, device: Device) -> Tensor {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::replay::{Batch, Replay};
 
@@ -850,6 +850,21 @@ mod tests {
         assert!((l.double_value(&[]) - 0.75).abs() < 1e-6);
     }
 
+    /// A batch of 96 replay rows and, last, 32 demonstration rows (`Batch::demos` = 32).
+    pub(crate) fn mixed_batch(
+        replay: &Replay,
+        demos: &Replay,
+        rng: &mut Rng,
+        (buf, demo_buf): &mut (Vec<f32>, Vec<f32>),
+    ) -> Batch {
+        replay.sample_rows(rng, 96, buf);
+        demos.sample_rows(rng, 32, demo_buf);
+        buf.extend_from_slice(demo_buf);
+        let mut b = Batch::from_rows(buf, Device::Cpu);
+        b.demos = 32;
+        b
+    }
+
     /// The one-step bandit `r = −Σ_i (a_i − 0.5)²` with a quarter of each batch from
     /// demonstrations that all take `demo_action` (radio labels, `Batch::radio_only`, with
     /// `radio_only`); the mean action over fresh states, of the flight (a0 … a2) and of the
@@ -885,14 +900,10 @@ mod tests {
             ..small_cfg()
         };
         let mut sac = Sac::new(&cfg, Device::Cpu);
-        let (mut buf, mut demo_buf) = (Vec::new(), Vec::new());
+        let mut bufs = (Vec::new(), Vec::new());
         let mut accepted = 0.0;
         for _ in 0..1500 {
-            r.sample_rows(&mut rng, 96, &mut buf);
-            demos.sample_rows(&mut rng, 32, &mut demo_buf);
-            buf.extend_from_slice(&demo_buf);
-            let mut b = Batch::from_rows(&buf, Device::Cpu);
-            b.demos = 32;
+            let mut b = mixed_batch(&r, &demos, &mut rng, &mut bufs);
             b.radio_only = if radio_only { 32 } else { 0 };
             let s = sac.update(&b).unwrap();
             accepted = s.demo_accepted.unwrap();

@@ -387,7 +387,7 @@ impl Learner for Td3 {
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::replay::{Batch, Replay};
+    use crate::replay::Replay;
 
     fn t(v: &[f32], shape: &[i64]) -> Tensor {
         Tensor::from_slice(v).view(shape)
@@ -551,13 +551,9 @@ pub(crate) mod tests {
                     demos.push(&o, &a, reward(&a), &o, true, 0).unwrap();
                 }
             }
-            let (mut buf, mut demo_buf) = (Vec::new(), Vec::new());
+            let mut bufs = (Vec::new(), Vec::new());
             for _ in 0..2000 {
-                replay.sample_rows(&mut rng, 96, &mut buf);
-                demos.sample_rows(&mut rng, 32, &mut demo_buf);
-                buf.extend_from_slice(&demo_buf);
-                let mut b = Batch::from_rows(&buf, Device::Cpu);
-                b.demos = 32;
+                let b = super::super::sac::tests::mixed_batch(&replay, &demos, &mut rng, &mut bufs);
                 let s = learner.update(&b).unwrap();
                 if learner.updates() % u64::from(learner.variant().policy_delay) == 0 {
                     assert!(s.bc_loss.is_finite() && s.bc_loss > 0.0, "{variant}: {s:?}");
