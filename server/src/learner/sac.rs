@@ -311,9 +311,9 @@ impl Learner for Sac {
         let (bc, accepted) = if self.cloning.active(batch) {
             let (q_data, q_pi_min) =
                 tch::no_grad(|| (q[0].minimum(&q[1]), q_pi[0].minimum(&q_pi[1])));
-            let (bc, accepted) = self
-                .cloning
-                .loss(batch, &pi_mean.tanh(), &q_data, &q_pi_min);
+            // tanh on the demonstration rows only: the rest of the batch is not cloned.
+            let action = CloningTerm::demo_rows(batch, &pi_mean).tanh();
+            let (bc, accepted) = self.cloning.loss(batch, &action, &q_data, &q_pi_min);
             pi_loss = pi_loss + &bc;
             (Some(bc), Some(accepted))
         } else {
@@ -490,11 +490,18 @@ impl CloningTerm {
         self.on && batch.demos > 0
     }
 
+    /// The demonstration rows of a per-row tensor of `batch` (`[B, …]` → `[D, …]`).
+    pub fn demo_rows(batch: &Batch, x: &Tensor) -> Tensor {
+        let n = x.size()[0];
+        let k = batch.demos.clamp(1, n);
+        x.narrow(0, n - k, k)
+    }
+
     /// `(loss, share of the demonstration rows cloned)` for the actor's deterministic action
-    /// `action` on every row of `batch` (`[B, 7]`, with autograd), the critics' value of the
-    /// batch's own actions `q_data` and of the actor's `q_pi` (`[B, 1]`, no autograd; the
-    /// Q-filter compares them, and `mean|q_pi|` over the batch scales the term). Call only
-    /// when [`Self::active`].
+    /// on the demonstration rows `action` (`[D, 7]`, [`Self::demo_rows`], with autograd), the
+    /// critics' value of the batch's own actions `q_data` and of the actor's `q_pi` on every
+    /// row (`[B, 1]`, no autograd; the Q-filter compares them, and `mean|q_pi|` over the
+    /// batch scales the term). Call only when [`Self::active`].
     pub fn loss(
         &self,
         batch: &Batch,
@@ -502,9 +509,8 @@ impl CloningTerm {
         q_data: &Tensor,
         q_pi: &Tensor,
     ) -> (Tensor, Tensor) {
-        let n = action.size()[0];
-        let k = batch.demos.clamp(1, n);
-        let rows = |x: &Tensor| x.narrow(0, n - k, k);
+        let rows = |x: &Tensor| Self::demo_rows(batch, x);
+        let k = action.size()[0];
         let scale = q_pi.abs().mean(Kind::Float);
         // Radio-label rows last: their flight is the actor's own, not cloned.
         let r = batch.radio_only.clamp(0, k);
@@ -520,7 +526,7 @@ impl CloningTerm {
             self.weights.shallow_clone()
         };
         bc_loss(
-            &rows(action),
+            action,
             &rows(&batch.action()),
             &rows(q_data),
             &rows(q_pi),

@@ -262,7 +262,8 @@ impl Learner for Td3 {
             // TD3+BC on the demonstration rows, against Q1 as the policy gradient uses it.
             let bc = self.cloning.active(batch).then(|| {
                 let (q_data, q_pi) = tch::no_grad(|| (q[0].detach(), q1.detach()));
-                self.cloning.loss(batch, &a, &q_data, &q_pi)
+                let action = CloningTerm::demo_rows(batch, &a);
+                self.cloning.loss(batch, &action, &q_data, &q_pi)
             });
             if let Some((l, _)) = &bc {
                 loss = loss + l;
