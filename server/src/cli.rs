@@ -56,6 +56,25 @@ pub enum Command {
         #[arg(long)]
         regenerate: Option<String>,
     },
+    /// Print a profile resolved (its `extends` chain and `--set` lines) as TOML, or one value.
+    Config {
+        /// Profile: a NAME in deploy/profiles/ or a path to a TOML file.
+        #[arg(long)]
+        profile: PathBuf,
+        /// Override one key, `section.key=value` (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Print only this dotted key's value, e.g. `run.time_budget_s`.
+        #[arg(long, value_name = "KEY")]
+        get: Option<String>,
+    },
+    /// Runs of several seeds side by side: their trained actors' test flights
+    /// (`RUN/eval-trained.jsonl`), then one `seeds: n=… …_mean=… …_min=…` line.
+    Seeds {
+        /// Run folder; repeat for each seed.
+        #[arg(long = "run", required = true)]
+        runs: Vec<PathBuf>,
+    },
     /// Write the actor of a checkpoint as the safetensors file `onboard fly --weights` reads.
     Export {
         /// Checkpoint directory (as written by the learner, e.g. the `--resume` folder).
@@ -71,9 +90,12 @@ pub enum Command {
 pub struct TrainArgs {
     #[command(flatten)]
     pub fleet: proto::link::FleetArgs,
-    /// Training profile (TOML: [run], [learner], [curriculum], [task]); see deploy/profiles/.
+    /// Training profile: a NAME in deploy/profiles/ or a path to a TOML file.
     #[arg(long)]
     pub profile: PathBuf,
+    /// Override one profile key, `section.key=value` (repeatable; typed by the schema).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
     /// Run folder for metrics.jsonl, checkpoint/ and actor.safetensors.
     #[arg(long)]
     pub out: PathBuf,

@@ -66,7 +66,7 @@ pub fn frontier_ee(points: &[FrontierPoint], steps: f64) -> Option<f64> {
 }
 
 /// The summary object of an `onboard fly --json` file (its last `{"summary": …}` line).
-fn fly_summary(path: &Path) -> Result<Value, CurvesError> {
+pub(crate) fn fly_summary(path: &Path) -> Result<Value, CurvesError> {
     read_jsonl(path)?
         .into_iter()
         .rev()

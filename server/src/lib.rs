@@ -28,6 +28,7 @@ pub mod optim;
 pub mod replay;
 pub mod report;
 pub mod rng;
+pub mod seeds;
 pub mod train;
 pub mod validation;
 pub mod weights;

@@ -14,6 +14,7 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()))
         .with_writer(std::io::stderr)
+        .with_ansi(proto::cli::use_color())
         .init();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
@@ -47,7 +48,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!("{}", report.render());
         }
         Command::Train(a) => {
-            let mut profile = server::train::TrainProfile::from_file(&a.profile)?;
+            let resolved = server::train::ResolvedProfile::resolve(&a.profile, &a.sets)?;
+            let profile_header = resolved.header();
+            let mut profile = resolved.profile;
             if let Some(e) = a.episodes {
                 profile.run.episodes = e;
             }
@@ -75,6 +78,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                         .flatten()
                 }),
                 out_dir: a.out,
+                profile_header,
             };
             // Ctrl-C / SIGTERM: stop, checkpoint, export.
             let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
@@ -134,6 +138,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let path = server::curves::draw(&run)
                 .with_context(|| format!("drawing the curves of {}", run.display()))?;
             println!("curves: {}", path.display());
+        }
+        Command::Config { profile, sets, get } => {
+            let resolved = server::train::ResolvedProfile::resolve(&profile, &sets)?;
+            match get {
+                Some(key) => println!("{}", resolved.get(&key)?),
+                None => print!("{}", resolved.render()?),
+            }
+        }
+        Command::Seeds { runs } => {
+            print!("{}", server::seeds::table(&runs)?);
         }
         Command::Export { checkpoint, out } => {
             let (version, step) = server::core::export_checkpoint_actor(&checkpoint, &out)

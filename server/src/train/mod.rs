@@ -9,10 +9,12 @@
 //! the loop.
 
 mod metrics;
+mod overlay;
 mod profile;
 
 use metrics::Window;
 pub use metrics::{LagHistogram, SkippedInput, TrainSummary};
+pub use overlay::{PROFILES_DIR, ResolvedProfile, profile_path};
 pub use profile::{RunConfig, TrainProfile, ValidationRank};
 
 use crate::config::ConfigError;
@@ -95,6 +97,9 @@ pub struct TrainOptions {
     pub out_dir: PathBuf,
     /// Continue from this checkpoint folder.
     pub resume: Option<PathBuf>,
+    /// Comment lines heading the run folder's `profile.toml` (the profile chain and the
+    /// `--set` lines, [`ResolvedProfile::header`]).
+    pub profile_header: String,
 }
 
 /// `OUT/checkpoint` when it holds a checkpoint (what `--resume-existing` continues and what a
@@ -266,6 +271,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         path: profile_path.display().to_string(),
         source: Box::new(e),
     })?;
+    let profile_text = format!("{}\n{profile_text}", opts.profile_header);
     std::fs::write(&profile_path, profile_text).map_err(io(&profile_path))?;
     let mut metrics = open_log(&metrics_path)?;
     let mut validation_log = open_log(&validation_path)?;
@@ -843,6 +849,7 @@ mod overwrite_guard {
         std::fs::write(ckpt.join(crate::checkpoint::LEARNER_FILE), b"learned").unwrap();
         let opts = TrainOptions {
             profile: TrainProfile::default(),
+            profile_header: String::new(),
             link: LinkConfig::new(proto::link::Fleet::new("overwrite-guard").unwrap()),
             out_dir: dir.path().to_path_buf(),
             resume: None,

@@ -128,21 +128,9 @@ impl TrainProfile {
         Ok(p)
     }
 
+    /// A profile file with its `extends` chain resolved (see [`super::ResolvedProfile`]).
     pub fn from_file(path: &Path) -> Result<Self, TrainError> {
-        let text = std::fs::read_to_string(path).map_err(|e| TrainError::Profile {
-            path: path.display().to_string(),
-            source: Box::new(e),
-        })?;
-        Self::from_toml(&text).map_err(|e| match e {
-            TrainError::Profile { source, .. } => TrainError::Profile {
-                path: path.display().to_string(),
-                source,
-            },
-            other => TrainError::Profile {
-                path: path.display().to_string(),
-                source: Box::new(other),
-            },
-        })
+        super::ResolvedProfile::resolve(path, &[]).map(|r| r.profile)
     }
 
     pub fn validate(&self) -> Result<(), TrainError> {
