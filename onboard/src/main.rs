@@ -12,6 +12,7 @@ fn init_tracing() {
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
+        .with_ansi(proto::cli::use_color())
         .init();
 }
 

@@ -83,6 +83,7 @@
 //! # Ok(()) }
 //! ```
 pub mod actor;
+pub mod cli;
 pub mod convert;
 pub mod link;
 pub mod messages;
