@@ -128,7 +128,8 @@ for p in "${policies[@]}"; do
       cp "$path/source.txt" "$dir/source.txt"
     else
       # Runs from before run.sh wrote source.txt: what their folder name says.
-      base=$(basename "$path" | sed 's/-[0-9]\{8\}-[0-9]\{6\}$//')
+      base=$(basename "$path")
+      [[ "$base" =~ ^(.*)-[0-9]{8}-[0-9]{6}$ ]] && base=${BASH_REMATCH[1]}
       seed=-
       [[ "$base" =~ -s([0-9]+)$ ]] && seed=${BASH_REMATCH[1]}
       printf 'run=%s\nprofile=%s\nseed=%s\n' "$path" "${base%-s[0-9]*}" "$seed" >"$dir/source.txt"

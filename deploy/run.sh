@@ -3,12 +3,14 @@
 # shared memory, then fly the untrained and the trained actor on held-out test scenarios and
 # print their tables side by side.
 #
-#   deploy/run.sh [PROFILE] [--seed N | --seeds K]
+#   deploy/run.sh [PROFILE] [--seed N | --seeds K] [--set section.key=value ...]
 #
-#   PROFILE    default (about 15 min), reference, paper, smoke, or a TOML path
+#   PROFILE    default (about 15 min), reference, paper, smoke, another deploy/profiles/ NAME,
+#              or a TOML path
 #   --seed N   learner and exploration seed N (default: the profile's learner seed)
 #   --seeds K  K runs with seeds 1..K one after the other, then a table of all K and their
 #              mean and minimum (`seeds: …` lines)
+#   --set L    override one profile key (repeatable), as `server train --set` reads it
 #
 # Does its own set-up (libtorch, release build); idempotent. Results go to
 # results/runs/<profile>-s<seed>-<time>/ (metrics.jsonl, validation.jsonl, checkpoint/,
@@ -28,6 +30,7 @@ cd "$repo"
 profile=default
 seed=
 seeds=
+sets=()
 while [ $# -gt 0 ]; do
   case "$1" in
     --seed)
@@ -40,7 +43,12 @@ while [ $# -gt 0 ]; do
       seeds=$2
       shift 2
       ;;
-    -*) die "unknown option $1 (known: --seed N, --seeds K)" ;;
+    --set)
+      [ $# -ge 2 ] || die "--set needs section.key=value"
+      sets+=("$2")
+      shift 2
+      ;;
+    -*) die "unknown option $1 (known: --seed N, --seeds K, --set KEY=VALUE)" ;;
     *)
       profile=$1
       shift
@@ -50,21 +58,20 @@ done
 [ -z "$seed" ] || [[ "$seed" =~ ^[0-9]+$ ]] || die "--seed must be a non-negative integer, got '$seed'"
 [ -z "$seeds" ] || [[ "$seeds" =~ ^[1-9][0-9]*$ ]] || die "--seeds must be a positive integer, got '$seeds'"
 [ -z "$seed" ] || [ -z "$seeds" ] || die "give --seed or --seeds, not both"
-case "$profile" in
-  */* | *.toml) profile_file=$profile ;;
-  *) profile_file=deploy/profiles/$profile.toml ;;
-esac
-[ -f "$profile_file" ] || die "no profile $profile_file (known: $(ls deploy/profiles | sed 's/\.toml//' | tr '\n' ' '))"
-name=$(basename "$profile_file" .toml)
+name=$(basename "$profile" .toml)
 
 deploy/setup-libtorch.sh
 cargo build --release -p server -p onboard --bins
 
-eval_n=$(sed -n 's/^eval_scenarios *= *\([0-9]*\).*/\1/p' "$profile_file" | head -n 1)
-eval_n=${eval_n:-200}
+set_args=()
+for line in "${sets[@]}"; do set_args+=(--set "$line"); done
+# The resolved profile answers (its `extends` chain and the --set lines); a bad profile or
+# --set line stops the job here, before anything runs.
+config() { target/release/server config --profile "$profile" "${set_args[@]}" "$@"; }
+config >/dev/null || die "profile $profile does not resolve (see above)"
+eval_n=$(config --get run.eval_scenarios)
 # The actor flies the world it was trained in (its observation and action frame).
-preset=$(sed -n 's/^preset *= *"\([a-z_]*\)".*/\1/p' "$profile_file" | head -n 1)
-preset=${preset:-paper}
+preset=$(config --get run.preset)
 
 # The mission planner's hover settings whose points make the EE–steps frontier (the list
 # `server` validates against, frontier::PLANNER_HOVER_STEPS: dense where learners fly).
@@ -88,6 +95,7 @@ one_run() {
   printf 'run=%s\nprofile=%s\nseed=%s\ncommit=%s\nmachine=%s cores, %s\ndate=%s\n' \
     "$out" "$name" "${seed:-profile}" "$commit" "$(nproc)" "$(uname -m)" \
     "$(date -u +%Y-%m-%dT%H:%M:%SZ)" >"$out/source.txt"
+  for line in "${sets[@]}"; do printf 'set=%s\n' "$line" >>"$out/source.txt"; done
   fleet=main-$$-$RANDOM
 
   # The onboard daemon runs free: the learner's flow control (its update-to-data ratio) and
@@ -98,7 +106,7 @@ one_run() {
   onboard_pid=$!
   trap 'kill -TERM '"$onboard_pid"' 2>/dev/null || true' EXIT
 
-  target/release/server train --fleet "$fleet" --profile "$profile_file" --out "$out" "${seed_args[@]}" |
+  target/release/server train --fleet "$fleet" --profile "$profile" "${set_args[@]}" --out "$out" "${seed_args[@]}" |
     tee "$out/server.txt"
   kill -TERM "$onboard_pid"
   wait "$onboard_pid" || die "onboard daemon failed (see $out/onboard.log)"
@@ -139,27 +147,7 @@ if [ -n "$seeds" ]; then
   done
   echo
   echo "== $name: $seeds seeds, trained actor on $eval_n held-out test scenarios =="
-  python3 - "${runs[@]}" <<'PY'
-import json, sys
-rows = []
-for run in sys.argv[1:]:
-    with open(f"{run}/eval-trained.jsonl") as f:
-        s = [json.loads(l) for l in f if l.startswith('{"summary"')][-1]["summary"]
-    rows.append((run, s["completion_rate"], s.get("mean_ee_completed_mbit_per_j"), s.get("mean_steps_completed")))
-fmt = lambda v, spec: "-" if v is None else format(v, spec)
-print(f"{'run':<48} {'completion':>10} {'EE completed':>13} {'steps completed':>16}")
-for run, c, ee, st in rows:
-    print(f"{run:<48} {100*c:>9.1f}% {fmt(ee, '.3f'):>13} {fmt(st, '.1f'):>16}")
-def stats(vals):
-    vals = [v for v in vals if v is not None]
-    return (sum(vals) / len(vals), min(vals)) if vals else (None, None)
-c_mean, c_min = stats([r[1] for r in rows])
-ee_mean, ee_min = stats([r[2] for r in rows])
-st_mean, st_max = stats([r[3] for r in rows])[0], max([r[3] for r in rows if r[3] is not None], default=None)
-print(f"seeds: n={len(rows)} completion_mean={c_mean:.3f} completion_min={c_min:.3f} "
-      f"ee_completed_mean={fmt(ee_mean, '.3f')} ee_completed_min={fmt(ee_min, '.3f')} "
-      f"steps_completed_mean={fmt(st_mean, '.1f')} steps_completed_max={fmt(st_max, '.1f')}")
-PY
+  target/release/server seeds "${runs[@]/#/--run=}"
   echo
   echo "== $name: $seeds seeds against the planner frontier =="
   run_args=()

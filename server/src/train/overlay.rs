@@ -78,7 +78,10 @@ impl ResolvedProfile {
                 } else {
                     format!("`{prefix}`")
                 };
-                profile_error("--get", format!("no key `{key}`: {place} has no `{part}`{known}"))
+                profile_error(
+                    "--get",
+                    format!("no key `{key}`: {place} has no `{part}`{known}"),
+                )
             })?;
         }
         Ok(match at {
@@ -107,8 +110,10 @@ fn profile_error(path: impl Into<String>, e: impl std::fmt::Display) -> TrainErr
 }
 
 fn stem(path: &Path) -> String {
-    path.file_stem()
-        .map_or_else(|| path.display().to_string(), |s| s.to_string_lossy().into())
+    path.file_stem().map_or_else(
+        || path.display().to_string(),
+        |s| s.to_string_lossy().into(),
+    )
 }
 
 /// Reads `path` and its parents; returns the merged table and the chain of names.
@@ -193,8 +198,7 @@ fn read_one(path: &Path, chain: &[String]) -> Result<(toml::Table, Option<String
         }
     };
     // The schema check on the file's own text keeps the TOML error's line and snippet.
-    toml::from_str::<TrainProfile>(&without_extends(&text))
-        .map_err(|e| profile_error(shown, e))?;
+    toml::from_str::<TrainProfile>(&without_extends(&text)).map_err(|e| profile_error(shown, e))?;
     Ok((table, parent))
 }
 
@@ -276,7 +280,11 @@ mod tests {
         dir
     }
 
-    fn resolve(dir: &tempfile::TempDir, name: &str, sets: &[&str]) -> Result<ResolvedProfile, String> {
+    fn resolve(
+        dir: &tempfile::TempDir,
+        name: &str,
+        sets: &[&str],
+    ) -> Result<ResolvedProfile, String> {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
         ResolvedProfile::resolve(&dir.path().join(format!("{name}.toml")), &sets)
             .map_err(|e| format!("{:#}", anyhow::Error::from(e)))
@@ -285,7 +293,10 @@ mod tests {
     #[test]
     fn a_chain_merges_child_over_parent_key_by_key() {
         let dir = dir_with(&[
-            ("base", "[run]\nepisodes = 100\ntime_budget_s = 60\n[learner]\nbatch_size = 64\n"),
+            (
+                "base",
+                "[run]\nepisodes = 100\ntime_budget_s = 60\n[learner]\nbatch_size = 64\n",
+            ),
             ("mid", "extends = \"base\"\n[run]\nepisodes = 50\n"),
             ("leaf", "extends = \"mid\"\n[learner]\nseed = 7\n"),
         ]);
@@ -295,7 +306,10 @@ mod tests {
         assert_eq!((p.run.episodes, p.run.time_budget_s), (50, 60));
         assert_eq!((p.learner.batch_size, p.learner.seed), (64, 7));
         // Everything else is the schema's default.
-        assert_eq!(p.run.eval_scenarios, TrainProfile::default().run.eval_scenarios);
+        assert_eq!(
+            p.run.eval_scenarios,
+            TrainProfile::default().run.eval_scenarios
+        );
     }
 
     #[test]
@@ -309,7 +323,10 @@ mod tests {
         let e = resolve(&dir, "x", &[]).unwrap_err();
         assert!(e.contains("x -> y -> x"), "{e}");
         let e = resolve(&dir, "lost", &[]).unwrap_err();
-        assert!(e.contains("lost -> mid -> gone") && e.contains("gone.toml"), "{e}");
+        assert!(
+            e.contains("lost -> mid -> gone") && e.contains("gone.toml"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -320,7 +337,10 @@ mod tests {
             ("inner", "[run]\nextends = \"base\"\n"),
         ]);
         let e = resolve(&dir, "bad", &[]).unwrap_err();
-        assert!(e.contains("bad.toml") && e.contains("episodez") && e.contains("line 4"), "{e}");
+        assert!(
+            e.contains("bad.toml") && e.contains("episodez") && e.contains("line 4"),
+            "{e}"
+        );
         // `extends` belongs at the top, not in a section.
         let e = resolve(&dir, "inner", &[]).unwrap_err();
         assert!(e.contains("extends"), "{e}");
@@ -332,7 +352,11 @@ mod tests {
         let r = resolve(
             &dir,
             "base",
-            &["run.time_budget_s=60", "run.preset=guided", "learner.lr = 0.001"],
+            &[
+                "run.time_budget_s=60",
+                "run.preset=guided",
+                "learner.lr = 0.001",
+            ],
         )
         .unwrap();
         assert_eq!(r.profile.run.time_budget_s, 60);
@@ -348,7 +372,10 @@ mod tests {
             ("run.episodes.x=1", "run.episodes.x=1"),
         ] {
             let e = resolve(&dir, "base", &[line]).unwrap_err();
-            assert!(e.contains(&format!("--set {line}")) && e.contains(says), "{line}: {e}");
+            assert!(
+                e.contains(&format!("--set {line}")) && e.contains(says),
+                "{line}: {e}"
+            );
         }
         // The whole profile is still validated after the lines land.
         let e = resolve(&dir, "base", &["run.episodes=0"]).unwrap_err();
@@ -374,7 +401,10 @@ mod tests {
 
     #[test]
     fn a_name_is_looked_up_among_the_profiles() {
-        assert_eq!(profile_path(Path::new("smoke")), Path::new("deploy/profiles/smoke.toml"));
+        assert_eq!(
+            profile_path(Path::new("smoke")),
+            Path::new("deploy/profiles/smoke.toml")
+        );
         assert_eq!(profile_path(Path::new("x/y.toml")), Path::new("x/y.toml"));
         assert_eq!(profile_path(Path::new("y.toml")), Path::new("y.toml"));
     }

@@ -408,21 +408,67 @@ mod tests {
 
 #[cfg(test)]
 mod deploy_files {
-    use super::TrainProfile;
+    use super::super::ResolvedProfile;
 
-    /// Every profile under deploy/profiles parses and validates, so they cannot drift.
+    /// Every profile under deploy/profiles resolves and validates, so none can drift; the
+    /// folder stays small: at most 16 files, names that fit a command line, overlays short.
     #[test]
-    fn every_profile_under_deploy_validates() {
+    fn every_profile_under_deploy_resolves_and_the_folder_stays_small() {
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/profiles");
-        let mut n = 0;
+        let mut names = Vec::new();
         for entry in std::fs::read_dir(&dir).unwrap() {
             let path = entry.unwrap().path();
-            if path.extension().is_some_and(|e| e == "toml") {
-                TrainProfile::from_file(&path)
-                    .unwrap_or_else(|e| panic!("{}: {:#}", path.display(), anyhow::Error::from(e)));
-                n += 1;
+            let name = path.file_stem().unwrap().to_string_lossy().to_string();
+            assert_eq!(
+                path.extension().and_then(|e| e.to_str()),
+                Some("toml"),
+                "{name}"
+            );
+            let r = ResolvedProfile::resolve(&path, &[])
+                .unwrap_or_else(|e| panic!("{}: {:#}", path.display(), anyhow::Error::from(e)));
+            assert!(
+                name.len() <= 24,
+                "profile name `{name}` is over 24 characters"
+            );
+            let text = std::fs::read_to_string(&path).unwrap();
+            if r.chain.len() > 1 {
+                let lines = text.lines().count();
+                assert!(
+                    lines <= 15,
+                    "overlay `{name}` has {lines} lines (at most 15)"
+                );
             }
+            names.push(name);
         }
-        assert!(n >= 2, "expected the profiles in {}", dir.display());
+        names.sort();
+        assert!(
+            names.len() <= 16,
+            "{} profiles (at most 16): {names:?}",
+            names.len()
+        );
+        for needed in ["default", "reference", "paper", "smoke"] {
+            assert!(
+                names.iter().any(|n| n == needed),
+                "no `{needed}` profile in {names:?}"
+            );
+        }
+    }
+
+    /// The evaluation suite's rows are `reference` with one change each.
+    #[test]
+    fn the_suite_overlays_extend_reference() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/profiles");
+        for name in [
+            "reference_sac",
+            "reference_td3",
+            "reference_ddpg",
+            "reference_no_nav",
+            "reference_no_rate",
+            "reference_no_sens",
+            "reference_no_ee",
+        ] {
+            let r = ResolvedProfile::resolve(&dir.join(format!("{name}.toml")), &[]).unwrap();
+            assert_eq!(r.chain, [name, "reference"]);
+        }
     }
 }
