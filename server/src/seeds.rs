@@ -45,7 +45,10 @@ fn fmt(v: Option<f64>, digits: usize) -> String {
 }
 
 /// Mean and the worst (`pick` chooses between two) of the values that are there.
-fn stats(vals: impl Iterator<Item = Option<f64>>, pick: fn(f64, f64) -> f64) -> (Option<f64>, Option<f64>) {
+fn stats(
+    vals: impl Iterator<Item = Option<f64>>,
+    pick: fn(f64, f64) -> f64,
+) -> (Option<f64>, Option<f64>) {
     let vals: Vec<f64> = vals.flatten().collect();
     if vals.is_empty() {
         return (None, None);
@@ -94,7 +97,10 @@ mod tests {
     fn the_seeds_line_has_the_mean_and_the_worst() {
         let dir = tempfile::tempdir().unwrap();
         let mut runs = Vec::new();
-        for (i, (c, ee, st)) in [(1.0, 0.70, 110.0), (0.98, 0.66, 114.0)].into_iter().enumerate() {
+        for (i, (c, ee, st)) in [(1.0, 0.70, 110.0), (0.98, 0.66, 114.0)]
+            .into_iter()
+            .enumerate()
+        {
             let run = dir.path().join(format!("r{i}"));
             std::fs::create_dir(&run).unwrap();
             std::fs::write(
