@@ -280,7 +280,7 @@ fn main() -> anyhow::Result<()> {
         // The frontier's point at about the learners' mission length (≈ 106 steps).
         ("planner, hover 10", Pilot::Planner(MissionPlanner::new(10))),
         // The demonstrations' planner of `reference` (31 m/s, sensing margin 2), and the same
-        // with 5 steps of hover (README "Making it learn", step 19): what the reward pays
+        // with 5 steps of hover (docs/research/time-pricing.md, step 19): what the reward pays
         // for flights above the frontier.
         (
             "31 m/s, hover 10, margin 2",

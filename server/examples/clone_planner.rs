@@ -4,8 +4,8 @@
 //! validation scenarios with its mean action and is judged against the planner frontier
 //! there, as the main job's validations are. It bounds what the behaviour-cloning term of
 //! `reference_demos` can bring: if the network cannot represent the planner from its
-//! observation, no weight on that term makes the actor fly like it (README "Making it
-//! learn", step 16).
+//! observation, no weight on that term makes the actor fly like it
+//! (docs/research/demonstrations.md).
 //!
 //! `cargo run --release -p server --example clone_planner` — settings by environment:
 //! `CP_PRESET` (efficient_time_priced), `CP_EPISODES` (demonstration missions, 1000),

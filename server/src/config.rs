@@ -145,7 +145,7 @@ impl Algorithm {
 /// (a3 … a6: the comm/sensing split and the user allocation) change the next state only
 /// through service events, so most of their effect on Q is in `r`; a bootstrapped critic
 /// learns that dependence through its noisy TD target, `R_c` learns it by plain regression.
-/// Measured through the main job (README, "Making it learn", step 9): neither variant is
+/// Measured through the main job (docs/research/reward-head.md): neither variant is
 /// kept. Under `myopic_radio` the actors starved the sensing at service instants on two
 /// seeds of three (likely: a service is worth more through the rest of the mission, which
 /// only `F` sees, than through its step), and its second critic pass costs a fifth to a

@@ -6,7 +6,7 @@
 //! rate it higher (`learner.bc_weight`, `learner.bc_q_filter`; Nair et al. 2018).
 //!
 //! Why: under `efficient_time_priced` the learned actors' own reward ranks the planner's
-//! flight above theirs, and they do not find it (README "Making it learn", step 15). Samples
+//! flight above theirs, and they do not find it (docs/research/time-pricing.md). Samples
 //! of that flight are free here: the world model steps millions of times a second.
 //!
 //! The server steps the world for them as validation does (the world model is a pure
@@ -34,7 +34,7 @@ pub struct DemonstrationConfig {
     /// Steps the planner hovers over each CU once it is served (the frontier's knob).
     pub hover_steps: u32,
     /// Cruise speed between nodes in m/s; 0: V_eco (the frontier's planner). 31 m/s with 10
-    /// steps of hover lies above the V_eco frontier (README, "The yardstick").
+    /// steps of hover lies above the V_eco frontier (docs/research/planner-frontier.md).
     pub cruise_mps: f64,
     /// Fly them again under the current curriculum values whenever its progress has moved
     /// this far since they were flown, and once when it reaches 1 (a fraction of the
@@ -62,8 +62,8 @@ pub struct DemonstrationConfig {
     pub recovery_switch_max_step: u32,
     /// The planner's factor on the sensing power that exactly meets Γ for a tracked target,
     /// in the demonstrations and the radio labels (≥ 1; the evaluation suite's planner: 1.1).
-    /// A clone of "just enough" lands below Γ about as often as above (README "Making it
-    /// learn", step 16), a clone of a margin above it mostly above.
+    /// A clone of "just enough" lands below Γ about as often as above
+    /// (docs/research/sensing.md), a clone of a margin above it mostly above.
     pub sensing_margin: f64,
     /// **[choice]** The planner's EE price η for its transit speed, Mbit/J
     /// (`MissionPlanner::with_ee_speed_law`: slow where the channel is good, fast where it is

@@ -456,7 +456,8 @@ impl Preset {
         }
         if self == Preset::EfficientMarginPriced {
             // Every bit paid, as the metric counts it: the windows left 1.0 Gbit an episode
-            // unpaid on step 18's actors against the planner's 0.5 (`ee_breakdown`). The
+            // unpaid on step 18's actors against the planner's 0.5 (`ee_breakdown`;
+            // docs/research/time-pricing.md). The
             // window stays as the guide it also is (tracked CU, observed use).
             w.reward.cu_window_caps_pay = false;
             // A hover step adds ≈ 148 Mbit and ≈ 92 J (the V_eco planner at hover 10 against
@@ -666,7 +667,8 @@ pub enum AllocationOrder {
     /// at q_t is also the best at q_{t+1}: on the 2.6 % of the steps where it is not (one
     /// CU's channel overtakes another's during the step), the planner's label is the second
     /// slot, and step 26's clones gave the right CU 27 % of the power there and 99.6 %
-    /// elsewhere (`ee_breakdown`, 200 validation scenarios, 2026-12-24): 83 % of the
+    /// elsewhere (`ee_breakdown`, 200 validation scenarios, 2026-12-24;
+    /// docs/research/radio-split.md): 83 % of the
     /// communication power they lost. Here the label is a4 on every step.
     ChannelRankNext,
 }

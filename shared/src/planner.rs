@@ -185,7 +185,7 @@ impl MissionPlanner {
     /// the margin), inside the sphere the power at the predicted distance, as without a lead.
     /// Why: a clone of the planner has to learn the switch as a function of its observation,
     /// and a switch that sits exactly on d_th is learned late by a step, so the arrival step
-    /// finds the power still rising (README "Making it learn", step 24). The lead costs the
+    /// finds the power still rising (docs/research/sensing.md, step 24). The lead costs the
     /// communication power that the sensing takes over those steps.
     ///
     /// Panics unless 0 ≤ `lead_m` ≤ [`MAX_SENSING_LEAD_M`] (a caller's bug; flags and
@@ -207,7 +207,7 @@ impl MissionPlanner {
     /// when μ = R_hover − η·(P_hover + P_max + P_elec), the time price at which a step of hover
     /// over a CU is worth exactly its energy at EE η. So it crawls where the channel is nearly
     /// as good as over a CU and races where it is poor; the cruise speed stays the cap.
-    /// Measured on the validation scenarios: README "Making it learn", step 23.
+    /// Measured on the validation scenarios: docs/research/planner-frontier.md, step 23.
     ///
     /// Panics unless `ee_price_bit_per_j` and `floor_mps` are finite and > 0 (a caller's bug;
     /// flags and profiles are checked before they get here).
@@ -233,7 +233,7 @@ impl MissionPlanner {
     /// the straight way from here to that node nearest the target when the way crosses the
     /// disc), and brakes there as it would at the target. The share < 1 keeps the step's end
     /// inside the disc. The sensing power it then needs is larger (ε ∝ d⁴), the path shorter.
-    /// Measured: README "Making it learn", step 23.
+    /// Measured: docs/research/planner-frontier.md, step 23.
     ///
     /// Panics unless 0 < `radius_share` < 1 (a caller's bug; flags and profiles are checked).
     pub fn with_target_waypoints(mut self, radius_share: f64) -> Self {
@@ -263,7 +263,7 @@ impl MissionPlanner {
     /// The same planner giving a tracked target `sensing_margin` times the sensing power that
     /// exactly meets Γ instead of [`SENSING_MARGIN`] times (capped at P_max). For
     /// demonstrations a learner clones: a clone of "just enough" lands below Γ about as
-    /// often as above, a clone of twice that mostly above (README "Making it learn", step 17).
+    /// often as above, a clone of twice that mostly above (docs/research/sensing.md, step 17).
     ///
     /// Panics unless `sensing_margin` is finite and ≥ 1 (a caller's bug; profiles are
     /// checked before they get here).
@@ -293,7 +293,7 @@ impl MissionPlanner {
     /// starts a hover; a hover the other policy cut short is not flown again, since the
     /// observation does not hold how long it lasted. Why: recovery demonstrations
     /// (`[demonstrations] recovery_episodes`) show the planner's way on from the states a
-    /// learner reaches, not only from its own (README "Making it learn", step 26).
+    /// learner reaches, not only from its own (docs/research/demonstrations.md, step 26).
     pub fn take_over(&mut self, env: &UavIsacEnv) {
         let st = env.state();
         self.plan_from(env, [st.position_m[0], st.position_m[1]], st.served);
