@@ -138,6 +138,10 @@ pub struct FlyArgs {
     /// (`[demonstrations] sensing_lead_m`). Default: 0, only inside it.
     #[arg(long, value_name = "M")]
     pub sensing_lead_m: Option<f64>,
+    /// Planner: fly all 192 points of its knob grid on the same scenarios (the yardstick).
+    #[arg(long, conflicts_with_all = ["weights", "hover", "cruise_mps", "sensing_margin",
+        "ee_price", "target_radius_share", "sensing_lead_m", "step_speeds"])]
+    pub planner_grid: bool,
     /// Number of scenarios from the seeded test set (ignored with --scenario-file).
     #[arg(long, default_value_t = 100)]
     pub scenarios: usize,

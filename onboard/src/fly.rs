@@ -10,7 +10,8 @@ use crate::trace::{ScenarioSpec, TraceError, scenario_spec};
 use proto::ExplorationMode;
 use proto::actor::ActorError;
 use serde::{Deserialize, Serialize};
-use shared::planner::{EeSpeedLaw, MissionPlanner, PlannerSettings};
+use shared::planner::grid::PlannerKnobs;
+use shared::planner::{MissionPlanner, PlannerSettings};
 use shared::{
     Ablation, Arrival, ConfigError, EpisodeReport, EvalSummary, Interference, Outcome, Preset,
     Scenario, ScenarioSet, Task,
@@ -81,7 +82,7 @@ pub struct TaskOverrides {
 
 /// The slowest the EE-priced planner flies between nodes unless `--ee-floor` says otherwise
 /// (m/s; `[demonstrations] ee_floor_mps` has the same default).
-pub const DEFAULT_EE_FLOOR_MPS: f64 = 4.0;
+pub const DEFAULT_EE_FLOOR_MPS: f64 = shared::planner::grid::DEFAULT_EE_FLOOR_MPS;
 
 /// Who flies.
 #[derive(Debug, Clone, PartialEq)]
@@ -141,87 +142,21 @@ impl FlyOptions {
                 ));
             }
             (PolicyArg::Planner, None, _) => {
-                if let Some(v) = a.cruise_mps
-                    && !(v.is_finite() && v > 0.0)
-                {
-                    return Err(FlyError::PlannerSetting {
-                        flag: "--cruise-mps",
-                        value: v,
-                        reason: "the cruise speed must be a finite number > 0 m/s".into(),
-                    });
-                }
-                let sensing_margin = a.sensing_margin.unwrap_or(shared::planner::SENSING_MARGIN);
-                if !(sensing_margin.is_finite()
-                    && (1.0..=shared::planner::MAX_SENSING_MARGIN).contains(&sensing_margin))
-                {
-                    return Err(FlyError::PlannerSetting {
-                        flag: "--sensing-margin",
-                        value: sensing_margin,
-                        reason: format!(
-                            "the margin must be a factor in [1, {}] on the sensing power that just meets Γ",
-                            shared::planner::MAX_SENSING_MARGIN
-                        ),
-                    });
-                }
-                let ee_speed_law = match a.ee_price {
-                    None => None,
-                    Some(eta)
-                        if !(eta.is_finite()
-                            && eta > 0.0
-                            && eta <= shared::planner::MAX_EE_PRICE_MBIT_PER_J) =>
-                    {
-                        return Err(FlyError::PlannerSetting {
-                            flag: "--ee-price",
-                            value: eta,
-                            reason: format!(
-                                "the EE price must be a number in (0, {}] Mbit/J",
-                                shared::planner::MAX_EE_PRICE_MBIT_PER_J
-                            ),
-                        });
-                    }
-                    Some(eta) => {
-                        let floor = a.ee_floor.unwrap_or(DEFAULT_EE_FLOOR_MPS);
-                        if !(floor.is_finite() && floor > 0.0) {
-                            return Err(FlyError::PlannerSetting {
-                                flag: "--ee-floor",
-                                value: floor,
-                                reason: "the floor speed must be a finite number > 0 m/s".into(),
-                            });
-                        }
-                        Some(EeSpeedLaw {
-                            ee_price_bit_per_j: eta * 1e6,
-                            floor_mps: floor,
-                        })
-                    }
-                };
-                if let Some(t) = a.target_radius_share
-                    && !(t > 0.0 && t < 1.0)
-                {
-                    return Err(FlyError::PlannerSetting {
-                        flag: "--target-radius-share",
-                        value: t,
-                        reason: "the share of a target's service radius must lie in (0, 1)".into(),
-                    });
-                }
-                let sensing_lead_m = a.sensing_lead_m.unwrap_or(0.0);
-                if !(0.0..=shared::planner::MAX_SENSING_LEAD_M).contains(&sensing_lead_m) {
-                    return Err(FlyError::PlannerSetting {
-                        flag: "--sensing-lead-m",
-                        value: sensing_lead_m,
-                        reason: format!(
-                            "the lead must be a distance in [0, {}] m before the service sphere",
-                            shared::planner::MAX_SENSING_LEAD_M
-                        ),
-                    });
-                }
-                FlyPolicy::Planner(PlannerSettings {
-                    hover_steps: a.hover.unwrap_or(0),
+                // The one check the planner grid's points go through too.
+                let knobs = PlannerKnobs {
+                    hover: a.hover,
                     cruise_mps: a.cruise_mps,
-                    sensing_margin,
-                    ee_speed_law,
+                    sensing_margin: a.sensing_margin,
+                    ee_price_mbit_per_j: a.ee_price,
+                    ee_floor_mps: a.ee_floor,
                     target_radius_share: a.target_radius_share,
-                    sensing_lead_m,
-                })
+                    sensing_lead_m: a.sensing_lead_m,
+                };
+                FlyPolicy::Planner(knobs.settings().map_err(|e| FlyError::PlannerSetting {
+                    flag: e.flag,
+                    value: e.value,
+                    reason: e.reason,
+                })?)
             }
             (PolicyArg::Planner, Some(_), _) => {
                 return Err(FlyError::Usage("--weights applies to --policy actor only"));
@@ -686,6 +621,7 @@ pub fn render_summary(s: &FlySummary) -> String {
 mod tests {
     use super::*;
     use proto::actor::{ActorMeta, HeadKind, PAPER_LAYER_SIZES, write_safetensors_file};
+    use shared::planner::EeSpeedLaw;
 
     fn weights_file(dir: &Path) -> PathBuf {
         let n: usize = PAPER_LAYER_SIZES

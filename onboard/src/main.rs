@@ -36,6 +36,12 @@ fn run(cli: Cli) -> Result<()> {
             onboard::trace::trace_file(&scenario, &mut out)?;
             Ok(())
         }
+        Command::Fly(a) if a.planner_grid => {
+            let opts = onboard::fly_grid::options_from_args(a)?;
+            let stdout = std::io::stdout();
+            onboard::fly_grid::run(&opts, std::io::BufWriter::new(stdout.lock()))?;
+            Ok(())
+        }
         Command::Fly(a) => {
             let opts = onboard::fly::FlyOptions::from_args(a)?;
             let stdout = std::io::stdout();

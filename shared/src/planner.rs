@@ -7,6 +7,10 @@ use crate::config::{Ablation, ConfigError, NUM_CUS, NUM_NODES, NUM_TARGETS, Task
 use crate::env::{Action, UavIsacEnv};
 use crate::{EpisodeMetrics, EvalSummary, Scenario, ScenarioSet};
 
+/// Every planner knob as `onboard fly` takes it, and the declared grid over them (the
+/// yardstick's envelope).
+pub mod grid;
+
 /// Greedy planner: the nearest unserved node first, cruise at about V_eco (24 m/s),
 /// slowing down near the node, descend to H_min (service needs a 3-D distance ≤ d_th),
 /// all communication power to the CU it approaches, or all power to sensing for a target.
