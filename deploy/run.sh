@@ -15,7 +15,8 @@
 # Does its own set-up (libtorch, release build); idempotent. Results go to
 # results/runs/<profile>-s<seed>-<time>/ (metrics.jsonl, validation.jsonl, checkpoint/,
 # actor.safetensors = the best validated actor, actor-last.safetensors, eval-*.jsonl,
-# planner-hover*.jsonl = the planner frontier on the same scenarios, ee-plane.png,
+# planner-hover*.jsonl = the planner's hover-only line on the same scenarios,
+# planner-grid.jsonl = the planner over every knob there (the envelope), ee-plane.png,
 # source.txt = profile, seed, commit and machine for deploy/evaluate.sh's report).
 # UAV_ISAC_ONBOARD_ARGS adds flags to `onboard train` (e.g. "--realtime --speedup 400").
 set -euo pipefail
@@ -129,6 +130,10 @@ one_run() {
     target/release/onboard fly --policy planner --hover "$hover" --preset "$preset" \
       --scenarios "$eval_n" --json >"$out/planner-hover$hover.jsonl"
   done
+  # The yardstick: the planner at all 192 settings of its knobs on the same scenarios;
+  # `server frontier` measures the actor against their upper envelope.
+  target/release/onboard fly --policy planner --planner-grid --preset "$preset" \
+    --scenarios "$eval_n" --json >"$out/planner-grid.jsonl"
   echo
   echo "== trained actor against the planner frontier (EE and steps on completed missions) =="
   target/release/server frontier --run "$out" ||
