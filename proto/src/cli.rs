@@ -26,9 +26,15 @@ mod tests {
     #[test]
     fn colour_only_on_a_terminal_without_no_color() {
         assert!(color_for(true, None));
-        assert!(color_for(true, Some(OsStr::new(""))), "an empty NO_COLOR is unset");
+        assert!(
+            color_for(true, Some(OsStr::new(""))),
+            "an empty NO_COLOR is unset"
+        );
         assert!(!color_for(true, Some(OsStr::new("1"))));
-        assert!(!color_for(true, Some(OsStr::new("0"))), "any value turns colour off");
+        assert!(
+            !color_for(true, Some(OsStr::new("0"))),
+            "any value turns colour off"
+        );
         assert!(!color_for(false, None), "a pipe or a file gets no escapes");
         assert!(!color_for(false, Some(OsStr::new("1"))));
     }

@@ -5,9 +5,15 @@ use std::path::PathBuf;
 
 use clap::{Parser, Subcommand};
 
+// Help a person can read (issue 36): one line a flag and a subcommand, each `--help` within 60
+// lines (`tests::every_help_fits_in_60_lines`); the details of outputs and knobs live in
+// docs/. No doc comment of a flag or subcommand has a second paragraph: that is a long help,
+// and `--help` would switch to clap's long layout, three lines a flag. `term_width = 0`: one
+// line a flag, however long, where clap would move every help under its flag.
 #[derive(Debug, Parser)]
 #[command(
     version,
+    term_width = 0,
     about = "Edge server: the CG-SAC learner for the UAV-ISAC agent"
 )]
 pub struct Cli {
@@ -17,42 +23,44 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Report the linked libtorch (version, path, threads, CUDA) and check a 2x2 matmul on
-    /// every available device; exits non-zero if libtorch is not usable.
+    // Version, path, threads and CUDA of the linked libtorch; a 2x2 matmul on every device.
+    /// Report the linked libtorch and check it on every device (exit non-zero if unusable).
     Doctor,
-    /// Learner updates per second at batch 512 and 256 against the same update in PyTorch
-    /// from Python (a torch==2.15.0 venv is created on first use); last line
-    /// `updates_per_s=… pytorch_updates_per_s=… ratio=…`.
+    // Batch 512 and 256; the PyTorch reference runs from Python in a torch==2.15.0 venv
+    // created on first use; last line `updates_per_s=… pytorch_updates_per_s=… ratio=…`.
+    /// Learner updates per second against the same update in PyTorch (`updates_per_s=…`).
     Bench(BenchArgs),
     /// Train CG-SAC from the transitions of live `onboard train` daemons of a fleet.
     Train(TrainArgs),
-    /// Draw the learning curves of a training run (`RUN/curves.png`) from its
-    /// `validation.jsonl` and `metrics.jsonl`, with the mission planner's level (no hover).
+    // From the run's `validation.jsonl` and `metrics.jsonl`, with the mission planner's
+    // level (no hover).
+    /// Draw the learning curves of a training run (`RUN/curves.png`).
     Curves {
         /// Run folder (as written by `server train --out`).
         #[arg(long)]
         run: PathBuf,
     },
-    /// The trained actors of runs against the planner frontier in the EE–steps plane (each
-    /// run folder's `eval-trained.jsonl` and `planner-hover*.jsonl`, as `deploy/run.sh`
-    /// writes them): a table, `frontier:` lines with each margin, and a PNG.
+    // Each run folder's `eval-trained.jsonl` and `planner-hover*.jsonl`, as `deploy/run.sh`
+    // writes them; prints a table and `frontier:` lines with each margin.
+    /// Trained actors against the planner frontier in the EE–steps plane, with a PNG.
     Frontier {
         /// Run folder; repeat for several seeds.
         #[arg(long = "run", required = true)]
         runs: Vec<PathBuf>,
-        /// Picture to write. Default: `ee-plane.png` in the first run folder.
+        /// Picture to write (default: `ee-plane.png` in the first run folder).
         #[arg(long)]
         out: Option<PathBuf>,
     },
-    /// The paper's evaluation tables and pictures from the flights `deploy/evaluate.sh` wrote
-    /// (one folder per policy under DIR): `DIR/report.md`, the PNGs beside it, the tables and
-    /// one `report: policy=… seeds=… completion_mean=… …` line per policy.
+    // From the flights `deploy/evaluate.sh` wrote (one folder per policy under DIR):
+    // `DIR/report.md`, the PNGs beside it, the tables and one `report: policy=… seeds=…
+    // completion_mean=… …` line per policy.
+    /// The paper's evaluation tables and pictures from `deploy/evaluate.sh`'s flights.
     Report {
         /// Evaluation folder.
         #[arg(long)]
         eval: PathBuf,
-        /// The command the report names as the one that regenerates it (default: this
-        /// command line; `deploy/evaluate.sh` passes its own).
+        // `deploy/evaluate.sh` passes its own.
+        /// The command the report says regenerates it (default: this command line).
         #[arg(long)]
         regenerate: Option<String>,
     },
@@ -102,8 +110,7 @@ pub struct TrainArgs {
     /// Continue from a checkpoint folder (e.g. OUT/checkpoint).
     #[arg(long)]
     pub resume: Option<PathBuf>,
-    /// Continue from OUT/checkpoint when it holds a checkpoint, start fresh otherwise (what a
-    /// service that restarts wants).
+    /// Continue from OUT/checkpoint if it holds one, else start fresh (for a service).
     #[arg(long, conflicts_with = "resume")]
     pub resume_existing: bool,
     /// Override the profile's episode budget.
@@ -115,20 +122,20 @@ pub struct TrainArgs {
     /// Override the profile's environment-step budget.
     #[arg(long)]
     pub env_steps: Option<u64>,
-    /// Override the learner's seed (network initialisation, replay sampling, policy noise).
+    /// Override the learner's seed (initialisation, replay sampling, policy noise).
     #[arg(long)]
     pub seed: Option<u64>,
     /// `auto`, `cpu`, `cuda` or `cuda:N` (overrides the profile).
     #[arg(long)]
     pub device: Option<crate::config::DeviceSpec>,
-    /// Hide the progress bar.
+    /// Hide progress: the bar, or off a terminal the `progress:` line every 30 s.
     #[arg(long)]
     pub no_progress: bool,
 }
 
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
-    /// libtorch intra-op threads (and torch.set_num_threads for the Python reference).
+    /// libtorch intra-op threads (and torch.set_num_threads for PyTorch).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
     /// Timed updates per row.
@@ -155,8 +162,54 @@ pub struct BenchArgs {
     /// Rounds over all variants; each row reports its best round (shared machines).
     #[arg(long, default_value_t = 3)]
     pub repeat: usize,
-    /// Hidden widths U of this learner's rows (comma-separated; the first is the headline);
-    /// the straight port and PyTorch run the paper's 256.
+    // The straight port and PyTorch run the paper's 256.
+    /// Hidden widths U of this learner's rows (comma-separated; the first is the headline).
     #[arg(long, value_delimiter = ',', default_values_t = [256])]
     pub hidden: Vec<usize>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// What `server ARGS…` prints for a help flag (as the binary does: the long layout only
+    /// where some flag has a long help).
+    fn help_of(args: &[&str]) -> String {
+        let err = Cli::command()
+            .try_get_matches_from(std::iter::once("server").chain(args.iter().copied()))
+            .expect_err("a help flag");
+        assert_eq!(err.kind(), clap::error::ErrorKind::DisplayHelp, "{args:?}");
+        err.render().to_string()
+    }
+
+    /// Issue 36: each subcommand's `--help` fits in 60 lines, one line a flag: nothing has a
+    /// long help, so `--help` prints what `-h` does.
+    #[test]
+    fn every_help_fits_in_60_lines() {
+        let mut cmd = Cli::command();
+        cmd.build();
+        let top = help_of(&["--help"]);
+        assert!(top.lines().count() <= 60, "server --help:\n{top}");
+        for sub in cmd.get_subcommands() {
+            let name = sub.get_name();
+            if name == "help" {
+                continue;
+            }
+            let long = help_of(&[name, "--help"]);
+            let n = long.lines().count();
+            assert!(n <= 60, "server {name} --help is {n} lines:\n{long}");
+            assert_eq!(
+                long,
+                help_of(&[name, "-h"]),
+                "server {name}: a long help somewhere"
+            );
+            let flags = sub.get_arguments().filter(|a| !a.is_hide_set()).count();
+            let flag_lines = long
+                .lines()
+                .filter(|l| l.trim_start().starts_with('-'))
+                .count();
+            assert_eq!(flag_lines, flags, "server {name}: one line a flag:\n{long}");
+        }
+    }
 }

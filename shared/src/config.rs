@@ -66,7 +66,8 @@ fn non_negative(field: &'static str, v: f64) -> Result<(), ConfigError> {
 }
 
 /// Named parameter sets. `paper` is spec §1 exactly; the others are the project's named,
-/// measured changes for learning (see the README and `examples/reward_analysis.rs`).
+/// measured changes for learning. One line each here (`onboard fly --help` shows them); what
+/// each changes, why, and what was measured: `docs/presets.md`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 #[cfg_attr(
@@ -75,135 +76,40 @@ fn non_negative(field: &'static str, v: f64) -> Result<(), ConfigError> {
     value(rename_all = "snake_case")
 )]
 pub enum Preset {
+    /// The paper's world and reward, spec §1 exactly.
     #[default]
     Paper,
-    /// `paper` with the per-step speed and EE terms shifted to be non-positive
-    /// (R_spd − 1, η̂ − 1): every step then costs, so finishing beats circling until the cap;
-    /// and ζ_bnd = 6000, so that flying out of the area to stop the cost is worse still.
+    /// paper with every step costing (R_spd − 1, η̂ − 1) and ζ_bnd = 6000.
     Finish,
-    /// `finish` plus the tracked-node observation: the three elevation slots, redundant with
-    /// z and d_m, carry the horizontal offset to the nearest unserved node and its kind
-    /// instead, since distances alone do not say in which direction a node lies.
+    /// finish with the tracked node's offset and kind in the elevation slots.
     FinishTracked,
-    /// `finish` plus the tracked-node frame: observation and horizontal command relative to
-    /// the bearing of the nearest unserved node (ObservationMode::TrackedFrame), and
-    /// λ_nav = 40, so that progress towards it pays about what a step at V_eco costs
-    /// (λ_nav · V_eco / V_max ≈ 24.7 against λ_EE ≈ 20): the learning signal is dense instead
-    /// of waiting for a service event. Measured with `server --example learn_mission`.
+    /// finish in the tracked node's frame, with λ_nav = 40.
     Guided,
-    /// `guided` with the EE term as bits minus priced energy (EeForm::BitsMinusEnergy,
-    /// η* = 0.9 Mbit/J, 100 Mbps a unit, λ_EE = 40): the mission's EE is a ratio of sums,
-    /// and under `guided` the full communication share is worth ≈ 1.7 a step and flying at
-    /// 32 m/s instead of V_eco nothing through the EE term. Here the full share is worth
-    /// ≈ 9 a step and 32 m/s costs ≈ 17 a step more than V_eco; η* is above what a step in
-    /// transit or circling achieves, so every step still costs and finishing still pays
-    /// (`examples/reward_analysis.rs`).
+    /// guided with EE as bits minus priced energy (η* = 0.9 Mbit/J).
     Efficient,
-    /// `efficient` with the radio actions reparametrised: the sensing power on a logarithmic
-    /// scale of a3 (SensingSplit::Logarithmic, 3 decades) and a sharper user allocation
-    /// (κ_β = 10). Measured on `efficient`'s actors (`onboard --example ee_breakdown`): the
-    /// best-channel CU got 70 % of the communication power (the rest is interference under
-    /// the paper's SINR) and sensing 1.5 W of the 5 W far from any target. With κ_β = 3 a
-    /// near-argmax allocation needs logits ±1, where tanh saturates; with 10 a third of that.
-    /// On the linear split a3 ≈ 0 is half the budget for sensing; here it is 0.16 W, and the
-    /// 0.5–1.2 W a service needs sits at a3 ≈ −0.4 … −0.6.
+    /// efficient with log-scale sensing power and κ_β = 10.
     EfficientRadio,
-    /// `efficient_radio` with the tracked node taken from the shortest path through the
-    /// unserved nodes (TrackedOrder::Tour) instead of the nearest one: the learner sees and
-    /// is paid for the planner's visiting order, not the greedy one.
+    /// efficient_radio tracking the shortest tour, not the nearest node.
     EfficientTour,
-    /// `efficient_tour` that pays a finite hover over each CU after serving it: a service
-    /// window of 2 Gbit per CU (≈ 14 steps at 145 Mbps, part of it spent on the way in and
-    /// out of d_th) paid by the EE term, and no speed term while the UAV is in an open window
-    /// (SpeedForm::SymmetricOutsideWindows), since the symmetric term charges a hover 31 a
-    /// step, more than the 24 its bits earn over the priced energy. The planner frontier
-    /// gains EE only by hovering; a learner that never hovers cannot reach it. Sized with
-    /// `examples/reward_analysis.rs` at γ = 0.95: the mission planner's discounted return is
-    /// −205.8 without hover, −173.6 / −158.2 / −276.2 with 5 / 10 / 20 steps (107 steps at
-    /// 0.69 Mbit/J is the best of them), a loiterer's −958 and a leaver's −3646; with a
-    /// 1 Gbit window no hover is best. (Charging only speed above V_eco everywhere,
-    /// SpeedForm::OverOnly, was tried first: the learner then flew at 12 m/s, 92 % at 166.5
-    /// steps and 0.43 Mbit/J, README "Making it learn".)
+    /// efficient_tour paying a hover over each CU (2 Gbit windows).
     EfficientHover,
-    /// `efficient_radio` with the user allocation read in channel-rank order
-    /// (AllocationOrder::ChannelRank: a4 is the logit of the CU with the best channel at
-    /// q_t). Measured on the default's actors (`onboard --example ee_breakdown`, 2026-12-18):
-    /// the best-channel CU got 59–77 % of the communication power, and the planner's
-    /// allocation alone on the actors' own actions was worth +0.05 … +0.09 Mbit/J, the
-    /// planner's sensing split alone +0.02. Which CU is best is a function of the position;
-    /// here giving it everything is the constant action a4 = 1, a5 = a6 = −1.
+    /// efficient_radio with the user allocation in channel-rank order.
     EfficientRanked,
-    /// `efficient_ranked` with the tour order (TrackedOrder::Tour, as `efficient_tour`): the
-    /// two changes that each shortened the path or sharpened the radio, together.
+    /// efficient_ranked with the tour order.
     EfficientRankedTour,
-    /// `efficient_ranked_tour` with `efficient_hover`'s paid hover (a 1.5 Gbit service window
-    /// per CU, no speed term inside an open window) and the window's CU kept tracked while
-    /// the UAV is inside it (TrackedOrder::TourHoldingWindows). Under `efficient_hover` the
-    /// actor did not hover (README "Making it learn", step 8): the moment a CU was served
-    /// the frame, the nav term and slot 14 turned to the next node, so holding station was
-    /// nowhere in what the actor sees or is paid for. Here holding is the frame's
-    /// "towards the node" at low speed, slot 14 says the node is a window (0.5), and leaving
-    /// before the window is used costs nav.
+    /// efficient_ranked_tour with paid hover, the window's CU kept tracked.
     EfficientRankedHover,
-    /// `efficient_ranked_hover` with the sensing penalty charged only where a service can
-    /// happen (PenSensScope::NearService: k* within d_th + 30 m) and a 1.3 Gbit window. On `efficient_ranked_hover`'s
-    /// first actor (`ee_breakdown`, 200 validation scenarios) sensing took 1.05 W of the 5 W
-    /// far from any target, and the planner's sensing split alone was worth +0.04 Mbit/J
-    /// but earned less return (−230.1 against the actor's own −212.2): the spec's penalty
-    /// pays for sensing on the approach.
+    /// efficient_ranked_hover, sensing penalty only near a service.
     EfficientNearSensing,
-    /// `efficient_near_sensing` that pays a target's visit for meeting the sensing
-    /// requirement, not for beating it (SensingVisit::Requirement: ρ = 1 at ε ≤ Γ, the
-    /// spec's ½Γ/ε pays full only at ε ≤ Γ/2), and prices sensing power where no service
-    /// can happen (reward.idle_sensing_price_bit_per_j = 10 Mbit/J: no k*, or k* beyond
-    /// d_th + 30 m). On the reference actors (`ee_breakdown`, 2026-12-18) sensing took 4.6 W
-    /// of the 5 W on the steps of a target's service (the planner's split: 0.93 W, enough)
-    /// and 0.6–1.3 W far from any target; the planner's sensing split alone was worth
-    /// +0.02 … +0.05 Mbit/J and earned less return than the actors' own.
+    /// efficient_near_sensing paying the sensing requirement, idle sensing priced.
     EfficientLeanSensing,
-    /// `efficient_lean_sensing` with the sensing penalty and the idle-sensing price split at
-    /// d_th itself (reward.pen_sens_margin_m = 0: the step before an arrival is idle, priced,
-    /// not paid for lowering ε) and a sharper user allocation (κ_β = 30). On the reference
-    /// actors (`ee_breakdown`, 200 validation scenarios, 2026-12-19) sensing took 0.13–0.23 W
-    /// away from d_th of the tracked target, most of it on the approach, where the 30 m
-    /// margin paid for it (the planner, sensing only within d_th, paid 29 of sensing penalty
-    /// an episode against the actors' 10); the best-channel CU got 92–94 % of the
-    /// communication power, a logit gap of ≈ 0.3 at κ_β = 10 (99.99 % at 30). The planner's
-    /// radio on the actors' own paths was worth +0.018 … +0.024 Mbit/J.
+    /// efficient_lean_sensing split at d_th, with κ_β = 30.
     EfficientLeanRadio,
-    /// `efficient_lean_sensing` priced for issue 13's own measure, EE at the mission's step
-    /// count: the `bits_minus_energy` term charges η* = 0.7 Mbit/J (about the frontier's EE
-    /// near 107 steps) and a time price of 60 Mbit a second (reward.ee_time_price_bps: about
-    /// the frontier's slope there, ≈ 0.006 Mbit/J a step, times a mission's ≈ 11.8 kJ), the
-    /// spec's speed term is off (λ_spd = 0), progress pays λ_nav = 90 and a CU's window
-    /// holds 1.8 Gbit. B − η*·E − μ·T is the margin's local linearisation, and the speed
-    /// that minimises its cost per metre, (η*·(P_hover + P_RF + κv³) + μ) / v, is ≈ 32 m/s,
-    /// not V_eco (which minimises energy alone): the mission planner cruising at 31 m/s
-    /// with 10 steps of hover flies 97.5 steps at 0.647 Mbit/J on the test set, where the
-    /// V_eco frontier gives 0.629 (`PF_CRUISE=31 planner_frontier`): steps saved in transit
-    /// are worth more as hover. Under `efficient_lean_sensing` λ_spd · |v − V_eco| / V_max
-    /// charged 1.25 a step per m/s away from V_eco, which made V_eco the myopic optimum.
+    /// efficient_lean_sensing with time priced (η* = 0.7 Mbit/J, μ = 60 Mbit/s).
     EfficientTimePriced,
-    /// `efficient_time_priced` with every bit paid (the service windows guide, they no longer
-    /// cap the pay: reward.cu_window_caps_pay = false) and time priced at μ = 85 Mbit/s,
-    /// what a hover step is worth over η* = 0.7 Mbit/J: then B − η*·E − μ·T is level along
-    /// the planner frontier and the EE term orders flights by their margin over it (the
-    /// whole return not quite: progress pays the longer way through a CU's window). On step
-    /// 18's actors (`ee_breakdown`, 200 validation scenarios, 2026-12-23)
-    /// `efficient_time_priced`'s EE term charged the actor 177 an episode more than the
-    /// V_eco planner at hover 10, both about on the frontier: 189 of it the bits past the
-    /// windows (0.99 Gbit unpaid against 0.52), which the metric counts; and with every bit
-    /// paid at μ = 60 Mbit/s a hover pays without end (+24 Mbit a step), hence the windows.
+    /// efficient_time_priced paying every bit, μ = 85 Mbit/s.
     EfficientMarginPriced,
-    /// `efficient_time_priced` with the user allocation ranked at q_{t+1}
-    /// (AllocationOrder::ChannelRankNext): the CU whose logit a4 is has the best channel
-    /// where the step ends and the rates are computed, so the planner's "all to the best CU"
-    /// is the constant a4 = 1, a5 = a6 = −1 on every step, also where one CU's channel
-    /// overtakes another's during the step. On step 26's actors (`ee_breakdown`, 200
-    /// validation scenarios, 2026-12-24) those 2.6 % of the steps held 83 % of the
-    /// communication power not given to the best CU, and the planner's allocation on the
-    /// actor's own actions raised its pooled EE from 0.722 to 0.724 Mbit/J. Through the main
-    /// job (README "Making it learn", step 27) the clones' margin went from +0.020 to +0.023.
+    /// efficient_time_priced with the allocation ranked at q_{t+1}.
     EfficientTimePricedNext,
 }
 

@@ -78,7 +78,8 @@ impl std::fmt::Display for Fleet {
 /// `--fleet` for clap-based binaries (`#[command(flatten)] fleet: FleetArgs`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct FleetArgs {
-    /// Fleet (iceoryx2 domain) to join; parallel deployments and tests use distinct fleets.
+    // Parallel deployments and tests use distinct fleets.
+    /// Fleet (iceoryx2 domain) to join; one per deployment.
     #[arg(long = "fleet", env = "UAV_ISAC_FLEET", default_value = Fleet::DEFAULT)]
     pub fleet: String,
 }

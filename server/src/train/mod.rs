@@ -11,6 +11,7 @@
 mod metrics;
 mod overlay;
 mod profile;
+mod progress;
 
 use metrics::Window;
 pub use metrics::{LagHistogram, SkippedInput, TrainSummary};
@@ -399,6 +400,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     } else {
         indicatif::ProgressBar::hidden()
     };
+    let mut progress_lines = progress::ProgressLines::new(run.progress_bar);
     let bar_position = |episode: u64, core: &LearnerCore| match bar_unit {
         "s" => started.elapsed().as_secs(),
         "ep" => episode,
@@ -492,7 +494,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let validate = |core: &mut LearnerCore,
                     best: &mut Option<BestValidation>,
                     log: &mut std::io::BufWriter<std::fs::File>|
-     -> Result<(), TrainError> {
+     -> Result<(f64, Option<f64>), TrainError> {
         let params = core.validated_actor_params()?;
         let s = crate::validation::evaluate(&params, &world, ablation, run.validation_scenarios)
             .map_err(|e| TrainError::Profile {
@@ -548,7 +550,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             core.extra = serde_json::json!({ "best_validation": b });
             *best = Some(b);
         }
-        Ok(())
+        Ok((s.completion_rate, s.mean_ee_completed_mbit_per_j))
     };
 
     while within_episodes(episode)
@@ -644,7 +646,8 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             && let Some(every) = validation_every
             && last_validation.elapsed() >= every
         {
-            validate(&mut core, &mut best, &mut validation_log)?;
+            let (completion, ee) = validate(&mut core, &mut best, &mut validation_log)?;
+            progress_lines.validated(completion, ee);
             last_validation = Instant::now();
         }
         // Telemetry: what the daemons refuse is said here, once per task.
@@ -749,6 +752,12 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             link.publish_task(task_config(profile, episode, c, exploration));
         }
         bar.set_position(bar_position(episode, &core));
+        progress_lines.tick(
+            started.elapsed(),
+            episode,
+            core.progress().env_steps,
+            core.learner().updates(),
+        );
     }
     bar.finish();
     // Count what reached this server: summaries first (they say how far each stream was

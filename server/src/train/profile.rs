@@ -27,7 +27,7 @@ pub struct RunConfig {
     pub ablation: shared::Ablation,
     /// Held-out test scenarios the main job flies after training.
     pub eval_scenarios: usize,
-    /// Print an indicatif progress bar.
+    /// Show progress: an indicatif bar on a terminal, else a `progress:` line every 30 s.
     pub progress_bar: bool,
     /// Training episodes are cut (truncated, bootstrapped) after this many steps; 0: they
     /// run until the world ends them (N_max = 800). More, shorter episodes give the learner
