@@ -410,15 +410,15 @@ impl LearnerConfig {
         if !positive(self.lr) {
             return bad("lr", format!("must be finite and > 0, got {}", self.lr));
         }
-        if let Some(end) = self.lr_final {
-            if !positive(end) {
-                return bad("lr_final", format!("must be finite and > 0, got {end}"));
-            }
+        if let Some(end) = self.lr_final
+            && !positive(end)
+        {
+            return bad("lr_final", format!("must be finite and > 0, got {end}"));
         }
-        if let Some(t) = self.actor_average_tau {
-            if !(t.is_finite() && t > 0.0 && t <= 1.0) {
-                return bad("actor_average_tau", format!("must be in (0, 1], got {t}"));
-            }
+        if let Some(t) = self.actor_average_tau
+            && !(t.is_finite() && t > 0.0 && t <= 1.0)
+        {
+            return bad("actor_average_tau", format!("must be in (0, 1], got {t}"));
         }
         if !(self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma)) {
             return bad("gamma", format!("must be in [0, 1], got {}", self.gamma));

@@ -219,7 +219,8 @@ pub fn mann_whitney(x: &[f64], y: &[f64]) -> Option<MannWhitney> {
     let mu = a * b / 2.0;
     let nn = n as f64;
     let var = a * b / 12.0 * ((nn + 1.0) - ties / (nn * (nn - 1.0)));
-    if !(var > 0.0) {
+    // A NaN variance has no test either.
+    if var.is_nan() || var <= 0.0 {
         return None;
     }
     let z = ((u - mu).abs() - 0.5).max(0.0) / var.sqrt() * (u - mu).signum();

@@ -15,6 +15,9 @@ use shared::planner::{MissionPlanner, greedy_nearest_action, loiter_action};
 use shared::{Ablation, EpisodeMetrics, Outcome, Preset, Scenario, ScenarioSet, Task, UavIsacEnv};
 use std::cell::RefCell;
 
+/// A policy under analysis: the action it takes in the environment's current state.
+type Policy = Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>;
+
 struct Row {
     /// Discounted sums of the weighted terms: nav, visit, EE, speed, penalties, terminal.
     terms: [f64; 6],
@@ -170,7 +173,7 @@ fn main() {
             let p = RefCell::new(MissionPlanner::new(hover).with_cruise_speed(31.0));
             move |e: &UavIsacEnv| p.borrow_mut().act(e)
         };
-        let policies: [(&str, Box<dyn Fn(&UavIsacEnv) -> [f64; 7]>); 11] = [
+        let policies: [(&str, Policy); 11] = [
             (
                 "greedy planner (completes)",
                 Box::new(greedy_nearest_action),

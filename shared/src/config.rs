@@ -1282,8 +1282,10 @@ mod tests {
                 .contains("reward.ee_time_price_bps")
         );
 
-        let mut task = Task::default();
-        task.d_th_m = 0.0;
+        let task = Task {
+            d_th_m: 0.0,
+            ..Task::default()
+        };
         assert!(
             task.validate()
                 .unwrap_err()

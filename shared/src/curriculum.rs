@@ -211,7 +211,9 @@ impl CurriculumConfig {
         }
         let mut last = 0.0;
         for s in &self.alpha_floor {
-            if !(s.below_progress > last && s.below_progress <= 1.0) || !(s.alpha_min >= 0.0) {
+            // Written as one positive test so that a NaN anywhere fails it.
+            let ok = s.below_progress > last && s.below_progress <= 1.0 && s.alpha_min >= 0.0;
+            if !ok {
                 return Err(bad(
                     "curriculum.alpha_floor",
                     format!(

@@ -454,10 +454,9 @@ impl UavIsacEnv {
             TrackedOrder::Tour | TrackedOrder::TourHoldingWindows
         ) {
             let mut pair_xy = [[0.0; NUM_NODES]; NUM_NODES];
-            for i in 0..NUM_NODES {
-                for j in 0..NUM_NODES {
-                    let (a, b) = (self.nodes[i], self.nodes[j]);
-                    pair_xy[i][j] = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+            for (row, a) in pair_xy.iter_mut().zip(&self.nodes) {
+                for (p, b) in row.iter_mut().zip(&self.nodes) {
+                    *p = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
                 }
             }
             self.tour_rest = tour_table(&pair_xy);
@@ -770,8 +769,8 @@ impl UavIsacEnv {
         let (cfg, d) = (&self.cfg, &self.derived);
         let served_t = self.state.served;
         let mut dist = [0.0; NUM_NODES];
-        for j in 0..NUM_NODES {
-            dist[j] = dist3(q, self.nodes[j]);
+        for (d, &n) in dist.iter_mut().zip(&self.nodes) {
+            *d = dist3(q, n);
         }
         let mut elevation_deg = [0.0; NUM_CUS];
         let mut gain = [0.0; NUM_CUS];
@@ -877,6 +876,8 @@ impl UavIsacEnv {
         let mut used = self.state.window_bits;
         let mut paid = 0.0;
         let mut in_open_window = false;
+        // why: m is the spec's CU index over rates, served, dist and used in parallel.
+        #[allow(clippy::needless_range_loop)]
         for m in 0..NUM_CUS {
             let r = radio.rates[m];
             if window > 0.0 && service.served[m] && radio.dist[m] <= self.task.d_th_m {
@@ -911,6 +912,8 @@ impl UavIsacEnv {
         let mut near_next = f64::INFINITY;
         match cfg.tracked_order {
             TrackedOrder::Nearest => {
+                // why: j is the spec's node index over b_t, d_t and d_{t+1} in parallel.
+                #[allow(clippy::needless_range_loop)]
                 for j in 0..NUM_NODES {
                     if !served_t[j] {
                         near_t = near_t.min(self.dist_t[j]);
@@ -974,9 +977,11 @@ impl UavIsacEnv {
                 let e = radio.eps[kk];
                 let ratio = e / task.gamma_sens;
                 // clip(max(0, log10 ratio) / L_sens, 0, 1); the logarithm only where the clip does not decide
+                // (saturation is "not below", not ">=", so that a NaN ratio saturates too).
+                let below_saturation = ratio < d.pen_sens_saturation_ratio;
                 if ratio <= 1.0 {
                     0.0
-                } else if !(ratio < d.pen_sens_saturation_ratio) {
+                } else if !below_saturation {
                     1.0
                 } else {
                     (ratio.log10() / rw.l_sens).clamp(0.0, 1.0)
@@ -1032,14 +1037,14 @@ impl UavIsacEnv {
 
     fn observation(&self, q: [f64; 3], v: [f64; 3], t: u32) -> Observation {
         let mut dist = [0.0; NUM_NODES];
-        for j in 0..NUM_NODES {
-            dist[j] = dist3(q, self.nodes[j]);
+        for (d, &n) in dist.iter_mut().zip(&self.nodes) {
+            *d = dist3(q, n);
         }
         let mut elev = [0.0; NUM_CUS];
-        for m in 0..NUM_CUS {
-            let n = self.nodes[m];
+        // The CUs are the first NUM_CUS nodes; the zip stops there.
+        for (e, n) in elev.iter_mut().zip(&self.nodes) {
             let r = ((q[0] - n[0]).powi(2) + (q[1] - n[1]).powi(2)).sqrt();
-            elev[m] = elevation_deg_of(q[2], r);
+            *e = elevation_deg_of(q[2], r);
         }
         self.observation_with(q, v, t, &dist, &elev, &self.state.served)
     }

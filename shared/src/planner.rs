@@ -10,6 +10,8 @@ use crate::{EpisodeMetrics, EvalSummary, Scenario, ScenarioSet};
 /// Every planner knob as `onboard fly` takes it, and the declared grid over them (the
 /// yardstick's envelope).
 pub mod grid;
+/// The planner improved by one step of rollout in the world model (server-side search).
+pub mod rollout;
 
 /// Greedy planner: the nearest unserved node first, cruise at about V_eco (24 m/s),
 /// slowing down near the node, descend to H_min (service needs a 3-D distance ≤ d_th),
@@ -347,8 +349,16 @@ impl MissionPlanner {
         self.hover = None;
     }
 
-    /// The action for the current state, in the preset's action frame.
+    /// The action for the current state, in the preset's action frame: its motion command
+    /// ([`Self::command`]) with its radio for that command ([`Self::radio`]).
     pub fn act(&mut self, env: &UavIsacEnv) -> Action {
+        let v_cmd = self.command(env);
+        self.radio(env, v_cmd)
+    }
+
+    /// The world-axes velocity command for the current state (m/s). Call it once per step:
+    /// it advances the plan (a new plan at `t == 0`, the hover over a CU just served).
+    pub fn command(&mut self, env: &UavIsacEnv) -> [f64; 3] {
         let st = env.state();
         if st.t == 0 {
             self.plan(env);
@@ -404,7 +414,12 @@ impl MissionPlanner {
         let (ux, uy) = unit([goal[0] - q[0], goal[1] - q[1]]);
         let h_min = cfg.area.altitude_min_m;
         let vz = ((h_min - q[2]) / k.dt_s).clamp(-k.v_z_max_mps, k.v_z_max_mps);
-        let v_cmd = [ux * v_goal, uy * v_goal, vz];
+        [ux * v_goal, uy * v_goal, vz]
+    }
+
+    /// Its radio decision for the motion command `v_cmd` (world axes, m/s), as the action
+    /// in the preset's action frame ([`with_planner_radio_lead`] with its margin and lead).
+    pub fn radio(&self, env: &UavIsacEnv, v_cmd: [f64; 3]) -> Action {
         let a = with_planner_radio_lead(
             env,
             v_cmd,
@@ -681,7 +696,7 @@ mod tests {
             l
         };
         // Against every order by a different enumeration (lexicographic).
-        let best = shortest_of_every_order(&len);
+        let best = shortest_of_every_order(len);
         assert!(
             (len(&order) - best).abs() < 1e-9,
             "{} vs {best}",
@@ -713,7 +728,7 @@ mod tests {
                 assert!(!step.terminated, "{index}: {:?}", step.outcome);
                 served = env.state().served.iter().filter(|&&x| x).count();
             }
-            let st = env.state().clone();
+            let st = *env.state();
             let mut planner = MissionPlanner::new(10);
             planner.take_over(&env);
             // Its way on is the shortest through the unserved nodes from here.
@@ -727,7 +742,7 @@ mod tests {
                 }
                 l
             };
-            let best = shortest_of_every_order(&len);
+            let best = shortest_of_every_order(len);
             assert!((len(&planner.order()) - best).abs() < 1e-9, "{index}");
             // No hover for the CUs served before: the first action heads for a node.
             let a = planner.act(&env);
@@ -752,8 +767,8 @@ mod tests {
         let v_cmd = [6.0, -4.0, -2.0];
         let a = env.action_from_world(&with_planner_radio(&env, v_cmd));
         let dec = env.decode_action(&a);
-        for i in 0..3 {
-            assert!((dec.v_cmd_mps[i] - v_cmd[i]).abs() < 1e-9, "{dec:?}");
+        for (got, want) in dec.v_cmd_mps.iter().zip(&v_cmd) {
+            assert!((got - want).abs() < 1e-9, "{dec:?}");
         }
         // Far from every target at the start: no sensing power beyond the split's floor,
         // and nearly all of the communication power to one CU.

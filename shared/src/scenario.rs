@@ -9,13 +9,19 @@ use serde::{Deserialize, Serialize};
 
 /// Base seed of the 2000-scenario test set. Disjoint from training seeds by construction:
 /// every scenario seed is `mix(base, index)` and the bases differ.
+// why: the digit groups spell the set's name in hex-speak, not byte boundaries.
+#[allow(clippy::unusual_byte_groupings)]
 pub const TEST_SET_SEED: u64 = 0x7E57_5E7_2000;
 /// Base seed of the 100-scenario ablation set.
+// why: the digit groups spell the set's name in hex-speak, not byte boundaries.
+#[allow(clippy::unusual_byte_groupings)]
 pub const ABLATION_SET_SEED: u64 = 0xAB1A_7E_0100;
 /// Base seed of the validation set: the scenarios a training run evaluates its actor on to
 /// choose which one to keep (never the test set, which is only for the final table).
 pub const VALIDATION_SET_SEED: u64 = 0x7A11_DA7E_0300;
 /// Base seed of training scenarios.
+// why: the digit groups spell the set's name in hex-speak, not byte boundaries.
+#[allow(clippy::unusual_byte_groupings)]
 pub const TRAIN_SET_SEED: u64 = 0x7_2A1_0000;
 /// Size of the paper's test set.
 pub const TEST_SET_SIZE: usize = 2000;

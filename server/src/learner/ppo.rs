@@ -423,7 +423,7 @@ mod tests {
     #[test]
     fn segments_split_where_the_episode_or_the_step_sequence_breaks() {
         let mut rng = Rng::new(1);
-        let mut ts = vec![
+        let mut ts = [
             transition(0, 1, 0, &mut rng, 0.0),
             transition(0, 1, 1, &mut rng, 0.0),
             transition(0, 1, 3, &mut rng, 0.0), // step 2 was discarded

@@ -314,7 +314,7 @@ impl Learner for Sac {
             // tanh on the demonstration rows only: the rest of the batch is not cloned.
             let action = CloningTerm::demo_rows(batch, &pi_mean).tanh();
             let (bc, accepted) = self.cloning.loss(batch, &action, &q_data, &q_pi_min);
-            pi_loss = pi_loss + &bc;
+            pi_loss += &bc;
             (Some(bc), Some(accepted))
         } else {
             (None, None)

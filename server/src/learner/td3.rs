@@ -250,7 +250,9 @@ impl Learner for Td3 {
         self.updates += 1;
 
         // 4. Delayed actor and targets, through the updated critic Q1 (frozen meanwhile).
-        let policy_step = self.updates % u64::from(self.variant.policy_delay) == 0;
+        let policy_step = self
+            .updates
+            .is_multiple_of(u64::from(self.variant.policy_delay));
         let actor_loss = if policy_step {
             self.critic.p.set_trainable(false);
             let a = self.actor.action(&obs);
@@ -266,7 +268,7 @@ impl Learner for Td3 {
                 self.cloning.loss(batch, &action, &q_data, &q_pi)
             });
             if let Some((l, _)) = &bc {
-                loss = loss + l;
+                loss += l;
             }
             let grads = Tensor::f_run_backward(&[&loss], &self.actor.p.params, false, false);
             self.critic.p.set_trainable(true);

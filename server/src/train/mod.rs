@@ -73,8 +73,8 @@ fn task_config(
         enforce_energy: task.enforce_energy,
         e_max_j: task.e_max_j,
         sensing_scale: task.sensing_scale,
-        preset: preset,
-        ablation: ablation,
+        preset,
+        ablation,
         interference: preset.world().channel.interference,
         scenario_seed: ScenarioSet::Train.seed(episode),
         exploration,
@@ -593,10 +593,10 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             _ => {}
         }
         // One update per turn keeps the link drained between updates.
-        if warmup == Warmup::Done {
-            if let Some(s) = core.update()? {
-                last_stats = s;
-            }
+        if warmup == Warmup::Done
+            && let Some(s) = core.update()?
+        {
+            last_stats = s;
         }
         if core.weights_due() {
             link.publish_weights(core.publish_weights()?);

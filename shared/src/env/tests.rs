@@ -52,12 +52,8 @@ fn hover_with_all_power_to_communication() {
         626_865.927_362_232_2,
         76_083.404_360_874_26,
     ];
-    for m in 0..3 {
-        assert!(
-            rel(s.rates_bps[m], want[m]) < 1e-9,
-            "R{m} = {}",
-            s.rates_bps[m]
-        );
+    for (m, &w) in want.iter().enumerate() {
+        assert!(rel(s.rates_bps[m], w) < 1e-9, "R{m} = {}", s.rates_bps[m]);
     }
     assert_eq!(s.tracked, Some(1));
     assert!(s.eps_sens.iter().all(|e| e.is_infinite()));
@@ -95,8 +91,8 @@ fn moving_step_with_motion_filter() {
         504.385_290_096_535_13,
         99.019_419_324_309_08,
     ];
-    for i in 0..3 {
-        assert!((s.position_m[i] - q[i]).abs() < 1e-9);
+    for (got, want) in s.position_m.iter().zip(&q) {
+        assert!((got - want).abs() < 1e-9);
     }
     assert!(rel(s.p_total_w, 95.313_060_987_957_21) < 1e-12);
     assert!(rel(s.rates_bps[0], 85_632_724.442_120_9) < 1e-9);
