@@ -5,6 +5,13 @@
 //! --hover K`, flown on the same test scenarios by `deploy/run.sh`), and a learner's margin
 //! is its EE on completed missions minus the frontier's EE at the learner's own step count.
 //! Prints a table and `frontier:` lines, draws `ee-plane.png`.
+//!
+//! The yardstick (issue 37): where the run folder holds `planner-grid.jsonl` (`onboard fly
+//! --policy planner --planner-grid --json` on the same test scenarios), the margin is over
+//! the upper envelope of the planner over every knob (`yardstick=envelope`, see
+//! [`crate::yardstick`]), with a paired bootstrap 95 % interval over the scenarios; the
+//! hover-only line stays beside it, labelled. Without that file, the hover-only line is the
+//! yardstick (`yardstick=hover`), as before.
 
 use std::path::{Path, PathBuf};
 
@@ -12,6 +19,11 @@ use plotters::prelude::*;
 use serde_json::Value;
 
 use crate::curves::{CurvesError, draw_legend, read_jsonl, register_font};
+use crate::yardstick::{Flights, LineKind, PairedMargin, RESAMPLES, SEED, paired_margin};
+
+/// The grid flights a run folder may hold (`onboard fly --policy planner --planner-grid
+/// --json`).
+pub const GRID_FILE: &str = "planner-grid.jsonl";
 
 /// The paper's headline (steps, EE on completed missions), drawn as a quoted reference.
 const PAPER_POINT: (f64, f64) = (107.6, 0.72);
@@ -118,18 +130,243 @@ pub fn read_frontier(run: &Path) -> Result<Vec<FrontierPoint>, CurvesError> {
     Ok(out)
 }
 
+fn parse_err(path: &Path, line: usize, reason: impl Into<String>) -> CurvesError {
+    CurvesError::Parse {
+        path: path.display().to_string(),
+        line,
+        reason: reason.into(),
+    }
+}
+
+/// The per-scenario flights of an `onboard fly --json` file (its episode lines, which must
+/// run 0, 1, 2, … so that index i is scenario i), named by the file.
+pub fn read_flights(path: &Path) -> Result<Flights, CurvesError> {
+    let name = path.file_name().map_or_else(
+        || path.display().to_string(),
+        |n| n.to_string_lossy().into(),
+    );
+    let mut f = Flights {
+        name,
+        completed: Vec::new(),
+        steps: Vec::new(),
+        ee_mbit_per_j: Vec::new(),
+    };
+    for (i, l) in read_jsonl(path)?.iter().enumerate() {
+        let Some(episode) = l.get("episode") else {
+            continue;
+        };
+        let line = i + 1;
+        if episode.as_u64() != Some(f.len() as u64) {
+            return Err(parse_err(
+                path,
+                line,
+                format!(
+                    "episode {episode} where {} was due: the flights do not pair by scenario",
+                    f.len()
+                ),
+            ));
+        }
+        let (Some(outcome), Some(steps), Some(ee)) = (
+            l["outcome"].as_str(),
+            l["steps"].as_f64(),
+            l["ee_mbit_per_j"].as_f64(),
+        ) else {
+            return Err(parse_err(
+                path,
+                line,
+                "an episode line without outcome, steps and ee_mbit_per_j",
+            ));
+        };
+        f.completed.push(outcome == "success");
+        f.steps.push(steps);
+        f.ee_mbit_per_j.push(ee);
+    }
+    if f.is_empty() {
+        return Err(CurvesError::Missing {
+            path: path.display().to_string(),
+            what: "episode lines (is it an `onboard fly --json` output?)",
+        });
+    }
+    Ok(f)
+}
+
+/// The grid points' flights of a run folder's [`GRID_FILE`], named by their grid point;
+/// `None` where the folder holds no such file.
+pub fn read_grid(run: &Path) -> Result<Option<Vec<Flights>>, CurvesError> {
+    let path = run.join(GRID_FILE);
+    if !path.exists() {
+        return Ok(None);
+    }
+    let mut points = Vec::new();
+    let mut declared = None;
+    for (i, l) in read_jsonl(&path)?.iter().enumerate() {
+        if let Some(g) = l.get("grid") {
+            declared = g["scenarios"].as_u64();
+            continue;
+        }
+        let Some(name) = l["grid_point"].as_str() else {
+            continue;
+        };
+        let arr = |k: &str| l[k].as_array().cloned().unwrap_or_default();
+        let f = Flights {
+            name: name.to_string(),
+            completed: arr("completed").iter().filter_map(Value::as_bool).collect(),
+            steps: arr("steps").iter().filter_map(Value::as_f64).collect(),
+            ee_mbit_per_j: arr("ee_mbit_per_j")
+                .iter()
+                .filter_map(Value::as_f64)
+                .collect(),
+        };
+        let n = arr("completed").len();
+        if f.len() != n || f.steps.len() != n || f.ee_mbit_per_j.len() != n || n == 0 {
+            return Err(parse_err(
+                &path,
+                i + 1,
+                format!(
+                    "grid point {name}: `completed`, `steps` and `ee_mbit_per_j` are not arrays of one length > 0"
+                ),
+            ));
+        }
+        points.push(f);
+    }
+    if points.is_empty() {
+        return Err(CurvesError::Missing {
+            path: path.display().to_string(),
+            what: "grid point lines (`onboard fly --policy planner --planner-grid --json` writes them)",
+        });
+    }
+    if let Some(n) = declared
+        && let Some(p) = points.iter().find(|p| p.len() as u64 != n)
+    {
+        return Err(parse_err(
+            &path,
+            0,
+            format!(
+                "grid point {} flew {} scenarios, the grid line says {n}",
+                p.name,
+                p.len()
+            ),
+        ));
+    }
+    Ok(Some(points))
+}
+
+/// A grid point on the envelope, by name.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnvelopeKnot {
+    pub name: String,
+    pub point: PlanePoint,
+}
+
+/// A run's margin over the envelope of the planner grid, and over the hover-only line, each
+/// with its paired bootstrap interval over the scenarios.
+#[derive(Debug, Clone)]
+pub struct EnvelopeMargin {
+    pub envelope: PairedMargin,
+    /// Over the hover-only line, paired on the same scenarios (where the hover files hold
+    /// episode lines on them).
+    pub hover: Option<PairedMargin>,
+    /// The envelope's grid points in order of steps.
+    pub knots: Vec<EnvelopeKnot>,
+}
+
 /// One trained actor against the frontier.
 #[derive(Debug, Clone)]
 pub struct Margin {
     pub run: PathBuf,
     pub learner: Option<PlanePoint>,
+    /// The yardstick's EE at the learner's steps: the envelope's with a planner grid, else
+    /// the hover-only line's.
     pub frontier_ee: Option<f64>,
+    /// The hover-only line's EE at the learner's steps.
+    pub hover_ee: Option<f64>,
+    /// With `planner-grid.jsonl`: the margins over the envelope and their intervals.
+    pub envelope: Option<EnvelopeMargin>,
 }
 
 impl Margin {
+    /// Over the yardstick (the envelope where there is one).
     pub fn margin(&self) -> Option<f64> {
         Some(self.learner?.ee_mbit_per_j - self.frontier_ee?)
     }
+
+    /// Over the hover-only line.
+    pub fn hover_margin(&self) -> Option<f64> {
+        Some(self.learner?.ee_mbit_per_j - self.hover_ee?)
+    }
+
+    /// `envelope` or `hover`.
+    pub fn yardstick(&self) -> &'static str {
+        if self.envelope.is_some() {
+            "envelope"
+        } else {
+            "hover"
+        }
+    }
+}
+
+/// The margins of the learner of `run` (flights `actor`) over the envelope of `grid` and
+/// over the hover-only line, paired on the scenarios.
+fn envelope_margin(
+    run: &Path,
+    actor: &Flights,
+    grid: &[Flights],
+) -> Result<EnvelopeMargin, CurvesError> {
+    let refuse = |e: crate::yardstick::YardstickError| CurvesError::Parse {
+        path: run.display().to_string(),
+        line: 0,
+        reason: e.to_string(),
+    };
+    let envelope =
+        paired_margin(actor, grid, LineKind::Envelope, RESAMPLES, SEED).map_err(refuse)?;
+    let plane: Vec<(f64, f64)> = grid
+        .iter()
+        .map(|f| f.plane_point(None).unwrap_or((f64::NAN, f64::NAN)))
+        .collect();
+    let knots = shared::planner::grid::pareto_front(&plane)
+        .into_iter()
+        .map(|i| EnvelopeKnot {
+            name: grid[i].name.clone(),
+            point: PlanePoint {
+                steps: plane[i].0,
+                ee_mbit_per_j: plane[i].1,
+                completion: grid[i].completed.iter().filter(|&&c| c).count() as f64
+                    / grid[i].len() as f64,
+            },
+        })
+        .collect();
+    let mut hover_files: Vec<(u32, PathBuf)> = std::fs::read_dir(run)
+        .map_err(|source| CurvesError::Read {
+            path: run.display().to_string(),
+            source,
+        })?
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let k = name
+                .strip_prefix("planner-hover")?
+                .strip_suffix(".jsonl")?
+                .parse()
+                .ok()?;
+            Some((k, e.path()))
+        })
+        .collect();
+    hover_files.sort();
+    let hover_flights = hover_files
+        .iter()
+        .map(|(_, p)| read_flights(p))
+        .collect::<Result<Vec<_>, _>>();
+    let hover = match hover_flights {
+        Ok(h) if !h.is_empty() => {
+            Some(paired_margin(actor, &h, LineKind::Through, RESAMPLES, SEED).map_err(refuse)?)
+        }
+        _ => None,
+    };
+    Ok(EnvelopeMargin {
+        envelope,
+        hover,
+        knots,
+    })
 }
 
 /// Reads every run's trained-actor evaluation and planner points, draws the plane to `out`
@@ -141,12 +378,28 @@ pub fn compare(
     let mut margins = Vec::new();
     let mut frontier = Vec::new();
     for run in runs {
-        let f = read_frontier(run)?;
-        let learner = plane_point(&fly_summary(&run.join("eval-trained.jsonl"))?);
+        let grid = read_grid(run)?;
+        // With a grid, the hover-only line is a second line: a run may lack it.
+        let f = match read_frontier(run) {
+            Err(_) if grid.is_some() => Vec::new(),
+            f => f?,
+        };
+        let eval = run.join("eval-trained.jsonl");
+        let learner = plane_point(&fly_summary(&eval)?);
+        let envelope = match (&grid, learner) {
+            (Some(g), Some(_)) => Some(envelope_margin(run, &read_flights(&eval)?, g)?),
+            _ => None,
+        };
+        let hover_ee = learner.and_then(|l| frontier_ee(&f, l.steps));
         margins.push(Margin {
             run: run.clone(),
             learner,
-            frontier_ee: learner.and_then(|l| frontier_ee(&f, l.steps)),
+            frontier_ee: match &envelope {
+                Some(e) => Some(e.envelope.line_ee),
+                None => hover_ee,
+            },
+            hover_ee,
+            envelope,
         });
         if frontier.is_empty() {
             frontier = f;
@@ -180,9 +433,15 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
         path: out.display().to_string(),
         reason,
     };
+    let envelope = margins.iter().find_map(|m| m.envelope.as_ref());
     let pts: Vec<PlanePoint> = frontier
         .iter()
         .map(|f| f.point)
+        .chain(
+            envelope
+                .iter()
+                .flat_map(|e| e.knots.iter().map(|k| k.point)),
+        )
         .chain(margins.iter().filter_map(|m| m.learner))
         .collect();
     let x_max = pts.iter().map(|p| p.steps).fold(1.0, f64::max) * 1.1;
@@ -220,8 +479,31 @@ fn draw(frontier: &[FrontierPoint], margins: &[Margin], out: &Path) -> Result<()
     chart
         .draw_series(LineSeries::new(line.clone(), BLACK.stroke_width(2)))
         .map_err(|e| err(e.to_string()))?
-        .label("mission planner over its hover knob (the frontier)")
+        .label(if envelope.is_some() {
+            "mission planner over its hover knob alone (V_eco, margin 1.1)"
+        } else {
+            "mission planner over its hover knob (the frontier)"
+        })
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2)));
+    let blue = RGBColor(31, 119, 180);
+    if let Some(e) = envelope {
+        let knots: Vec<(f64, f64)> = e
+            .knots
+            .iter()
+            .map(|k| (k.point.steps, k.point.ee_mbit_per_j))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(knots.clone(), blue.stroke_width(2)))
+            .map_err(|e| err(e.to_string()))?
+            .label(format!(
+                "upper envelope of the planner over {} settings of every knob (the yardstick)",
+                e.envelope.points
+            ))
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], blue.stroke_width(2)));
+        chart
+            .draw_series(knots.iter().map(|&p| Circle::new(p, 3, blue.filled())))
+            .map_err(|e| err(e.to_string()))?;
+    }
     // Every point drawn, every tenth hover setting named: the dense knots' labels overlap.
     chart
         .draw_series(frontier.iter().map(|f| {
@@ -366,7 +648,20 @@ fn draw_margins(
     margins: &[Margin],
 ) -> Result<(), String> {
     let e = |x: &dyn std::fmt::Display| x.to_string();
-    let paper = frontier_ee(frontier, PAPER_POINT.0).map(|f| PAPER_POINT.1 - f);
+    let envelope = margins.iter().find_map(|m| m.envelope.as_ref());
+    let yardstick_ee = |steps: f64| match envelope {
+        Some(e) => Some(e.envelope.line.ee_at(steps)),
+        None => frontier_ee(frontier, steps),
+    };
+    let paper = yardstick_ee(PAPER_POINT.0).map(|f| PAPER_POINT.1 - f);
+    // The learners' 95 % intervals, where there are.
+    let intervals: Vec<(f64, f64, f64)> = margins
+        .iter()
+        .filter_map(|m| {
+            let e = m.envelope.as_ref()?;
+            Some((m.learner?.steps, e.envelope.lo, e.envelope.hi))
+        })
+        .collect();
     let learners: Vec<(usize, f64, f64)> = margins
         .iter()
         .enumerate()
@@ -384,7 +679,12 @@ fn draw_margins(
     } else {
         (80.0, 120.0)
     };
-    let ys = learners.iter().map(|l| l.2).chain(paper).chain([0.0]);
+    let ys = learners
+        .iter()
+        .map(|l| l.2)
+        .chain(paper)
+        .chain([0.0])
+        .chain(intervals.iter().flat_map(|i| [i.1, i.2]));
     let (y_lo, y_hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), y| {
         (lo.min(y), hi.max(y))
     });
@@ -394,7 +694,11 @@ fn draw_margins(
     let pad_lo = ((y_hi - y_lo) * 0.8).max(0.01);
     let mut chart = ChartBuilder::on(area)
         .caption(
-            "margin over the frontier at the actor's own steps",
+            if envelope.is_some() {
+                "margin over the planner's envelope at the actor's own steps (95 % paired bootstrap)"
+            } else {
+                "margin over the frontier at the actor's own steps"
+            },
             ("sans-serif", 18),
         )
         .margin(16)
@@ -415,9 +719,18 @@ fn draw_margins(
             BLACK.stroke_width(2),
         ))
         .map_err(|x| e(&x))?
-        .label("the planner frontier (margin 0)")
+        .label(if envelope.is_some() {
+            "the planner's upper envelope (margin 0)"
+        } else {
+            "the planner frontier (margin 0)"
+        })
         .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK.stroke_width(2)));
     let red = RGBColor(214, 39, 40);
+    chart
+        .draw_series(intervals.iter().map(|&(steps, lo, hi)| {
+            PathElement::new([(steps, lo), (steps, hi)], red.stroke_width(1))
+        }))
+        .map_err(|x| e(&x))?;
     let pixels: Vec<(i32, i32)> = learners
         .iter()
         .map(|&(_, steps, m)| chart.backend_coord(&(steps, m)))
@@ -461,10 +774,26 @@ fn draw_margins(
 pub fn render(frontier: &[FrontierPoint], margins: &[Margin]) -> String {
     let f = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |x| format!("{x:.d$}"));
     let mut t = String::new();
+    let first_envelope = margins.iter().find_map(|m| m.envelope.as_ref());
+    // With a grid, "frontier EE" and "margin" are the envelope's; the hover-only line's
+    // margin and the interval follow.
     t.push_str(&format!(
-        "{:<44} {:>10} {:>8} {:>13} {:>12} {:>8}\n",
-        "policy", "completion", "steps", "EE completed", "frontier EE", "margin"
+        "{:<44} {:>10} {:>8} {:>13} {:>12} {:>8}",
+        "policy",
+        "completion",
+        "steps",
+        "EE completed",
+        if first_envelope.is_some() {
+            "envelope EE"
+        } else {
+            "frontier EE"
+        },
+        "margin"
     ));
+    if first_envelope.is_some() {
+        t.push_str(&format!(" {:>19} {:>12}", "95 % interval", "hover margin"));
+    }
+    t.push('\n');
     for p in frontier {
         t.push_str(&format!(
             "{:<44} {:>9.1}% {:>8.1} {:>13.3} {:>12} {:>8}\n",
@@ -476,10 +805,23 @@ pub fn render(frontier: &[FrontierPoint], margins: &[Margin]) -> String {
             ""
         ));
     }
+    if let Some(e) = first_envelope {
+        for k in &e.knots {
+            t.push_str(&format!(
+                "{:<44} {:>9.1}% {:>8.1} {:>13.3} {:>12} {:>8}\n",
+                format!("planner grid, {} (envelope)", k.name),
+                100.0 * k.point.completion,
+                k.point.steps,
+                k.point.ee_mbit_per_j,
+                "",
+                ""
+            ));
+        }
+    }
     for (i, m) in margins.iter().enumerate() {
         let name = format!("#{} {}", i + 1, m.run.display());
         t.push_str(&format!(
-            "{:<44} {:>9}% {:>8} {:>13} {:>12} {:>8}\n",
+            "{:<44} {:>9}% {:>8} {:>13} {:>12} {:>8}",
             name,
             f(m.learner.map(|l| 100.0 * l.completion), 1),
             f(m.learner.map(|l| l.steps), 1),
@@ -487,26 +829,87 @@ pub fn render(frontier: &[FrontierPoint], margins: &[Margin]) -> String {
             f(m.frontier_ee, 3),
             f(m.margin(), 3)
         ));
+        if let Some(e) = &m.envelope {
+            t.push_str(&format!(
+                " {:>19} {:>12}",
+                format!("[{:+.4}, {:+.4}]", e.envelope.lo, e.envelope.hi),
+                f(m.hover_margin(), 3)
+            ));
+        }
+        t.push('\n');
     }
     for m in margins {
         t.push_str(&format!(
-            "frontier: run={} completion={} steps={} ee_completed={} frontier_ee={} margin={}\n",
+            "frontier: run={} completion={} steps={} ee_completed={} frontier_ee={} margin={} yardstick={}",
             m.run.display(),
             f(m.learner.map(|l| l.completion), 3),
             f(m.learner.map(|l| l.steps), 1),
             f(m.learner.map(|l| l.ee_mbit_per_j), 3),
             f(m.frontier_ee, 3),
-            f(m.margin(), 3)
+            f(m.margin(), 3),
+            m.yardstick()
         ));
+        if let Some(e) = &m.envelope {
+            let h = e.hover.as_ref();
+            t.push_str(&format!(
+                " envelope_ee={:.4} hover_ee={} hover_margin={} margin_lo={:.4} margin_hi={:.4} hover_margin_lo={} hover_margin_hi={} scenarios={} grid_points={} envelope_points={} resamples={}",
+                e.envelope.line_ee,
+                f(m.hover_ee, 4),
+                f(m.hover_margin(), 4),
+                e.envelope.lo,
+                e.envelope.hi,
+                f(h.map(|h| h.lo), 4),
+                f(h.map(|h| h.hi), 4),
+                e.envelope.scenarios,
+                e.envelope.points,
+                e.knots.len(),
+                e.envelope.resamples
+            ));
+        }
+        t.push('\n');
     }
     let ms: Vec<f64> = margins.iter().filter_map(Margin::margin).collect();
+    let mean_min = |v: &[f64]| {
+        (
+            v.iter().sum::<f64>() / v.len() as f64,
+            v.iter().copied().fold(f64::INFINITY, f64::min),
+        )
+    };
     if !ms.is_empty() {
+        let (mean, min) = mean_min(&ms);
         t.push_str(&format!(
-            "frontier_seeds: n={} margin_mean={:.3} margin_min={:.3}\n",
+            "frontier_seeds: n={} margin_mean={mean:.3} margin_min={min:.3}",
             ms.len(),
-            ms.iter().sum::<f64>() / ms.len() as f64,
-            ms.iter().copied().fold(f64::INFINITY, f64::min)
         ));
+        let with: Vec<&Margin> = margins.iter().filter(|m| m.envelope.is_some()).collect();
+        let yardstick = match with.len() {
+            0 => "hover",
+            k if k == margins.len() => "envelope",
+            _ => "mixed",
+        };
+        t.push_str(&format!(" yardstick={yardstick}"));
+        let env: Vec<f64> = with.iter().filter_map(|m| m.margin()).collect();
+        let hover: Vec<f64> = with.iter().filter_map(|m| m.hover_margin()).collect();
+        let lo: Vec<f64> = with
+            .iter()
+            .filter_map(|m| m.envelope.as_ref())
+            .map(|e| e.envelope.lo)
+            .collect();
+        if !env.is_empty() {
+            let (mean, min) = mean_min(&env);
+            t.push_str(&format!(
+                " envelope_n={} envelope_margin_mean={mean:.4} envelope_margin_min={min:.4} envelope_margin_lo_min={:.4}",
+                env.len(),
+                mean_min(&lo).1
+            ));
+        }
+        if !hover.is_empty() {
+            let (mean, min) = mean_min(&hover);
+            t.push_str(&format!(
+                " hover_margin_mean={mean:.4} hover_margin_min={min:.4}"
+            ));
+        }
+        t.push('\n');
     }
     t
 }
@@ -626,5 +1029,195 @@ mod tests {
         std::fs::remove_file(run.join("planner-hover10.jsonl")).unwrap();
         let e = compare(&[run], &out).unwrap_err().to_string();
         assert!(e.contains("planner-hover"), "{e}");
+    }
+
+    /// A `fly --json` file: one episode line per (completed, steps, EE), then a summary of
+    /// the completed ones.
+    fn fly_file(episodes: &[(bool, f64, f64)]) -> String {
+        let mut t = String::new();
+        for (i, &(c, steps, ee)) in episodes.iter().enumerate() {
+            let outcome = if c { "success" } else { "timeout" };
+            t.push_str(&format!(
+                "{{\"episode\": {i}, \"outcome\": \"{outcome}\", \"steps\": {steps}, \"ee_mbit_per_j\": {ee}}}\n"
+            ));
+        }
+        let done: Vec<_> = episodes.iter().filter(|e| e.0).collect();
+        let mean = |f: fn(&(bool, f64, f64)) -> f64| {
+            done.iter().map(|e| f(e)).sum::<f64>() / done.len() as f64
+        };
+        t.push_str(&format!(
+            "{{\"summary\": {{\"mean_steps_completed\": {}, \"mean_ee_completed_mbit_per_j\": {}, \"completion_rate\": {}}}}}\n",
+            mean(|e| e.1),
+            mean(|e| e.2),
+            done.len() as f64 / episodes.len() as f64
+        ));
+        t
+    }
+
+    /// A `fly --planner-grid --json` line.
+    fn grid_line(name: &str, episodes: &[(bool, f64, f64)]) -> String {
+        serde_json::json!({
+            "grid_point": name,
+            "settings": {},
+            "summary": {},
+            "completed": episodes.iter().map(|e| e.0).collect::<Vec<_>>(),
+            "steps": episodes.iter().map(|e| e.1).collect::<Vec<_>>(),
+            "ee_mbit_per_j": episodes.iter().map(|e| e.2).collect::<Vec<_>>(),
+        })
+        .to_string()
+    }
+
+    #[test]
+    fn with_a_planner_grid_the_margin_is_over_its_envelope_with_an_interval() {
+        let dir = tempfile::tempdir().unwrap();
+        let run = dir.path().join("run-g");
+        std::fs::create_dir(&run).unwrap();
+        let n = 30;
+        // Every policy shares the scenarios' wobble; the actor also has its own.
+        let wob = |i: usize| 0.02 * (((i * 7919) % 101) as f64 / 100.0 - 0.5);
+        let own = |i: usize| 0.004 * (((i * 31) % 17) as f64 / 16.0 - 0.5);
+        let eps = |steps: f64, ee: f64, own_noise: bool| -> Vec<(bool, f64, f64)> {
+            (0..n)
+                .map(|i| {
+                    let noise = if own_noise { own(i) } else { 0.0 };
+                    (true, steps, ee + wob(i) + noise)
+                })
+                .collect()
+        };
+        std::fs::write(
+            run.join("planner-hover0.jsonl"),
+            fly_file(&eps(90.0, 0.60, false)),
+        )
+        .unwrap();
+        std::fs::write(
+            run.join("planner-hover10.jsonl"),
+            fly_file(&eps(110.0, 0.70, false)),
+        )
+        .unwrap();
+        let actor = eps(105.0, 0.70, true);
+        std::fs::write(run.join("eval-trained.jsonl"), fly_file(&actor)).unwrap();
+        // The grid: two envelope points, 0.72 at 100 and 0.74 at 110, and a dominated one.
+        let grid = [
+            grid_line("a", &eps(100.0, 0.72, false)),
+            grid_line("b", &eps(110.0, 0.74, false)),
+            grid_line("dominated", &eps(112.0, 0.71, false)),
+            format!("{{\"grid\": {{\"points\": 3, \"scenarios\": {n}}}}}"),
+        ];
+        std::fs::write(run.join(GRID_FILE), grid.join("\n")).unwrap();
+        let drawn = register_font().is_ok();
+        let out = dir.path().join("plane.png");
+        let (f, m) = if drawn {
+            compare(std::slice::from_ref(&run), &out).unwrap()
+        } else {
+            eprintln!("no font on this machine: drawing not tested");
+            let f = read_frontier(&run).unwrap();
+            let g = read_grid(&run).unwrap().unwrap();
+            let flights = read_flights(&run.join("eval-trained.jsonl")).unwrap();
+            let e = envelope_margin(&run, &flights, &g).unwrap();
+            let learner = plane_point(&fly_summary(&run.join("eval-trained.jsonl")).unwrap());
+            let hover_ee = frontier_ee(&f, 105.0);
+            (
+                f,
+                vec![Margin {
+                    run: run.clone(),
+                    learner,
+                    frontier_ee: Some(e.envelope.line_ee),
+                    hover_ee,
+                    envelope: Some(e),
+                }],
+            )
+        };
+        let e = m[0].envelope.as_ref().unwrap();
+        assert_eq!(m[0].yardstick(), "envelope");
+        let names: Vec<&str> = e.knots.iter().map(|k| k.name.as_str()).collect();
+        assert_eq!(names, ["a", "b"]);
+        // Envelope 0.73 at 105 steps; hover-only line 0.675 there.
+        let mean_own = (0..n).map(own).sum::<f64>() / n as f64;
+        assert!(
+            (e.envelope.line_ee - (0.73 + (0..n).map(wob).sum::<f64>() / n as f64)).abs() < 1e-9
+        );
+        assert!(
+            (m[0].margin().unwrap() - (-0.03 + mean_own)).abs() < 1e-9,
+            "{:?}",
+            m[0].margin()
+        );
+        assert!((m[0].hover_margin().unwrap() - (0.025 + mean_own)).abs() < 1e-9);
+        assert!(e.envelope.lo < m[0].margin().unwrap() && m[0].margin().unwrap() < e.envelope.hi);
+        let h = e.hover.as_ref().unwrap();
+        assert!(h.lo < h.margin && h.margin < h.hi, "{h:?}");
+        assert_eq!((e.envelope.scenarios, e.envelope.points), (n, 3));
+        let text = render(&f, &m);
+        for key in [
+            "margin=-0.0",
+            "yardstick=envelope",
+            "envelope_ee=0.7",
+            "hover_ee=0.6",
+            "hover_margin=0.02",
+            "margin_lo=-0.0",
+            "margin_hi=-0.0",
+            "scenarios=30",
+            "grid_points=3",
+            "envelope_points=2",
+            "frontier_seeds: n=1 margin_mean=-0.0",
+            "envelope_margin_mean=-0.0",
+            "envelope_margin_min=-0.0",
+            "planner grid, a (envelope)",
+            "planner, hover 10",
+        ] {
+            assert!(text.contains(key), "{key}: {text}");
+        }
+        if drawn {
+            assert!(std::fs::metadata(&out).unwrap().len() > 1000);
+        }
+        // A grid on other scenarios (fewer of them) is refused, naming the point.
+        let short = [
+            grid_line("a", &eps(100.0, 0.72, false)[..n - 1]),
+            grid_line("b", &eps(110.0, 0.74, false)[..n - 1]),
+        ];
+        std::fs::write(run.join(GRID_FILE), short.join("\n")).unwrap();
+        let flights = read_flights(&run.join("eval-trained.jsonl")).unwrap();
+        let g = read_grid(&run).unwrap().unwrap();
+        let err = envelope_margin(&run, &flights, &g).unwrap_err().to_string();
+        assert!(
+            err.contains("`a`") && err.contains("not the same scenario set"),
+            "{err}"
+        );
+        // Episode lines out of order do not pair.
+        std::fs::write(
+            run.join("eval-trained.jsonl"),
+            "{\"episode\": 1, \"outcome\": \"success\", \"steps\": 100, \"ee_mbit_per_j\": 0.7}\n",
+        )
+        .unwrap();
+        let err = read_flights(&run.join("eval-trained.jsonl"))
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("do not pair"), "{err}");
+    }
+
+    #[test]
+    fn without_a_grid_the_hover_line_is_the_yardstick() {
+        let m = Margin {
+            run: PathBuf::from("r"),
+            learner: Some(PlanePoint {
+                steps: 100.0,
+                ee_mbit_per_j: 0.7,
+                completion: 1.0,
+            }),
+            frontier_ee: Some(0.68),
+            hover_ee: Some(0.68),
+            envelope: None,
+        };
+        let text = render(&[pt(10, 100.0, 0.68)], &[m]);
+        assert!(
+            text.contains("frontier_ee=0.680 margin=0.020 yardstick=hover\n"),
+            "{text}"
+        );
+        assert!(!text.contains("envelope"), "{text}");
+        assert!(
+            text.contains(
+                "frontier_seeds: n=1 margin_mean=0.020 margin_min=0.020 yardstick=hover\n"
+            ),
+            "{text}"
+        );
     }
 }

@@ -32,3 +32,4 @@ pub mod seeds;
 pub mod train;
 pub mod validation;
 pub mod weights;
+pub mod yardstick;
