@@ -143,6 +143,14 @@ pub struct FlyArgs {
     /// Planner: switch sensing on this far before a target's sphere, m (default 0).
     #[arg(long, value_name = "M")]
     pub sensing_lead_m: Option<f64>,
+    /// Planner: improve it by one step of rollout in the world model (the server's teacher).
+    // shared::planner::rollout, flown here to measure it (docs/research/rollout.md).
+    #[arg(long)]
+    pub rollout: bool,
+    /// With --rollout: the score is EE minus this per step, Mbit/J (default 0.0054).
+    // About the envelope's slope near 110 steps.
+    #[arg(long, value_name = "MBIT/J", requires = "rollout")]
+    pub rollout_step_price: Option<f64>,
     /// Planner: fly all 192 points of its knob grid on the same scenarios (the yardstick).
     #[arg(long, conflicts_with_all = ["weights", "hover", "cruise_mps", "sensing_margin",
         "ee_price", "target_radius_share", "sensing_lead_m", "step_speeds"])]

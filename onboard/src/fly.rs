@@ -11,6 +11,7 @@ use proto::ExplorationMode;
 use proto::actor::ActorError;
 use serde::{Deserialize, Serialize};
 use shared::planner::grid::PlannerKnobs;
+use shared::planner::rollout::{RolloutPlanner, RolloutSettings};
 use shared::planner::{MissionPlanner, PlannerSettings};
 use shared::{
     Ablation, Arrival, ConfigError, EpisodeReport, EvalSummary, Interference, Outcome, Preset,
@@ -92,6 +93,9 @@ pub enum FlyPolicy {
     /// [`shared::planner::MissionPlanner`] with these settings (the same ones a profile's
     /// `[demonstrations]` describes).
     Planner(PlannerSettings),
+    /// That planner improved by one step of rollout in the world model
+    /// ([`shared::planner::rollout`]): the server-side teacher, flown here to measure it.
+    Rollout(PlannerSettings, RolloutSettings),
 }
 
 impl FlyPolicy {
@@ -128,7 +132,8 @@ impl FlyOptions {
             || a.sensing_margin.is_some()
             || a.ee_price.is_some()
             || a.target_radius_share.is_some()
-            || a.sensing_lead_m.is_some();
+            || a.sensing_lead_m.is_some()
+            || a.rollout;
         let policy = match (a.policy, a.weights, planner_flags) {
             (PolicyArg::Actor, Some(weights), false) => FlyPolicy::Actor { weights },
             (PolicyArg::Actor, None, _) => {
@@ -138,7 +143,7 @@ impl FlyOptions {
             }
             (PolicyArg::Actor, Some(_), true) => {
                 return Err(FlyError::Usage(
-                    "--hover, --cruise-mps, --sensing-margin, --ee-price, --target-radius-share and --sensing-lead-m apply to --policy planner only",
+                    "--hover, --cruise-mps, --sensing-margin, --ee-price, --target-radius-share, --sensing-lead-m and --rollout apply to --policy planner only",
                 ));
             }
             (PolicyArg::Planner, None, _) => {
@@ -152,11 +157,27 @@ impl FlyOptions {
                     target_radius_share: a.target_radius_share,
                     sensing_lead_m: a.sensing_lead_m,
                 };
-                FlyPolicy::Planner(knobs.settings().map_err(|e| FlyError::PlannerSetting {
+                let settings = knobs.settings().map_err(|e| FlyError::PlannerSetting {
                     flag: e.flag,
                     value: e.value,
                     reason: e.reason,
-                })?)
+                })?;
+                if a.rollout {
+                    let mut rollout = RolloutSettings::default();
+                    if let Some(price) = a.rollout_step_price {
+                        rollout.step_price_mbit_per_j = price;
+                    }
+                    rollout
+                        .validate()
+                        .map_err(|(_, reason)| FlyError::PlannerSetting {
+                            flag: "--rollout-step-price",
+                            value: rollout.step_price_mbit_per_j,
+                            reason,
+                        })?;
+                    FlyPolicy::Rollout(settings, rollout)
+                } else {
+                    FlyPolicy::Planner(settings)
+                }
             }
             (PolicyArg::Planner, Some(_), _) => {
                 return Err(FlyError::Usage("--weights applies to --policy actor only"));
@@ -313,6 +334,9 @@ pub struct FlySummary {
     /// m (absent for an actor and for a planner without a lead).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub sensing_lead_m: Option<f64>,
+    /// With `policy = "planner_rollout"`: the rollout's step price, Mbit/J per step.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rollout_step_price_mbit_per_j: Option<f64>,
     pub weights_version: u64,
     pub kernel: &'static str,
     pub forward_p50_us: f64,
@@ -388,6 +412,7 @@ fn plan(opts: &FlyOptions) -> Result<Vec<Planned>, FlyError> {
 enum Pilot<'a> {
     Actor(&'a mut ActorPolicy),
     Planner(MissionPlanner),
+    Rollout(Box<RolloutPlanner>),
 }
 
 /// Fly `policy` over the planned scenarios with the mean action.
@@ -439,6 +464,7 @@ fn fly_with(
             let (a, lp) = match &mut pilot {
                 Pilot::Actor(policy) => runner.act(policy),
                 Pilot::Planner(planner) => (planner.act(runner.env()).map(|x| x as f32), 0.0),
+                Pilot::Rollout(rollout) => (rollout.act(runner.env()).map(|x| x as f32), 0.0),
             };
             latency.record(t0.elapsed());
             runner.apply(a, lp);
@@ -468,6 +494,7 @@ fn fly_with(
     let (policy, weights_version, kernel, planner) = match &pilot {
         Pilot::Actor(p) => ("actor", p.version(), p.kernel().as_str(), None),
         Pilot::Planner(p) => ("planner", 0, "planner", Some(p.settings())),
+        Pilot::Rollout(r) => ("planner_rollout", 0, "planner", Some(r.base().settings())),
     };
     let ee_speed_law = planner.and_then(|p| p.ee_speed_law);
     let summary = FlySummary {
@@ -480,6 +507,10 @@ fn fly_with(
         ee_floor_mps: ee_speed_law.map(|l| l.floor_mps),
         target_radius_share: planner.and_then(|p| p.target_radius_share),
         sensing_lead_m: planner.map(|p| p.sensing_lead_m).filter(|&l| l > 0.0),
+        rollout_step_price_mbit_per_j: match &pilot {
+            Pilot::Rollout(r) => Some(r.settings().step_price_mbit_per_j),
+            _ => None,
+        },
         weights_version,
         kernel,
         forward_p50_us: lat.p50_us,
@@ -504,6 +535,10 @@ fn fly_with(
 pub fn fly(opts: &FlyOptions, out: impl Write) -> Result<FlyResult, FlyError> {
     let weights = match &opts.policy {
         FlyPolicy::Planner(settings) => return fly_planner(settings.planner(), opts, out),
+        FlyPolicy::Rollout(settings, rollout) => {
+            let pilot = RolloutPlanner::new(settings.planner(), rollout.clone());
+            return fly_with(Pilot::Rollout(Box::new(pilot)), opts, out);
+        }
         FlyPolicy::Actor { weights } => weights,
     };
     let err = |source| FlyError::Weights {

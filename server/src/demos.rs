@@ -14,13 +14,14 @@
 //! on the curriculum values, and on training scenarios the actors never get.
 
 use serde::{Deserialize, Serialize};
+use shared::planner::rollout::{RolloutPlanner, RolloutSettings};
 use shared::planner::{
     EeSpeedLaw, MAX_SENSING_LEAD_M, MissionPlanner, PlannerSettings, SENSING_MARGIN,
     with_planner_radio_lead,
 };
 use shared::{
-    Ablation, Action, EpisodeMetrics, EvalSummary, Scenario, ScenarioSet, Task, UavIsacEnv,
-    WorldConfig,
+    Ablation, Action, EpisodeMetrics, EpisodeReport, EvalSummary, Scenario, ScenarioSet, Task,
+    UavIsacEnv, WorldConfig,
 };
 
 use crate::replay::{Replay, ReplayError};
@@ -80,6 +81,15 @@ pub struct DemonstrationConfig {
     /// (`MissionPlanner::with_sensing_lead`), in the demonstrations and the radio labels;
     /// 0: only inside it. A clone learns a switch on d_th a step late.
     pub sensing_lead_m: f64,
+    /// **[choice]** The planner missions are flown by that planner improved by one step of
+    /// rollout in the world model (`shared::planner::rollout`: candidate speeds and headings
+    /// around its command, each scored by flying the planner to the mission's end), once the
+    /// curriculum has reached its end (the search is about 60 ms a mission; before that the
+    /// plain planner flies them). Search as the improvement operator, cloning as the
+    /// distillation (issue 38; docs/research/rollout.md).
+    pub rollout: bool,
+    /// With `rollout`: the rollout's score is the mission's EE minus this per step, Mbit/J.
+    pub rollout_step_price_mbit_per_j: f64,
 }
 
 impl Default for DemonstrationConfig {
@@ -99,6 +109,8 @@ impl Default for DemonstrationConfig {
             ee_floor_mps: 4.0,
             target_radius_share: 0.0,
             sensing_lead_m: 0.0,
+            rollout: false,
+            rollout_step_price_mbit_per_j: RolloutSettings::default().step_price_mbit_per_j,
         }
     }
 }
@@ -122,6 +134,14 @@ impl DemonstrationConfig {
     /// The planner these settings describe.
     pub fn planner(&self) -> MissionPlanner {
         self.planner_settings().planner()
+    }
+
+    /// The rollout these settings describe (with `rollout`).
+    pub fn rollout_settings(&self) -> RolloutSettings {
+        RolloutSettings {
+            step_price_mbit_per_j: self.rollout_step_price_mbit_per_j,
+            ..RolloutSettings::default()
+        }
     }
 
     /// Checks every field; the error names the first bad one (without its section).
@@ -199,6 +219,9 @@ impl DemonstrationConfig {
                 ),
             ));
         }
+        self.rollout_settings()
+            .validate()
+            .map_err(|(_, reason)| ("rollout_step_price_mbit_per_j", reason))?;
         for (field, e) in [
             ("radio_relabel_every_s", self.radio_relabel_every_s),
             ("recovery_every_s", self.recovery_every_s),
@@ -269,23 +292,85 @@ pub fn fly_demonstrations(
     cfg: &DemonstrationConfig,
     first_scenario: u64,
 ) -> Result<DemoSet, DemoError> {
+    let mut planner = cfg.planner();
+    let (rows, reports) = fly_missions(
+        world,
+        ablation,
+        task,
+        first_scenario..first_scenario + cfg.episodes,
+        |e| planner.act(e),
+    )?;
+    Ok(DemoSet {
+        replay: rows_to_replay(&rows)?,
+        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
+    })
+}
+
+/// [`fly_demonstrations`] with the planner improved by one step of rollout
+/// ([`DemonstrationConfig::rollout`]), the missions split over the machine's cores (the
+/// search is the cost: about 60 ms a mission on one core).
+pub fn fly_rollout_demonstrations(
+    world: &WorldConfig,
+    ablation: Ablation,
+    task: Task,
+    cfg: &DemonstrationConfig,
+    first_scenario: u64,
+) -> Result<DemoSet, DemoError> {
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()) as u64;
+    let per = cfg.episodes.div_ceil(threads.max(1)).max(1);
+    let chunks: Vec<std::ops::Range<u64>> = (0..cfg.episodes)
+        .step_by(per as usize)
+        .map(|a| first_scenario + a..first_scenario + (a + per).min(cfg.episodes))
+        .collect();
+    let flown: Vec<Result<(Vec<Row>, Vec<EpisodeReport>), DemoError>> =
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = chunks
+                .into_iter()
+                .map(|range| {
+                    scope.spawn(move || {
+                        let mut pilot = RolloutPlanner::new(cfg.planner(), cfg.rollout_settings());
+                        fly_missions(world, ablation, task, range, |e| pilot.act(e))
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().expect("a demonstration thread panicked"))
+                .collect()
+        });
+    let (mut rows, mut reports) = (Vec::new(), Vec::new());
+    for part in flown {
+        let (r, e) = part?;
+        rows.extend(r);
+        reports.extend(e);
+    }
+    Ok(DemoSet {
+        replay: rows_to_replay(&rows)?,
+        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
+    })
+}
+
+/// Flies the training scenarios `scenarios` with `act` in `world` under `task`, full
+/// episodes: every step a transition as the actors send it (the world's reward total,
+/// `terminated` at every end outcome, spec §3.9), and each mission's report.
+fn fly_missions(
+    world: &WorldConfig,
+    ablation: Ablation,
+    task: Task,
+    scenarios: std::ops::Range<u64>,
+    mut act: impl FnMut(&UavIsacEnv) -> Action,
+) -> Result<(Vec<Row>, Vec<EpisodeReport>), DemoError> {
     let world_err = |e: &dyn std::fmt::Display| DemoError::World(e.to_string());
     let mut env = UavIsacEnv::new(world.clone(), ablation).map_err(|e| world_err(&e))?;
     let mut metrics = EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max);
-    let mut planner = cfg.planner();
     let mut rows: Vec<Row> = Vec::new();
-    let mut reports = Vec::with_capacity(cfg.episodes as usize);
-    for i in 0..cfg.episodes {
-        let scenario = Scenario::from_set(
-            ScenarioSet::Train,
-            first_scenario + i,
-            &world.area,
-            &world.scenario,
-        );
+    let mut reports = Vec::with_capacity(scenarios.clone().count());
+    for index in scenarios {
+        let scenario = Scenario::from_set(ScenarioSet::Train, index, &world.area, &world.scenario);
         let mut obs = env.reset_with(scenario, task).map_err(|e| world_err(&e))?;
         metrics.clear();
         loop {
-            let action = planner.act(&env);
+            let action = act(&env);
             let step = env.step(&action).map_err(|e| world_err(&e))?;
             metrics.observe(&step);
             rows.push((
@@ -302,10 +387,7 @@ pub fn fly_demonstrations(
         }
         reports.push(metrics.report());
     }
-    Ok(DemoSet {
-        replay: rows_to_replay(&rows)?,
-        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
-    })
+    Ok((rows, reports))
 }
 
 /// One transition as the replay holds it: `s`, `a`, `r`, `s'`, terminated.

@@ -306,14 +306,17 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let fly_demos = |core: &mut LearnerCore, c: f64, generation: u64| -> Result<(), TrainError> {
         let task = profile.curriculum.task_at_progress(c, &profile.task);
         let first = crate::demos::FIRST_SCENARIO + generation * demo_cfg.episodes;
-        let d = crate::demos::fly_demonstrations(&world, ablation, task, demo_cfg, first)
-            .map_err(demo_error)?;
-        log_demo_set(
-            &d,
-            generation,
-            c,
-            "demonstrations flown by the mission planner",
-        );
+        // The search only once the curriculum has ended: before that the task moves within
+        // seconds and the plain planner's missions are cheap.
+        let (fly, what) = if demo_cfg.rollout && c >= 1.0 {
+            let what = "demonstrations flown by the mission planner improved by rollout";
+            (crate::demos::fly_rollout_demonstrations as FlyDemos, what)
+        } else {
+            let what = "demonstrations flown by the mission planner";
+            (crate::demos::fly_demonstrations as FlyDemos, what)
+        };
+        let d = fly(&world, ablation, task, demo_cfg, first).map_err(demo_error)?;
+        log_demo_set(&d, generation, c, what);
         core.set_demonstrations(d.replay);
         Ok(())
     };
@@ -831,6 +834,15 @@ fn demo_error(e: crate::demos::DemoError) -> TrainError {
 }
 
 /// Logs what a demonstration set holds (`what` says which set).
+/// [`crate::demos::fly_demonstrations`] or its rollout twin.
+type FlyDemos = fn(
+    &shared::WorldConfig,
+    shared::Ablation,
+    shared::Task,
+    &crate::demos::DemonstrationConfig,
+    u64,
+) -> Result<crate::demos::DemoSet, crate::demos::DemoError>;
+
 fn log_demo_set(d: &crate::demos::DemoSet, generation: u64, c: f64, what: &str) {
     tracing::info!(
         generation,

@@ -9,7 +9,7 @@
 //! +0.021 (issue 38; docs/research/rollout.md).
 
 use super::MissionPlanner;
-use crate::env::{Action, Outcome, StepResult, UavIsacEnv};
+use crate::env::{Action, Outcome, UavIsacEnv};
 
 /// What a [`RolloutPlanner`] tries and how it scores a mission.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,9 +81,10 @@ impl RolloutSettings {
 
 /// The mission planner improved by one step of rollout ([`RolloutSettings`]).
 ///
-/// Like the planner it keeps state between steps: call [`Self::act`] once per step and
-/// [`Self::observe`] with that step's result (the score is the EE of the whole mission, so
-/// it counts the bits and energy flown so far).
+/// Like the planner it keeps state between steps: call [`Self::act`] once per step and step
+/// the world with its action. The score is the EE of the whole mission, so it counts the
+/// rates and powers of the steps it chose (as its own rollout of the chosen command flew
+/// them: the world model is deterministic).
 #[derive(Debug, Clone)]
 pub struct RolloutPlanner {
     base: MissionPlanner,
@@ -91,6 +92,13 @@ pub struct RolloutPlanner {
     /// Σ_t Σ_m R_m and Σ_t P_total of the mission so far (EE = their ratio: dt cancels).
     rate_sum: f64,
     power_sum: f64,
+}
+
+/// A candidate's rollout: its score and its first step's Σ_m R_m and P_total.
+struct Scored {
+    score: f64,
+    rate: f64,
+    power: f64,
 }
 
 impl RolloutPlanner {
@@ -119,40 +127,43 @@ impl RolloutPlanner {
             self.power_sum = 0.0;
         }
         let own = self.base.command(env);
-        let mut best = (f64::NEG_INFINITY, own);
+        let mut best: Option<(Scored, [f64; 3])> = None;
         for v in self.settings.candidates(own) {
-            let score = self.score(env, v);
+            let s = self.score(env, v);
             // Strictly better only: ties keep the earlier candidate, the planner's own first.
-            if score > best.0 {
-                best = (score, v);
+            if best.as_ref().is_none_or(|(b, _)| s.score > b.score) {
+                best = Some((s, v));
             }
         }
-        self.base.radio(env, best.1)
+        let (s, v) = best.expect("the planner's own command is a candidate");
+        self.rate_sum += s.rate;
+        self.power_sum += s.power;
+        self.base.radio(env, v)
     }
 
-    /// Counts a step flown (call it with every step [`Self::act`] chose).
-    pub fn observe(&mut self, step: &StepResult) {
-        self.rate_sum += step.rates_bps.iter().sum::<f64>();
-        self.power_sum += step.p_total_w;
-    }
-
-    /// The score of flying `v` now and the planner after it to the mission's end: the
-    /// mission's EE minus the step price; −∞ for a mission that does not succeed.
-    fn score(&self, env: &UavIsacEnv, v: [f64; 3]) -> f64 {
+    /// Flies `v` now and the planner after it to the mission's end: the mission's EE minus
+    /// the step price (−∞ for a mission that does not succeed).
+    fn score(&self, env: &UavIsacEnv, v: [f64; 3]) -> Scored {
         let mut env = env.clone();
         let mut planner = self.base.clone();
         let (mut rate_sum, mut power_sum) = (self.rate_sum, self.power_sum);
         let mut action = planner.radio(&env, v);
+        let mut first: Option<(f64, f64)> = None;
         loop {
             let step = env.step(&action).expect("a running mission steps");
-            rate_sum += step.rates_bps.iter().sum::<f64>();
-            power_sum += step.p_total_w;
+            let (rate, power) = (step.rates_bps.iter().sum::<f64>(), step.p_total_w);
+            first.get_or_insert((rate, power));
+            rate_sum += rate;
+            power_sum += power;
             if step.terminated {
-                if step.outcome != Outcome::Success || power_sum <= 0.0 {
-                    return f64::NEG_INFINITY;
-                }
-                let ee_mbit_per_j = rate_sum / power_sum / 1e6;
-                return ee_mbit_per_j - self.settings.step_price_mbit_per_j * f64::from(step.t);
+                let score = if step.outcome == Outcome::Success && power_sum > 0.0 {
+                    rate_sum / power_sum / 1e6
+                        - self.settings.step_price_mbit_per_j * f64::from(step.t)
+                } else {
+                    f64::NEG_INFINITY
+                };
+                let (rate, power) = first.expect("one step at least");
+                return Scored { score, rate, power };
             }
             action = planner.act(&env);
         }
@@ -167,19 +178,17 @@ mod tests {
 
     fn fly(
         env: &mut UavIsacEnv,
-        mut act: impl FnMut(&UavIsacEnv, Option<&StepResult>) -> Action,
+        mut act: impl FnMut(&UavIsacEnv) -> Action,
     ) -> crate::EpisodeReport {
         let cfg = env.config().clone();
         let mut m = EpisodeMetrics::new(cfg.kinematics.dt_s, cfg.kinematics.n_max);
-        let mut last: Option<StepResult> = None;
         loop {
-            let a = act(env, last.as_ref());
+            let a = act(env);
             let step = env.step(&a).unwrap();
             m.observe(&step);
             if step.terminated {
                 return m.report();
             }
-            last = Some(step);
         }
     }
 
@@ -230,30 +239,20 @@ mod tests {
             let mut env = UavIsacEnv::new(world.clone(), Ablation::None).unwrap();
             env.reset_with(scenario, task).unwrap();
             let mut planner = MissionPlanner::new(10);
-            let base = fly(&mut env.clone(), |e, _| planner.act(e));
+            let base = fly(&mut env.clone(), |e| planner.act(e));
             let none = RolloutSettings {
                 speed_factors: vec![],
                 heading_turns_deg: vec![],
                 ..Default::default()
             };
             let mut same = RolloutPlanner::new(MissionPlanner::new(10), none);
-            let same_r = fly(&mut env.clone(), |e, last| {
-                if let Some(s) = last {
-                    same.observe(s)
-                }
-                same.act(e)
-            });
+            let same_r = fly(&mut env.clone(), |e| same.act(e));
             assert_eq!(
                 (same_r.steps, same_r.bits, same_r.energy_j),
                 (base.steps, base.bits, base.energy_j)
             );
             let mut roll = RolloutPlanner::new(MissionPlanner::new(10), RolloutSettings::default());
-            let r = fly(&mut env.clone(), |e, last| {
-                if let Some(s) = last {
-                    roll.observe(s)
-                }
-                roll.act(e)
-            });
+            let r = fly(&mut env.clone(), |e| roll.act(e));
             assert_eq!(r.outcome, Outcome::Success);
             assert!(
                 score(&r) >= score(&base) - 1e-12,
