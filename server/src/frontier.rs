@@ -809,7 +809,7 @@ pub fn render(frontier: &[FrontierPoint], margins: &[Margin]) -> String {
         for k in &e.knots {
             t.push_str(&format!(
                 "{:<44} {:>9.1}% {:>8.1} {:>13.3} {:>12} {:>8}\n",
-                format!("planner grid, {} (envelope)", k.name),
+                format!("planner envelope, {}", k.name),
                 100.0 * k.point.completion,
                 k.point.steps,
                 k.point.ee_mbit_per_j,
@@ -1161,7 +1161,7 @@ mod tests {
             "frontier_seeds: n=1 margin_mean=-0.0",
             "envelope_margin_mean=-0.0",
             "envelope_margin_min=-0.0",
-            "planner grid, a (envelope)",
+            "planner envelope, a",
             "planner, hover 10",
         ] {
             assert!(text.contains(key), "{key}: {text}");
