@@ -85,8 +85,8 @@ pub struct DemonstrationConfig {
     /// rollout in the world model (`shared::planner::rollout`: candidate speeds and headings
     /// around its command, each scored by flying the planner to the mission's end), once the
     /// curriculum has reached its end (the search is about 60 ms a mission; before that the
-    /// plain planner flies them). Search as the improvement operator, cloning as the
-    /// distillation (issue 38; docs/research/rollout.md).
+    /// plain planner flies them); recovery missions are finished by it too. Search as the
+    /// improvement operator, cloning as the distillation (issue 38; docs/research/rollout.md).
     pub rollout: bool,
     /// With `rollout`: the rollout's score is the mission's EE minus this per step, Mbit/J.
     pub rollout_step_price_mbit_per_j: f64,
@@ -390,6 +390,35 @@ fn fly_missions(
     Ok((rows, reports))
 }
 
+/// Who finishes a recovery mission: the mission planner, or with `rollout` that planner
+/// improved by one step of rollout (DAgger with the search as the expert).
+enum Expert {
+    Planner(MissionPlanner),
+    Rollout(Box<RolloutPlanner>),
+}
+
+impl Expert {
+    fn take_over(cfg: &DemonstrationConfig, env: &UavIsacEnv, flown: &EpisodeMetrics) -> Self {
+        if cfg.rollout {
+            let mut r = RolloutPlanner::new(cfg.planner(), cfg.rollout_settings());
+            let so_far = flown.report();
+            r.take_over(env, so_far.bits, so_far.energy_j);
+            Expert::Rollout(Box::new(r))
+        } else {
+            let mut p = cfg.planner();
+            p.take_over(env);
+            Expert::Planner(p)
+        }
+    }
+
+    fn act(&mut self, env: &UavIsacEnv) -> Action {
+        match self {
+            Expert::Planner(p) => p.act(env),
+            Expert::Rollout(r) => r.act(env),
+        }
+    }
+}
+
 /// One transition as the replay holds it: `s`, `a`, `r`, `s'`, terminated.
 type Row = (
     [f32; shared::OBS_DIM],
@@ -517,7 +546,7 @@ pub fn fly_recovery_demonstrations(
         metrics: EpisodeMetrics,
         obs: shared::Observation,
         switch_step: u32,
-        planner: Option<MissionPlanner>,
+        planner: Option<Expert>,
         rows: Vec<Row>,
         done: bool,
     }
@@ -568,11 +597,9 @@ pub fn fly_recovery_demonstrations(
                 k += 1;
                 a
             } else {
-                let planner = m.planner.get_or_insert_with(|| {
-                    let mut p = cfg.planner();
-                    p.take_over(&m.env);
-                    p
-                });
+                let planner = m
+                    .planner
+                    .get_or_insert_with(|| Expert::take_over(cfg, &m.env, &m.metrics));
                 planner.act(&m.env)
             };
             let step = m.env.step(&action).map_err(|e| world_err(&e))?;
@@ -765,6 +792,43 @@ mod tests {
     /// A recovery mission switched at step 0 is the planner's own mission, row for row; one
     /// switched later keeps only the planner's steps: its first row starts where the actor's
     /// mean action left the UAV at the switch step, and its actions are the planner's.
+    /// The rollout's missions score at least the planner's on the rollout's own score
+    /// (mission by mission: a policy-improvement step), and a recovery mission switched at
+    /// step 0 with the rollout as the expert is the rollout's own mission.
+    #[test]
+    fn rollout_demonstrations_improve_on_the_planner_and_finish_recoveries() {
+        let world = Preset::EfficientTimePricedNext.world();
+        let task = Task::final_for(&world);
+        let cfg = DemonstrationConfig {
+            episodes: 3,
+            hover_steps: 10,
+            cruise_mps: 31.0,
+            rollout: true,
+            recovery_switch_max_step: 0,
+            ..DemonstrationConfig::default()
+        };
+        let first = FIRST_SCENARIO;
+        let planner = fly_demonstrations(&world, Ablation::None, task, &cfg, first).unwrap();
+        let rollout =
+            fly_rollout_demonstrations(&world, Ablation::None, task, &cfg, first).unwrap();
+        let price = cfg.rollout_step_price_mbit_per_j;
+        let score = |s: &EvalSummary| {
+            s.mean_ee_completed_mbit_per_j.unwrap() - price * s.mean_steps_completed.unwrap()
+        };
+        assert_eq!(rollout.summary.completion_rate, 1.0);
+        assert!(
+            score(&rollout.summary) > score(&planner.summary),
+            "{:?} vs {:?}",
+            rollout.summary,
+            planner.summary
+        );
+        let params = untrained_actor();
+        let recovered =
+            fly_recovery_demonstrations(&world, Ablation::None, task, &params, 3, first, &cfg)
+                .unwrap();
+        assert_eq!(recovered.replay.state().rows, rollout.replay.state().rows);
+    }
+
     #[test]
     fn recovery_demonstrations_are_the_planners_steps_after_it_takes_over() {
         let world = Preset::EfficientTimePriced.world();

@@ -120,6 +120,15 @@ impl RolloutPlanner {
         &self.base
     }
 
+    /// Takes a mission over where it stands, as [`MissionPlanner::take_over`] does, with
+    /// the bits and the energy (J) flown so far (the score is the whole mission's EE).
+    pub fn take_over(&mut self, env: &UavIsacEnv, bits: f64, energy_j: f64) {
+        let dt = env.config().kinematics.dt_s;
+        self.base.take_over(env);
+        self.rate_sum = bits / dt;
+        self.power_sum = energy_j / dt;
+    }
+
     /// The best candidate's action for the current state.
     pub fn act(&mut self, env: &UavIsacEnv) -> Action {
         if env.state().t == 0 {
