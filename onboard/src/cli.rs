@@ -153,7 +153,7 @@ pub struct FlyArgs {
     pub rollout_step_price: Option<f64>,
     /// Planner: fly all 192 points of its knob grid on the same scenarios (the yardstick).
     #[arg(long, conflicts_with_all = ["weights", "hover", "cruise_mps", "sensing_margin",
-        "ee_price", "target_radius_share", "sensing_lead_m", "step_speeds"])]
+        "ee_price", "target_radius_share", "sensing_lead_m", "rollout", "step_speeds"])]
     pub planner_grid: bool,
     /// Number of scenarios from the seeded set (ignored with --scenario-file).
     #[arg(long, default_value_t = 100)]

@@ -236,6 +236,7 @@ mod tests {
             ["--sensing-margin", "2"],
             ["--target-radius-share", "0.5"],
             ["--sensing-lead-m", "5"],
+            ["--rollout", "--json"],
             ["--weights", "a"],
         ] {
             let mut args = vec!["--policy", "planner", "--planner-grid"];
