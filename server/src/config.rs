@@ -307,6 +307,14 @@ pub struct LearnerConfig {
     /// the policy's, `m = [min_c Q_c(s, a_demo) > min_c Q_c(s, ã)]` (Nair et al.'s Q-filter),
     /// so the actor can leave the planner where it has learned better; false: `m = 1`.
     pub bc_q_filter: bool,
+    /// **[choice]** the weight of the RL term of the actor's loss beside the cloning term
+    /// (sac, td3, ddpg): `J_π = w · J_RL + J_BC`, with `J_RL` SAC's `mean(α log π − min Q)`
+    /// (the entropy term with the Q term) or TD3's and DDPG's `−mean Q1`. 1 (the default):
+    /// as without the key, bit for bit. 0: the cloning-only control, the actor learns from
+    /// the cloning term alone (no improvement step; a batch without demonstration rows
+    /// leaves it where it is) while the critics and α learn as before. In [0, 1]; a value
+    /// other than 1 needs a cloning term (`bc_weight` or `bc_radio_weight` > 0).
+    pub actor_rl_weight: f64,
 }
 
 impl Default for LearnerConfig {
@@ -350,6 +358,7 @@ impl Default for LearnerConfig {
             bc_weight: 0.0,
             bc_radio_weight: None,
             bc_q_filter: true,
+            actor_rl_weight: 1.0,
         }
     }
 }
@@ -573,6 +582,31 @@ impl LearnerConfig {
                 "clones demonstrations, but `demo_fraction` is 0: no batch holds any",
             );
         }
+        let w = self.actor_rl_weight;
+        if !(w.is_finite() && (0.0..=1.0).contains(&w)) {
+            return bad(
+                "actor_rl_weight",
+                format!("must be finite and in [0, 1] (1: the RL actor loss as is), got {w}"),
+            );
+        }
+        if w != 1.0 && self.algorithm == Algorithm::Ppo {
+            return bad(
+                "actor_rl_weight",
+                format!(
+                    "weighs the RL term against the behaviour-cloning term, which `ppo` has \
+                     none of; algorithm `ppo` takes only 1, got {w}"
+                ),
+            );
+        }
+        if w != 1.0 && !self.behaviour_cloning() {
+            return bad(
+                "actor_rl_weight",
+                format!(
+                    "weighs the RL term against the behaviour-cloning term, but `bc_weight` \
+                     and `bc_radio_weight` are 0: set one, or leave this at 1; got {w}"
+                ),
+            );
+        }
         Ok(())
     }
 }
@@ -681,5 +715,38 @@ mod tests {
             let err = LearnerConfig::from_toml(text).unwrap_err().to_string();
             assert!(err.contains(field), "{text}: {err}");
         }
+    }
+
+    #[test]
+    fn actor_rl_weight_is_a_share_in_0_1_beside_a_cloning_term_and_not_for_ppo() {
+        let c = LearnerConfig::default();
+        assert_eq!(c.actor_rl_weight, 1.0);
+        let bc = "demo_fraction = 0.25\nbc_weight = 1.0\n";
+        for w in ["0.0", "0.5", "1.0"] {
+            let c = LearnerConfig::from_toml(&format!("{bc}actor_rl_weight = {w}")).unwrap();
+            assert_eq!(c.actor_rl_weight, w.parse::<f64>().unwrap());
+            for algorithm in ["td3", "ddpg"] {
+                let text = format!("{bc}algorithm = \"{algorithm}\"\nactor_rl_weight = {w}");
+                LearnerConfig::from_toml(&text).unwrap();
+            }
+        }
+        for text in [
+            format!("{bc}actor_rl_weight = -0.1"),
+            format!("{bc}actor_rl_weight = 1.5"),
+            format!("{bc}actor_rl_weight = nan"),
+            format!("{bc}actor_rl_weight = inf"),
+            "algorithm = \"ppo\"\nactor_rl_weight = 0.0".to_string(),
+            "algorithm = \"ppo\"\nactor_rl_weight = 0.5".to_string(),
+            "actor_rl_weight = 0.0".to_string(),
+            "demo_fraction = 0.25\nactor_rl_weight = 0.0".to_string(),
+        ] {
+            let err = LearnerConfig::from_toml(&text).unwrap_err().to_string();
+            assert!(err.contains("actor_rl_weight"), "{text}: {err}");
+        }
+        let err = LearnerConfig::from_toml("algorithm = \"ppo\"\nactor_rl_weight = 0.0")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("ppo"), "{err}");
+        LearnerConfig::from_toml("algorithm = \"ppo\"\nactor_rl_weight = 1.0").unwrap();
     }
 }

@@ -138,6 +138,8 @@ pub struct Sac {
     use_floor: bool,
     reward_head: RewardHead,
     cloning: CloningTerm,
+    /// `learner.actor_rl_weight`: the weight of `mean(α log π − min Q)` in `J_π`.
+    actor_rl_weight: f64,
     device: Device,
     actor: Actor,
     critic: TwinCritic,
@@ -177,6 +179,7 @@ impl Sac {
             use_floor: cfg.use_alpha_floor,
             reward_head: cfg.reward_head,
             cloning: CloningTerm::new(cfg, device),
+            actor_rl_weight: cfg.actor_rl_weight,
             device,
             actor_opt: Adam::new(&actor.p.flat, cfg.lr),
             critic_opt: Adam::new(&critic.p.flat, cfg.lr),
@@ -306,7 +309,13 @@ impl Learner for Sac {
                 [0, 1].map(|c| out_pi[c].narrow(1, 0, 1) + out_f[c].narrow(1, 1, 1))
             }
         };
-        let mut pi_loss = actor_loss(&pi.log_prob, &q_pi, alpha);
+        // The RL term, entropy and Q together, times `actor_rl_weight` (1: untouched, bit for
+        // bit; 0: left out, the cloning term alone trains the actor).
+        let w = self.actor_rl_weight;
+        let mut pi_loss = (w > 0.0).then(|| {
+            let rl = actor_loss(&pi.log_prob, &q_pi, alpha);
+            if w == 1.0 { rl } else { rl * w }
+        });
         // 3b. Behaviour cloning on the batch's demonstration rows (the last `demos`).
         let (bc, accepted) = if self.cloning.active(batch) {
             let (q_data, q_pi_min) =
@@ -314,15 +323,31 @@ impl Learner for Sac {
             // tanh on the demonstration rows only: the rest of the batch is not cloned.
             let action = CloningTerm::demo_rows(batch, &pi_mean).tanh();
             let (bc, accepted) = self.cloning.loss(batch, &action, &q_data, &q_pi_min);
-            pi_loss += &bc;
+            pi_loss = Some(match pi_loss.take() {
+                Some(mut l) => {
+                    l += &bc;
+                    l
+                }
+                None => bc.shallow_clone(),
+            });
             (Some(bc), Some(accepted))
         } else {
             (None, None)
         };
-        let grads = Tensor::f_run_backward(&[&pi_loss], &self.actor.p.params, false, false);
-        self.critic.p.set_trainable(true);
-        let g = self.actor.p.flat_grad(&grads?);
-        self.actor_opt.step(&mut self.actor.p.flat, &g);
+        // No actor loss (weight 0, no demonstration rows in the batch): no actor step.
+        let pi_loss = match pi_loss {
+            Some(l) => {
+                let grads = Tensor::f_run_backward(&[&l], &self.actor.p.params, false, false);
+                self.critic.p.set_trainable(true);
+                let g = self.actor.p.flat_grad(&grads?);
+                self.actor_opt.step(&mut self.actor.p.flat, &g);
+                l
+            }
+            None => {
+                self.critic.p.set_trainable(true);
+                Tensor::zeros([], (Kind::Float, self.device))
+            }
+        };
 
         // One device → host copy for every scalar of the update.
         let scalars = tch::no_grad(|| {
@@ -873,12 +898,13 @@ pub(crate) mod tests {
 
     /// The one-step bandit `r = −Σ_i (a_i − 0.5)²` with a quarter of each batch from
     /// demonstrations that all take `demo_action` (radio labels, `Batch::radio_only`, with
-    /// `radio_only`); the mean action over fresh states, of the flight (a0 … a2) and of the
-    /// radio (a3 … a6).
+    /// `radio_only`), the actor's RL term weighted by `actor_rl_weight`; the mean action over
+    /// fresh states, of the flight (a0 … a2) and of the radio (a3 … a6).
     fn bandit_with_demonstrations(
         demo_action: f32,
         bc_q_filter: bool,
         radio_only: bool,
+        actor_rl_weight: f64,
     ) -> (f64, f64) {
         tch::set_num_threads(1);
         let reward = |a: &[f32; 7]| -a.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f32>();
@@ -903,8 +929,10 @@ pub(crate) mod tests {
             demo_fraction: 0.25,
             bc_weight: 5.0,
             bc_q_filter,
+            actor_rl_weight,
             ..small_cfg()
         };
+        cfg.validate().unwrap();
         let mut sac = Sac::new(&cfg, Device::Cpu);
         let mut bufs = (Vec::new(), Vec::new());
         let mut accepted = 0.0;
@@ -935,7 +963,12 @@ pub(crate) mod tests {
 
     /// Both parts' mean action, weighted by their dimensions.
     fn bandit_mean(demo_action: f32, bc_q_filter: bool) -> f64 {
-        let (f, r) = bandit_with_demonstrations(demo_action, bc_q_filter, false);
+        bandit_mean_weighted(demo_action, bc_q_filter, 1.0)
+    }
+
+    /// [`bandit_mean`] with the actor's RL term weighted by `actor_rl_weight`.
+    fn bandit_mean_weighted(demo_action: f32, bc_q_filter: bool, actor_rl_weight: f64) -> f64 {
+        let (f, r) = bandit_with_demonstrations(demo_action, bc_q_filter, false, actor_rl_weight);
         (f * FLIGHT_DIMS as f64 + r * (ACT_DIM - FLIGHT_DIMS) as f64) / ACT_DIM as f64
     }
 
@@ -956,12 +989,48 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn with_actor_rl_weight_0_the_actor_sits_on_the_demonstrations_with_1_it_is_pulled_away() {
+        // Unfiltered demonstrations of −0.5, the reward's optimum +0.5. Cloning alone (the
+        // cloning-only control) learns the demonstrations; with the RL term as today the
+        // critics pull the actor away from them, towards +0.5.
+        let alone = bandit_mean_weighted(-0.5, false, 0.0);
+        let with_rl = bandit_mean_weighted(-0.5, false, 1.0);
+        assert!((alone + 0.5).abs() < 0.1, "mean action {alone}");
+        assert!(with_rl > alone + 0.2, "mean action {with_rl} vs {alone}");
+    }
+
+    #[test]
+    fn with_actor_rl_weight_0_a_batch_without_demonstrations_moves_the_critics_and_alpha_only() {
+        let replay = filled_replay(256, 3);
+        let cfg = LearnerConfig {
+            demo_fraction: 0.25,
+            bc_weight: 1.0,
+            actor_rl_weight: 0.0,
+            ..small_cfg()
+        };
+        cfg.validate().unwrap();
+        let mut sac = Sac::new(&cfg, Device::Cpu);
+        let (a0, c0, alpha0) = (
+            sac.actor.p.flat.copy(),
+            sac.critic.p.flat.copy(),
+            sac.log_alpha,
+        );
+        let mut buf = Vec::new();
+        let b = replay.sample(&mut Rng::new(4), 64, Device::Cpu, &mut buf);
+        assert_eq!(b.demos, 0);
+        let s = sac.update(&b).unwrap();
+        assert!(sac.actor.p.flat.equal(&a0), "the actor moved");
+        assert!(!sac.critic.p.flat.equal(&c0) && sac.log_alpha != alpha0);
+        assert_eq!((s.actor_loss, s.bc_loss, s.demo_accepted), (0.0, 0.0, None));
+    }
+
+    #[test]
     fn radio_labels_clone_the_radio_and_leave_the_flight_to_the_critics() {
         // Unfiltered demonstrations of −0.5 on every dimension, as radio labels: the radio
         // is pulled towards −0.5 as plain demonstrations pull it, the flight learns the
         // reward's optimum 0.5 as without any demonstrations.
-        let (flight, radio) = bandit_with_demonstrations(-0.5, false, true);
-        let (_, radio_plain) = bandit_with_demonstrations(-0.5, false, false);
+        let (flight, radio) = bandit_with_demonstrations(-0.5, false, true, 1.0);
+        let (_, radio_plain) = bandit_with_demonstrations(-0.5, false, false, 1.0);
         assert!((flight - 0.5).abs() < 0.2, "flight {flight}");
         assert!(radio < flight - 0.2, "radio {radio} vs flight {flight}");
         assert!(

@@ -107,6 +107,8 @@ pub struct Td3 {
     updates: u64,
     last_actor_loss: f64,
     cloning: CloningTerm,
+    /// `learner.actor_rl_weight`: the weight of `−mean Q1` in the actor's loss.
+    actor_rl_weight: f64,
     /// The last policy step's cloning term and the share of demonstration rows it cloned
     /// (for the log; not checkpointed: a resumed run reports 0 until its next policy step).
     last_bc_loss: f64,
@@ -156,6 +158,7 @@ impl Td3 {
             updates: 0,
             last_actor_loss: 0.0,
             cloning: CloningTerm::new(cfg, device),
+            actor_rl_weight: cfg.actor_rl_weight,
             last_bc_loss: 0.0,
             last_demo_accepted: None,
         }
@@ -260,20 +263,43 @@ impl Learner for Td3 {
                 .critic
                 .forward_all(&Tensor::cat(&[&obs, &a], 1))
                 .swap_remove(0);
-            let mut loss = -q1.mean(Kind::Float);
+            // The policy gradient's −mean Q1 times `actor_rl_weight` (1: untouched, bit for
+            // bit; 0: left out, the cloning term alone trains the actor).
+            let w = self.actor_rl_weight;
+            let mut loss = (w > 0.0).then(|| {
+                let rl = -q1.mean(Kind::Float);
+                if w == 1.0 { rl } else { rl * w }
+            });
             // TD3+BC on the demonstration rows, against Q1 as the policy gradient uses it.
             let bc = self.cloning.active(batch).then(|| {
                 let (q_data, q_pi) = tch::no_grad(|| (q[0].detach(), q1.detach()));
                 let action = CloningTerm::demo_rows(batch, &a);
                 self.cloning.loss(batch, &action, &q_data, &q_pi)
             });
-            if let Some((l, _)) = &bc {
-                loss += l;
+            if let Some((b, _)) = &bc {
+                loss = Some(match loss.take() {
+                    Some(mut l) => {
+                        l += b;
+                        l
+                    }
+                    None => b.shallow_clone(),
+                });
             }
-            let grads = Tensor::f_run_backward(&[&loss], &self.actor.p.params, false, false);
-            self.critic.p.set_trainable(true);
-            let g = self.actor.p.flat_grad(&grads?);
-            self.actor_opt.step(&mut self.actor.p.flat, &g);
+            // No actor loss (weight 0, no demonstration rows in the batch): no actor step;
+            // the targets follow as on every policy step.
+            let loss = match loss {
+                Some(l) => {
+                    let grads = Tensor::f_run_backward(&[&l], &self.actor.p.params, false, false);
+                    self.critic.p.set_trainable(true);
+                    let g = self.actor.p.flat_grad(&grads?);
+                    self.actor_opt.step(&mut self.actor.p.flat, &g);
+                    l
+                }
+                None => {
+                    self.critic.p.set_trainable(true);
+                    Tensor::zeros([], (Kind::Float, self.device))
+                }
+            };
             self.actor_target.soft_update_from(&self.actor, self.tau);
             self.target.soft_update_from(&self.critic, self.tau);
             Some((loss, bc))
@@ -528,50 +554,98 @@ pub(crate) mod tests {
     #[test]
     fn cloning_pulls_the_deterministic_actor_to_the_demonstrations() {
         for variant in ["td3", "ddpg"] {
-            let cfg = LearnerConfig {
-                lr: 1e-3,
-                hidden: 64,
-                demo_fraction: 0.25,
-                bc_weight: 200.0,
-                bc_q_filter: false,
-                ..small_cfg()
-            };
-            let mut learner = match variant {
-                "td3" => Td3::new(&cfg, Device::Cpu),
-                _ => super::super::ddpg::new(&cfg, Device::Cpu),
-            };
-            let reward = |a: &[f32; 7]| -a.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f32>();
-            let mut rng = Rng::new(13);
-            let (mut replay, mut demos) = (Replay::new(4096), Replay::new(1024));
-            for i in 0..5120 {
-                let mut o = [0.0f32; 22];
-                rng.fill_normal(&mut o);
-                let mut a = [-0.5f32; 7];
-                if i < 4096 {
-                    rng.fill_uniform(&mut a, -1.0, 1.0);
-                    replay.push(&o, &a, reward(&a), &o, true, 0).unwrap();
-                } else {
-                    demos.push(&o, &a, reward(&a), &o, true, 0).unwrap();
-                }
-            }
-            let mut bufs = (Vec::new(), Vec::new());
-            for _ in 0..2000 {
-                let b = super::super::sac::tests::mixed_batch(&replay, &demos, &mut rng, &mut bufs);
-                let s = learner.update(&b).unwrap();
-                if learner.updates() % u64::from(learner.variant().policy_delay) == 0 {
-                    assert!(s.bc_loss.is_finite() && s.bc_loss > 0.0, "{variant}: {s:?}");
-                    assert_eq!(s.demo_accepted, Some(1.0), "{variant}");
-                }
-            }
-            let mut o = vec![0.0f32; 32 * 22];
-            rng.fill_normal(&mut o);
-            let a = vals(&learner.actor.mean_action(&t(&o, &[32, 22])));
-            let mean = a.iter().sum::<f32>() / a.len() as f32;
+            let mean = cloned_bandit_mean(variant, 200.0, 1.0);
             assert!(
                 mean < -0.3,
                 "{variant}: mean action {mean}, demonstrations −0.5"
             );
         }
+    }
+
+    /// With β = 2 the policy gradient outweighs the cloning term (as the balance above has no
+    /// root): μ goes to the reward's +0.5. With `actor_rl_weight` 0, the cloning-only control,
+    /// the same pipeline's actor sits on the demonstrations' −0.5.
+    #[test]
+    fn with_actor_rl_weight_0_the_deterministic_actor_sits_on_the_demonstrations() {
+        for variant in ["td3", "ddpg"] {
+            let alone = cloned_bandit_mean(variant, 2.0, 0.0);
+            let with_rl = cloned_bandit_mean(variant, 2.0, 1.0);
+            assert!((alone + 0.5).abs() < 0.1, "{variant}: mean action {alone}");
+            assert!(with_rl > 0.0, "{variant}: mean action {with_rl} vs {alone}");
+        }
+    }
+
+    #[test]
+    fn with_actor_rl_weight_0_a_batch_without_demonstrations_leaves_the_actor() {
+        let cfg = LearnerConfig {
+            demo_fraction: 0.25,
+            bc_weight: 1.0,
+            actor_rl_weight: 0.0,
+            policy_delay: 1,
+            ..small_cfg()
+        };
+        cfg.validate().unwrap();
+        let mut td3 = Td3::new(&cfg, Device::Cpu);
+        let replay = filled_replay(256, 3);
+        let mut buf = Vec::new();
+        let (a0, t0, c0) = (
+            td3.actor.p.flat.copy(),
+            td3.target.p.flat.copy(),
+            td3.critic.p.flat.copy(),
+        );
+        let b = replay.sample(&mut Rng::new(4), 64, Device::Cpu, &mut buf);
+        assert_eq!(b.demos, 0);
+        let s = td3.update(&b).unwrap();
+        assert!(td3.actor.p.flat.equal(&a0), "the actor moved");
+        assert!(!td3.critic.p.flat.equal(&c0) && !td3.target.p.flat.equal(&t0));
+        assert_eq!((s.actor_loss, s.bc_loss, s.demo_accepted), (0.0, 0.0, None));
+    }
+
+    /// The bandit of `cloning_pulls_the_deterministic_actor_to_the_demonstrations` with
+    /// cloning weight `bc_weight` and the policy gradient weighted by `actor_rl_weight`: the
+    /// mean action over fresh states after 2000 updates.
+    fn cloned_bandit_mean(variant: &str, bc_weight: f64, actor_rl_weight: f64) -> f32 {
+        let cfg = LearnerConfig {
+            lr: 1e-3,
+            hidden: 64,
+            demo_fraction: 0.25,
+            bc_weight,
+            bc_q_filter: false,
+            actor_rl_weight,
+            ..small_cfg()
+        };
+        cfg.validate().unwrap();
+        let mut learner = match variant {
+            "td3" => Td3::new(&cfg, Device::Cpu),
+            _ => super::super::ddpg::new(&cfg, Device::Cpu),
+        };
+        let reward = |a: &[f32; 7]| -a.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f32>();
+        let mut rng = Rng::new(13);
+        let (mut replay, mut demos) = (Replay::new(4096), Replay::new(1024));
+        for i in 0..5120 {
+            let mut o = [0.0f32; 22];
+            rng.fill_normal(&mut o);
+            let mut a = [-0.5f32; 7];
+            if i < 4096 {
+                rng.fill_uniform(&mut a, -1.0, 1.0);
+                replay.push(&o, &a, reward(&a), &o, true, 0).unwrap();
+            } else {
+                demos.push(&o, &a, reward(&a), &o, true, 0).unwrap();
+            }
+        }
+        let mut bufs = (Vec::new(), Vec::new());
+        for _ in 0..2000 {
+            let b = super::super::sac::tests::mixed_batch(&replay, &demos, &mut rng, &mut bufs);
+            let s = learner.update(&b).unwrap();
+            if learner.updates() % u64::from(learner.variant().policy_delay) == 0 {
+                assert!(s.bc_loss.is_finite() && s.bc_loss > 0.0, "{variant}: {s:?}");
+                assert_eq!(s.demo_accepted, Some(1.0), "{variant}");
+            }
+        }
+        let mut o = vec![0.0f32; 32 * 22];
+        rng.fill_normal(&mut o);
+        let a = vals(&learner.actor.mean_action(&t(&o, &[32, 22])));
+        a.iter().sum::<f32>() / a.len() as f32
     }
 
     #[test]
