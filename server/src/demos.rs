@@ -322,22 +322,21 @@ pub fn fly_rollout_demonstrations(
         .step_by(per as usize)
         .map(|a| first_scenario + a..first_scenario + (a + per).min(cfg.episodes))
         .collect();
-    let flown: Vec<Result<(Vec<Row>, Vec<EpisodeReport>), DemoError>> =
-        std::thread::scope(|scope| {
-            let handles: Vec<_> = chunks
-                .into_iter()
-                .map(|range| {
-                    scope.spawn(move || {
-                        let mut pilot = RolloutPlanner::new(cfg.planner(), cfg.rollout_settings());
-                        fly_missions(world, ablation, task, range, |e| pilot.act(e))
-                    })
+    let flown: Vec<Result<Flown, DemoError>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = chunks
+            .into_iter()
+            .map(|range| {
+                scope.spawn(move || {
+                    let mut pilot = RolloutPlanner::new(cfg.planner(), cfg.rollout_settings());
+                    fly_missions(world, ablation, task, range, |e| pilot.act(e))
                 })
-                .collect();
-            handles
-                .into_iter()
-                .map(|h| h.join().expect("a demonstration thread panicked"))
-                .collect()
-        });
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("a demonstration thread panicked"))
+            .collect()
+    });
     let (mut rows, mut reports) = (Vec::new(), Vec::new());
     for part in flown {
         let (r, e) = part?;
@@ -359,7 +358,7 @@ fn fly_missions(
     task: Task,
     scenarios: std::ops::Range<u64>,
     mut act: impl FnMut(&UavIsacEnv) -> Action,
-) -> Result<(Vec<Row>, Vec<EpisodeReport>), DemoError> {
+) -> Result<Flown, DemoError> {
     let world_err = |e: &dyn std::fmt::Display| DemoError::World(e.to_string());
     let mut env = UavIsacEnv::new(world.clone(), ablation).map_err(|e| world_err(&e))?;
     let mut metrics = EpisodeMetrics::new(world.kinematics.dt_s, world.kinematics.n_max);
@@ -418,6 +417,9 @@ impl Expert {
         }
     }
 }
+
+/// Missions flown: their transitions and their reports.
+type Flown = (Vec<Row>, Vec<EpisodeReport>);
 
 /// One transition as the replay holds it: `s`, `a`, `r`, `s'`, terminated.
 type Row = (
