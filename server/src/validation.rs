@@ -249,6 +249,54 @@ pub fn planner_frontier(
     Ok(out)
 }
 
+/// The yardstick on the first `scenarios` validation scenarios: the upper envelope of the
+/// declared planner grid ([`shared::planner::grid::PlannerGrid`], every knob), as the grid's
+/// Pareto points in (steps, EE on completed missions); [`frontier_ee`] joins them linearly,
+/// as `server frontier` does on the test set.
+pub fn planner_envelope(
+    world: &WorldConfig,
+    ablation: Ablation,
+    scenarios: usize,
+) -> Result<Vec<FrontierPoint>, ValidationError> {
+    let grid = shared::planner::grid::PlannerGrid::declared();
+    let mut flown = Vec::with_capacity(grid.points().len());
+    for g in grid.points() {
+        let s = shared::planner::fly_mission_planner(
+            world,
+            ablation,
+            ScenarioSet::Validation,
+            scenarios as u64,
+            g.planner(),
+        )
+        .map_err(|e| ValidationError::World(e.to_string()))?;
+        if let (Some(steps), Some(ee)) = (s.mean_steps_completed, s.mean_ee_completed_mbit_per_j) {
+            let point = PlanePoint {
+                steps,
+                ee_mbit_per_j: ee,
+                completion: s.completion_rate,
+            };
+            flown.push(FrontierPoint {
+                hover_steps: g.settings().hover_steps,
+                point,
+            });
+        }
+    }
+    let plane: Vec<(f64, f64)> = flown
+        .iter()
+        .map(|f| (f.point.steps, f.point.ee_mbit_per_j))
+        .collect();
+    let envelope: Vec<FrontierPoint> = shared::planner::grid::pareto_front(&plane)
+        .into_iter()
+        .map(|i| flown[i].clone())
+        .collect();
+    if envelope.is_empty() {
+        return Err(ValidationError::World(format!(
+            "the planner grid completed none of {scenarios} validation scenarios: no envelope to rank against"
+        )));
+    }
+    Ok(envelope)
+}
+
 /// The margin of a validation over `frontier`: EE on completed missions minus the
 /// frontier's EE at their mean steps; `None` without a completed mission.
 pub fn frontier_margin(s: &EvalSummary, frontier: &[FrontierPoint]) -> Option<f64> {
@@ -605,6 +653,25 @@ mod tests {
                 .iter()
                 .all(|x| x.is_finite())
         );
+    }
+
+    #[test]
+    fn the_validation_envelope_is_the_grid_points_nothing_beats() {
+        let world = shared::Preset::EfficientTimePricedNext.world();
+        let env = planner_envelope(&world, Ablation::None, 3).unwrap();
+        assert!(env.len() >= 2 && env.len() <= 192, "{}", env.len());
+        for w in env.windows(2) {
+            assert!(w[0].point.steps < w[1].point.steps, "{w:?}");
+            assert!(w[0].point.ee_mbit_per_j < w[1].point.ee_mbit_per_j, "{w:?}");
+        }
+        // The hover-only points in the grid's range (hover 6 … 16) are under it.
+        let range = env[0].point.steps..=env[env.len() - 1].point.steps;
+        for h in planner_frontier(&world, Ablation::None, 3).unwrap() {
+            if (6..=16).contains(&h.hover_steps) && range.contains(&h.point.steps) {
+                let e = frontier_ee(&env, h.point.steps).unwrap();
+                assert!(e >= h.point.ee_mbit_per_j - 1e-12, "{h:?} over {e}");
+            }
+        }
     }
 
     #[test]

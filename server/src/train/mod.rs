@@ -448,27 +448,32 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         |core: &LearnerCore| run.env_steps == 0 || core.progress().env_steps < run.env_steps;
     let validation_every = (run.validation_every_s > 0 && run.validation_scenarios > 0)
         .then(|| Duration::from_secs(run.validation_every_s));
-    // The planner frontier on the validation scenarios, for the margin every validation
-    // logs and `frontier_margin` ranks by (a few hundred planner missions: milliseconds).
-    let validation_frontier = match validation_every {
+    // The yardstick on the validation scenarios, for the margin every validation logs and
+    // `frontier_margin` ranks by: the planner grid's upper envelope (192 settings, a few
+    // seconds), and the hover-only line beside it (logged as `hover_margin`).
+    let (validation_frontier, hover_frontier) = match validation_every {
         Some(_) => {
-            let f = crate::validation::planner_frontier(&world, ablation, run.validation_scenarios)
-                .map_err(|e| TrainError::Profile {
-                    path: "<validation frontier>".into(),
-                    source: Box::new(e),
-                })?;
-            for p in &f {
+            let frontier_error = |e| TrainError::Profile {
+                path: "<validation frontier>".into(),
+                source: Box::new(e),
+            };
+            let n = run.validation_scenarios;
+            let envelope =
+                crate::validation::planner_envelope(&world, ablation, n).map_err(frontier_error)?;
+            let hover =
+                crate::validation::planner_frontier(&world, ablation, n).map_err(frontier_error)?;
+            for p in &envelope {
                 tracing::info!(
                     hover_steps = p.hover_steps,
                     steps = p.point.steps,
                     ee_mbit_per_j = p.point.ee_mbit_per_j,
                     completion = p.point.completion,
-                    "validation frontier: the planner on the validation scenarios"
+                    "validation envelope: a planner grid point on the validation scenarios"
                 );
             }
-            f
+            (envelope, hover)
         }
-        None => Vec::new(),
+        None => (Vec::new(), Vec::new()),
     };
     let ranking = match run.validation_rank {
         ValidationRank::Ee => crate::validation::Ranking::Ee,
@@ -507,6 +512,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         let score = crate::validation::score(&s, run.validation_max_steps, &ranking);
         // `None` without a completed mission (the frontier is never empty here).
         let margin = crate::validation::frontier_margin(&s, &validation_frontier);
+        let hover_margin = crate::validation::frontier_margin(&s, &hover_frontier);
         let improved = best.as_ref().is_none_or(|b| score > b.score);
         let wall_s = started.elapsed().as_secs_f64();
         let line = serde_json::json!({
@@ -522,6 +528,7 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
             "validation/steps_completed": s.mean_steps_completed,
             "validation/mean_speed_mps": s.mean_speed_mps,
             "validation/frontier_margin_mbit_per_j": margin,
+            "validation/hover_margin_mbit_per_j": hover_margin,
             "validation/rate_satisfaction": s.rate_satisfaction,
             "validation/sensing_satisfaction": s.sensing_satisfaction,
             "validation/best": improved,

@@ -47,7 +47,7 @@ pub struct RunConfig {
     pub validation_max_steps: f64,
     /// How validations rank: `ee` (completion, then EE on completed missions, then fewer
     /// steps) or `frontier_margin` (completion up to `validation_min_completion`, then the
-    /// margin over the planner frontier flown on the same validation scenarios at the
+    /// margin over the planner grid's envelope flown on the same validation scenarios at the
     /// actor's own steps: issue 13's measure, judged on the validation set only) or
     /// `paper_point` (as `frontier_margin`, then EE on completed missions instead of the
     /// margin: the paper's EE at a length, issue 13's second goal; over the limit the
@@ -74,7 +74,7 @@ pub enum ValidationRank {
     /// Completion, then EE on completed missions, then fewer steps.
     #[default]
     Ee,
-    /// Completion up to `validation_min_completion`, then the margin over the planner
+    /// Completion up to `validation_min_completion`, then the margin over the planner grid's envelope
     /// frontier at the actor's own steps, then completion.
     FrontierMargin,
     /// As `frontier_margin` (the completion floor, the step limit, the service bars), then
