@@ -74,8 +74,8 @@ pub enum ValidationRank {
     /// Completion, then EE on completed missions, then fewer steps.
     #[default]
     Ee,
-    /// Completion up to `validation_min_completion`, then the margin over the planner grid's envelope
-    /// frontier at the actor's own steps, then completion.
+    /// Completion up to `validation_min_completion`, then the margin over the planner grid's
+    /// envelope at the actor's own steps, then completion.
     FrontierMargin,
     /// As `frontier_margin` (the completion floor, the step limit, the service bars), then
     /// EE on completed missions: the paper's point is EE at a length, and the margin, flat
