@@ -48,7 +48,11 @@ fn the_readme_is_short_and_every_page_link_leads_somewhere() {
             }
         }
     }
-    assert!(broken.is_empty(), "links to nothing:\n{}", broken.join("\n"));
+    assert!(
+        broken.is_empty(),
+        "links to nothing:\n{}",
+        broken.join("\n")
+    );
 }
 
 #[test]
@@ -83,24 +87,51 @@ fn server_config(args: &[&str]) -> std::process::Output {
 
 #[test]
 fn server_config_resolves_overlays_and_names_a_bad_set_line() {
-    let out = server_config(&["--profile", "reference_td3", "--set", "run.time_budget_s=60"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = server_config(&[
+        "--profile",
+        "reference_td3",
+        "--set",
+        "run.time_budget_s=60",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.starts_with("# profile: reference_td3 -> reference"), "{text}");
+    assert!(
+        text.starts_with("# profile: reference_td3 -> reference"),
+        "{text}"
+    );
     assert!(text.contains("# --set run.time_budget_s=60"), "{text}");
-    assert!(text.contains("algorithm = \"td3\"") && text.contains("time_budget_s = 60"), "{text}");
+    assert!(
+        text.contains("algorithm = \"td3\"") && text.contains("time_budget_s = 60"),
+        "{text}"
+    );
     let out = server_config(&["--profile", "reference", "--get", "run.preset"]);
     assert!(out.status.success());
     let preset = String::from_utf8(out.stdout).unwrap();
-    assert!(!preset.trim().is_empty() && !preset.contains('"'), "{preset}");
+    assert!(
+        !preset.trim().is_empty() && !preset.contains('"'),
+        "{preset}"
+    );
     for (args, says) in [
-        (&["--profile", "smoke", "--set", "run.episodez=3"][..], "--set run.episodez=3"),
-        (&["--profile", "smoke", "--set", "learner.batch_size=big"][..], "learner.batch_size"),
+        (
+            &["--profile", "smoke", "--set", "run.episodez=3"][..],
+            "--set run.episodez=3",
+        ),
+        (
+            &["--profile", "smoke", "--set", "learner.batch_size=big"][..],
+            "learner.batch_size",
+        ),
         (&["--profile", "no_such_profile"][..], "no_such_profile"),
         (&["--profile", "smoke", "--get", "run.nope"][..], "run.nope"),
     ] {
         let out = server_config(args);
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && err.contains(says), "{args:?}: {err}");
+        assert!(
+            !out.status.success() && err.contains(says),
+            "{args:?}: {err}"
+        );
     }
 }
