@@ -295,6 +295,19 @@ impl Margin {
         Some(self.learner?.ee_mbit_per_j - self.hover_ee?)
     }
 
+    /// Whether the learner's steps lie within the envelope's knots: past its last point the
+    /// margin is read off a flat extension no planner setting flew (false without an
+    /// envelope or a learner).
+    pub fn within_envelope(&self) -> bool {
+        match (&self.envelope, self.learner) {
+            (Some(e), Some(l)) => match (e.knots.first(), e.knots.last()) {
+                (Some(a), Some(b)) => l.steps >= a.point.steps && l.steps <= b.point.steps,
+                _ => false,
+            },
+            _ => false,
+        }
+    }
+
     /// `envelope` or `hover`.
     pub fn yardstick(&self) -> &'static str {
         if self.envelope.is_some() {
@@ -852,7 +865,7 @@ pub fn render(frontier: &[FrontierPoint], margins: &[Margin]) -> String {
         if let Some(e) = &m.envelope {
             let h = e.hover.as_ref();
             t.push_str(&format!(
-                " envelope_ee={:.4} hover_ee={} hover_margin={} margin_lo={:.4} margin_hi={:.4} hover_margin_lo={} hover_margin_hi={} scenarios={} grid_points={} envelope_points={} resamples={}",
+                " envelope_ee={:.4} hover_ee={} hover_margin={} margin_lo={:.4} margin_hi={:.4} hover_margin_lo={} hover_margin_hi={} scenarios={} grid_points={} envelope_points={} resamples={} within_envelope={}",
                 e.envelope.line_ee,
                 f(m.hover_ee, 4),
                 f(m.hover_margin(), 4),
@@ -863,7 +876,8 @@ pub fn render(frontier: &[FrontierPoint], margins: &[Margin]) -> String {
                 e.envelope.scenarios,
                 e.envelope.points,
                 e.knots.len(),
-                e.envelope.resamples
+                e.envelope.resamples,
+                m.within_envelope()
             ));
         }
         t.push('\n');

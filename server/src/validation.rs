@@ -298,10 +298,21 @@ pub fn planner_envelope(
 }
 
 /// The margin of a validation over `frontier`: EE on completed missions minus the
-/// frontier's EE at their mean steps; `None` without a completed mission.
+/// frontier's EE at their mean steps; `None` without a completed mission, or past the
+/// frontier's last point (it then ranks as a validation without a margin).
 pub fn frontier_margin(s: &EvalSummary, frontier: &[FrontierPoint]) -> Option<f64> {
     let ee = s.mean_ee_completed_mbit_per_j?;
-    Some(ee - frontier_ee(frontier, s.mean_steps_completed?)?)
+    let steps = s.mean_steps_completed?;
+    // No margin past the yardstick's last point: no planner setting flew that long, and a
+    // flat extension would pay missions for their length (a clone that hovers on ranks high).
+    let last = frontier
+        .iter()
+        .map(|f| f.point.steps)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if steps > last {
+        return None;
+    }
+    Some(ee - frontier_ee(frontier, steps)?)
 }
 
 /// What a margin is lowered by over the step limit: more than any two margins can differ
@@ -569,6 +580,15 @@ mod tests {
         )
         .unwrap();
         assert!((m - 0.02).abs() < 1e-12, "{m}");
+        // Past the frontier's last point there is no margin: a mission that buys EE with
+        // length ranks below every one within the frontier, however efficient.
+        let past = summary(1.0, 0.95, 140.0);
+        let frontier = match &ranking {
+            Ranking::FrontierMargin { frontier, .. } => frontier,
+            Ranking::Ee | Ranking::PaperPoint { .. } => unreachable!(),
+        };
+        assert_eq!(frontier_margin(&past, frontier), None);
+        assert!(score(&slow, 0.0, &ranking) > score(&past, 0.0, &ranking));
         // Completion counts up to the floor: 96 % and 100 % tie on it and the margin decides;
         // under the floor more completion wins whatever the margin.
         let fewer = summary(0.96, 0.66, 90.0);
