@@ -287,7 +287,7 @@ pub fn planner_envelope(
         .collect();
     let envelope: Vec<FrontierPoint> = shared::planner::grid::pareto_front(&plane)
         .into_iter()
-        .map(|i| flown[i].clone())
+        .map(|i| flown[i])
         .collect();
     if envelope.is_empty() {
         return Err(ValidationError::World(format!(
