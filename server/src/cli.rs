@@ -173,43 +173,11 @@ mod tests {
     use super::Cli;
     use clap::CommandFactory;
 
-    /// What `server ARGS…` prints for a help flag (as the binary does: the long layout only
-    /// where some flag has a long help).
-    fn help_of(args: &[&str]) -> String {
-        let err = Cli::command()
-            .try_get_matches_from(std::iter::once("server").chain(args.iter().copied()))
-            .expect_err("a help flag");
-        assert_eq!(err.kind(), clap::error::ErrorKind::DisplayHelp, "{args:?}");
-        err.render().to_string()
-    }
-
     /// Issue 36: each subcommand's `--help` fits in 60 lines, one line a flag: nothing has a
     /// long help, so `--help` prints what `-h` does.
     #[test]
     fn every_help_fits_in_60_lines() {
-        let mut cmd = Cli::command();
-        cmd.build();
-        let top = help_of(&["--help"]);
-        assert!(top.lines().count() <= 60, "server --help:\n{top}");
-        for sub in cmd.get_subcommands() {
-            let name = sub.get_name();
-            if name == "help" {
-                continue;
-            }
-            let long = help_of(&[name, "--help"]);
-            let n = long.lines().count();
-            assert!(n <= 60, "server {name} --help is {n} lines:\n{long}");
-            assert_eq!(
-                long,
-                help_of(&[name, "-h"]),
-                "server {name}: a long help somewhere"
-            );
-            let flags = sub.get_arguments().filter(|a| !a.is_hide_set()).count();
-            let flag_lines = long
-                .lines()
-                .filter(|l| l.trim_start().starts_with('-'))
-                .count();
-            assert_eq!(flag_lines, flags, "server {name}: one line a flag:\n{long}");
-        }
+        let problems = proto::cli::help_problems(Cli::command());
+        assert!(problems.is_empty(), "{}", problems.join("\n"));
     }
 }

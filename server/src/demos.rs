@@ -300,10 +300,7 @@ pub fn fly_demonstrations(
         first_scenario..first_scenario + cfg.episodes,
         |e| planner.act(e),
     )?;
-    Ok(DemoSet {
-        replay: rows_to_replay(&rows)?,
-        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
-    })
+    DemoSet::new(&rows, &reports, task)
 }
 
 /// [`fly_demonstrations`] with the planner improved by one step of rollout
@@ -343,10 +340,7 @@ pub fn fly_rollout_demonstrations(
         rows.extend(r);
         reports.extend(e);
     }
-    Ok(DemoSet {
-        replay: rows_to_replay(&rows)?,
-        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
-    })
+    DemoSet::new(&rows, &reports, task)
 }
 
 /// Flies the training scenarios `scenarios` with `act` in `world` under `task`, full
@@ -420,6 +414,16 @@ impl Expert {
 
 /// Missions flown: their transitions and their reports.
 type Flown = (Vec<Row>, Vec<EpisodeReport>);
+
+impl DemoSet {
+    /// The rows as the replay holds them, and the spec §4 summary of the missions' reports.
+    fn new(rows: &[Row], reports: &[EpisodeReport], task: Task) -> Result<Self, DemoError> {
+        Ok(DemoSet {
+            replay: rows_to_replay(rows)?,
+            summary: EvalSummary::from_reports(reports, task.r_min_bps, task.gamma_sens),
+        })
+    }
+}
 
 /// One transition as the replay holds it: `s`, `a`, `r`, `s'`, terminated.
 type Row = (
@@ -507,10 +511,7 @@ pub fn fly_radio_relabelled(
     }
     let reports: Vec<_> = flying.iter().map(|f| f.1.report()).collect();
     let rows: Vec<Row> = flying.into_iter().flat_map(|f| f.3).collect();
-    Ok(DemoSet {
-        replay: rows_to_replay(&rows)?,
-        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
-    })
+    DemoSet::new(&rows, &reports, task)
 }
 
 /// The switch step of recovery mission `scenario`: uniform in 0 ..= `max_step`, a function of
@@ -624,10 +625,7 @@ pub fn fly_recovery_demonstrations(
     }
     let reports: Vec<_> = missions.iter().map(|m| m.metrics.report()).collect();
     let rows: Vec<Row> = missions.into_iter().flat_map(|m| m.rows).collect();
-    Ok(DemoSet {
-        replay: rows_to_replay(&rows)?,
-        summary: EvalSummary::from_reports(&reports, task.r_min_bps, task.gamma_sens),
-    })
+    DemoSet::new(&rows, &reports, task)
 }
 
 #[cfg(test)]

@@ -217,6 +217,31 @@ impl LearnerState {
 }
 
 /// Checks a state's `format` and `hidden` against this learner's.
+/// One actor step of `loss` (`None`: no actor loss this update, no step), with the critic
+/// made trainable again after it (it was frozen for the actor's backward pass). The loss, or
+/// 0 without one, for the update's statistics.
+pub(crate) fn actor_step(
+    loss: Option<Tensor>,
+    actor: &mut crate::nets::Actor,
+    opt: &mut crate::optim::Adam,
+    critic: &crate::nets::FlatParams,
+    device: tch::Device,
+) -> Result<Tensor, TchError> {
+    match loss {
+        Some(l) => {
+            let grads = Tensor::f_run_backward(&[&l], &actor.p.params, false, false);
+            critic.set_trainable(true);
+            let g = actor.p.flat_grad(&grads?);
+            opt.step(&mut actor.p.flat, &g);
+            Ok(l)
+        }
+        None => {
+            critic.set_trainable(true);
+            Ok(Tensor::zeros([], (tch::Kind::Float, device)))
+        }
+    }
+}
+
 pub(crate) fn check_format(got: (&str, usize), want: (&str, usize)) -> Result<(), LearnerError> {
     if got.0 != want.0 {
         return Err(LearnerError::BadState(format!(

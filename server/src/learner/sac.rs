@@ -335,19 +335,13 @@ impl Learner for Sac {
             (None, None)
         };
         // No actor loss (weight 0, no demonstration rows in the batch): no actor step.
-        let pi_loss = match pi_loss {
-            Some(l) => {
-                let grads = Tensor::f_run_backward(&[&l], &self.actor.p.params, false, false);
-                self.critic.p.set_trainable(true);
-                let g = self.actor.p.flat_grad(&grads?);
-                self.actor_opt.step(&mut self.actor.p.flat, &g);
-                l
-            }
-            None => {
-                self.critic.p.set_trainable(true);
-                Tensor::zeros([], (Kind::Float, self.device))
-            }
-        };
+        let pi_loss = super::actor_step(
+            pi_loss,
+            &mut self.actor,
+            &mut self.actor_opt,
+            &self.critic.p,
+            self.device,
+        )?;
 
         // One device → host copy for every scalar of the update.
         let scalars = tch::no_grad(|| {

@@ -287,19 +287,13 @@ impl Learner for Td3 {
             }
             // No actor loss (weight 0, no demonstration rows in the batch): no actor step;
             // the targets follow as on every policy step.
-            let loss = match loss {
-                Some(l) => {
-                    let grads = Tensor::f_run_backward(&[&l], &self.actor.p.params, false, false);
-                    self.critic.p.set_trainable(true);
-                    let g = self.actor.p.flat_grad(&grads?);
-                    self.actor_opt.step(&mut self.actor.p.flat, &g);
-                    l
-                }
-                None => {
-                    self.critic.p.set_trainable(true);
-                    Tensor::zeros([], (Kind::Float, self.device))
-                }
-            };
+            let loss = super::actor_step(
+                loss,
+                &mut self.actor,
+                &mut self.actor_opt,
+                &self.critic.p,
+                self.device,
+            )?;
             self.actor_target.soft_update_from(&self.actor, self.tau);
             self.target.soft_update_from(&self.critic, self.tau);
             Some((loss, bc))

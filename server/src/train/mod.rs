@@ -286,6 +286,36 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
         .extra
         .get("best_validation")
         .and_then(|v| serde_json::from_value(v.clone()).ok());
+    let validation_every = (run.validation_every_s > 0 && run.validation_scenarios > 0)
+        .then(|| Duration::from_secs(run.validation_every_s));
+    // The yardstick on the validation scenarios, for the margin every validation logs and
+    // `frontier_margin` ranks by: the planner grid's upper envelope (192 settings, a few
+    // seconds), and the hover-only line beside it (logged as `hover_margin`). Flown before
+    // the link opens: a daemon's transitions would wait undrained meanwhile.
+    let (validation_frontier, hover_frontier) = match validation_every {
+        Some(_) => {
+            let frontier_error = |e| TrainError::Profile {
+                path: "<validation frontier>".into(),
+                source: Box::new(e),
+            };
+            let n = run.validation_scenarios;
+            let envelope =
+                crate::validation::planner_envelope(&world, ablation, n).map_err(frontier_error)?;
+            let hover =
+                crate::validation::planner_frontier(&world, ablation, n).map_err(frontier_error)?;
+            for p in &envelope {
+                tracing::info!(
+                    hover_steps = p.hover_steps,
+                    steps = p.point.steps,
+                    ee_mbit_per_j = p.point.ee_mbit_per_j,
+                    completion = p.point.completion,
+                    "validation envelope: a planner grid point on the validation scenarios"
+                );
+            }
+            (envelope, hover)
+        }
+        None => (Vec::new(), Vec::new()),
+    };
     let mut link = ServerLink::open(&opts.link)?;
     tracing::info!(
         run = %core.run(),
@@ -446,35 +476,6 @@ pub fn train(opts: &TrainOptions, stop: &AtomicBool) -> Result<TrainSummary, Tra
     let within_episodes = |episode: u64| run.episodes == 0 || episode < run.episodes;
     let within_steps =
         |core: &LearnerCore| run.env_steps == 0 || core.progress().env_steps < run.env_steps;
-    let validation_every = (run.validation_every_s > 0 && run.validation_scenarios > 0)
-        .then(|| Duration::from_secs(run.validation_every_s));
-    // The yardstick on the validation scenarios, for the margin every validation logs and
-    // `frontier_margin` ranks by: the planner grid's upper envelope (192 settings, a few
-    // seconds), and the hover-only line beside it (logged as `hover_margin`).
-    let (validation_frontier, hover_frontier) = match validation_every {
-        Some(_) => {
-            let frontier_error = |e| TrainError::Profile {
-                path: "<validation frontier>".into(),
-                source: Box::new(e),
-            };
-            let n = run.validation_scenarios;
-            let envelope =
-                crate::validation::planner_envelope(&world, ablation, n).map_err(frontier_error)?;
-            let hover =
-                crate::validation::planner_frontier(&world, ablation, n).map_err(frontier_error)?;
-            for p in &envelope {
-                tracing::info!(
-                    hover_steps = p.hover_steps,
-                    steps = p.point.steps,
-                    ee_mbit_per_j = p.point.ee_mbit_per_j,
-                    completion = p.point.completion,
-                    "validation envelope: a planner grid point on the validation scenarios"
-                );
-            }
-            (envelope, hover)
-        }
-        None => (Vec::new(), Vec::new()),
-    };
     let ranking = match run.validation_rank {
         ValidationRank::Ee => crate::validation::Ranking::Ee,
         ValidationRank::FrontierMargin => crate::validation::Ranking::FrontierMargin {
